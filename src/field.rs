@@ -1,0 +1,361 @@
+//! The orientation field: per element a density and a bi-directional
+//! direction, on a [`Grid`].
+//!
+//! An orientation `v` and its negation `-v` mean the same deposition
+//! direction. Orientations of any non-zero length are accepted and normalised
+//! once, here; solid elements must have one, void elements may be zero.
+
+use crate::grid::{Grid, GridError};
+use crate::{Real, Vec3};
+use thiserror::Error;
+
+/// Default density at or above which an element is solid.
+pub const DEFAULT_SOLID_THRESHOLD: Real = 0.5;
+
+/// Orientations shorter than this are treated as zero (no direction).
+const MIN_ORIENTATION_LENGTH: Real = 1e-12;
+
+/// A validated orientation field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OrientationField {
+    grid: Grid,
+    densities: Vec<Real>,
+    orientations: Vec<Vec3>,
+    solid: Vec<bool>,
+    solid_threshold: Real,
+}
+
+/// Why field data was refused. Every variant names the element (flat index
+/// and `(ix, iy, iz)`) and the offending value.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FieldError {
+    /// The grid itself is invalid.
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    /// An array does not have one entry per element.
+    #[error("{what} has {got} entries but the grid has {expected} elements (nx·ny·nz)")]
+    LengthMismatch {
+        /// `"densities"` or `"orientations"`.
+        what: &'static str,
+        /// Entries supplied.
+        got: usize,
+        /// `nx·ny·nz`.
+        expected: usize,
+    },
+    /// A density is NaN or infinite.
+    #[error("density of element {index} {coords:?} is not finite ({value})")]
+    NonFiniteDensity {
+        /// Flat element index.
+        index: usize,
+        /// `(ix, iy, iz)`.
+        coords: [usize; 3],
+        /// The value read.
+        value: Real,
+    },
+    /// A density is outside `[0, 1]`.
+    #[error("density of element {index} {coords:?} is {value}, outside [0, 1]")]
+    DensityOutOfRange {
+        /// Flat element index.
+        index: usize,
+        /// `(ix, iy, iz)`.
+        coords: [usize; 3],
+        /// The value read.
+        value: Real,
+    },
+    /// An orientation has a NaN or infinite component.
+    #[error("orientation of element {index} {coords:?} is not finite ({value:?})")]
+    NonFiniteOrientation {
+        /// Flat element index.
+        index: usize,
+        /// `(ix, iy, iz)`.
+        coords: [usize; 3],
+        /// The value read.
+        value: [Real; 3],
+    },
+    /// A solid element has a zero orientation, so no path direction exists.
+    #[error(
+        "orientation of solid element {index} {coords:?} (density {density}) is zero; \
+         solid elements need a direction"
+    )]
+    ZeroOrientation {
+        /// Flat element index.
+        index: usize,
+        /// `(ix, iy, iz)`.
+        coords: [usize; 3],
+        /// Its density.
+        density: Real,
+    },
+    /// The solid threshold is not in `(0, 1]`.
+    #[error("solid threshold must be in (0, 1], got {0}")]
+    BadThreshold(Real),
+    /// No element reaches the solid threshold.
+    #[error("no element has density >= {threshold}: the part is empty")]
+    NoSolid {
+        /// The threshold in force.
+        threshold: Real,
+    },
+}
+
+impl OrientationField {
+    /// Validates and builds a field. `orientations` are normalised; an element
+    /// is solid when its density is at least `solid_threshold`.
+    pub fn new(
+        grid: Grid,
+        densities: Vec<Real>,
+        orientations: Vec<Vec3>,
+        solid_threshold: Real,
+    ) -> Result<Self, FieldError> {
+        if !(solid_threshold > 0.0 && solid_threshold <= 1.0) {
+            return Err(FieldError::BadThreshold(solid_threshold));
+        }
+        let expected = grid.element_count();
+        for (what, got) in [
+            ("densities", densities.len()),
+            ("orientations", orientations.len()),
+        ] {
+            if got != expected {
+                return Err(FieldError::LengthMismatch {
+                    what,
+                    got,
+                    expected,
+                });
+            }
+        }
+        let mut orientations = orientations;
+        let mut solid = Vec::with_capacity(expected);
+        for (index, (&density, o)) in densities.iter().zip(orientations.iter_mut()).enumerate() {
+            let coords = grid.element_coords(index);
+            if !density.is_finite() {
+                return Err(FieldError::NonFiniteDensity {
+                    index,
+                    coords,
+                    value: density,
+                });
+            }
+            if !(0.0..=1.0).contains(&density) {
+                return Err(FieldError::DensityOutOfRange {
+                    index,
+                    coords,
+                    value: density,
+                });
+            }
+            if !o.is_finite() {
+                return Err(FieldError::NonFiniteOrientation {
+                    index,
+                    coords,
+                    value: o.to_array(),
+                });
+            }
+            let is_solid = density >= solid_threshold;
+            let len = o.length();
+            if len < MIN_ORIENTATION_LENGTH {
+                if is_solid {
+                    return Err(FieldError::ZeroOrientation {
+                        index,
+                        coords,
+                        density,
+                    });
+                }
+                *o = Vec3::ZERO;
+            } else {
+                *o /= len;
+            }
+            solid.push(is_solid);
+        }
+        if !solid.iter().any(|&s| s) {
+            return Err(FieldError::NoSolid {
+                threshold: solid_threshold,
+            });
+        }
+        Ok(Self {
+            grid,
+            densities,
+            orientations,
+            solid,
+            solid_threshold,
+        })
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Densities, one per element in flat order.
+    pub fn densities(&self) -> &[Real] {
+        &self.densities
+    }
+
+    /// Unit orientations (zero for void elements given none), flat order.
+    pub fn orientations(&self) -> &[Vec3] {
+        &self.orientations
+    }
+
+    /// Density at or above which an element is solid.
+    pub fn solid_threshold(&self) -> Real {
+        self.solid_threshold
+    }
+
+    /// Whether element `index` is solid.
+    #[inline]
+    pub fn is_solid(&self, index: usize) -> bool {
+        self.solid[index]
+    }
+
+    /// Whether element `(ix, iy, iz)` exists and is solid; out-of-grid
+    /// coordinates (including negative ones) are void.
+    #[inline]
+    pub fn is_solid_at(&self, ix: isize, iy: isize, iz: isize) -> bool {
+        let [nx, ny, nz] = self.grid.dims();
+        if ix < 0 || iy < 0 || iz < 0 {
+            return false;
+        }
+        let (x, y, z) = (ix as usize, iy as usize, iz as usize);
+        x < nx && y < ny && z < nz && self.solid[self.grid.element_index(x, y, z)]
+    }
+
+    /// Number of solid elements.
+    pub fn solid_count(&self) -> usize {
+        self.solid.iter().filter(|&&s| s).count()
+    }
+
+    /// Volume of the solid, `solid elements · e³`.
+    pub fn solid_volume(&self) -> Real {
+        self.solid_count() as Real * self.grid.element_size().powi(3)
+    }
+
+    /// The same field with every orientation negated (an identical field, as
+    /// orientations are bi-directional); used by invariance tests.
+    pub fn flipped(&self) -> Self {
+        let mut out = self.clone();
+        for o in &mut out.orientations {
+            *o = -*o;
+        }
+        out
+    }
+
+    /// The same field on a grid moved to `origin`.
+    pub fn translated_to(&self, origin: Vec3) -> Result<Self, FieldError> {
+        let mut out = self.clone();
+        out.grid = self.grid.with_origin(origin)?;
+        Ok(out)
+    }
+
+    /// The element containing local point `p` if it is solid.
+    #[inline]
+    pub fn solid_element_at_local(&self, p: Vec3) -> Option<usize> {
+        let ([x, y, z], _) = self.grid.locate_local(p)?;
+        let i = self.grid.element_index(x, y, z);
+        self.solid[i].then_some(i)
+    }
+
+    /// Distance from local point `p` to the nearest non-solid region (void
+    /// elements or the outside of the grid), searched up to `max` away.
+    /// Returns `None` when `p` is not inside the solid at all, and a value
+    /// `>= max` when nothing non-solid is within `max`.
+    pub fn depth_local(&self, p: Vec3, max: Real) -> Option<Real> {
+        let ([cx, cy, cz], _) = self.grid.locate_local(p)?;
+        if !self.solid[self.grid.element_index(cx, cy, cz)] {
+            return None;
+        }
+        let e = self.grid.element_size();
+        let reach = (max / e).ceil().max(1.0) as isize;
+        let mut best_sq = max * max;
+        for dz in -reach..=reach {
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    let (ix, iy, iz) = (cx as isize + dx, cy as isize + dy, cz as isize + dz);
+                    if self.is_solid_at(ix, iy, iz) {
+                        continue;
+                    }
+                    let lo = Vec3::new(ix as Real, iy as Real, iz as Real) * e;
+                    let hi = lo + e;
+                    let d = (lo - p).max(p - hi).max(Vec3::ZERO);
+                    best_sq = best_sq.min(d.length_squared());
+                }
+            }
+        }
+        Some(best_sq.sqrt())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> Grid {
+        Grid::new(2, 2, 1, 1.0, Vec3::ZERO).unwrap()
+    }
+
+    #[test]
+    fn normalises_and_marks_solid() {
+        let f = OrientationField::new(
+            grid(),
+            vec![1.0, 0.2, 0.5, 0.0],
+            vec![
+                Vec3::new(3.0, 0.0, 0.0),
+                Vec3::ZERO,
+                Vec3::new(0.0, 0.0, -2.0),
+                Vec3::new(1.0, 1.0, 0.0),
+            ],
+            0.5,
+        )
+        .unwrap();
+        assert_eq!(f.orientations()[0], Vec3::X);
+        assert_eq!(f.orientations()[2], -Vec3::Z);
+        assert!(f.is_solid(0) && !f.is_solid(1) && f.is_solid(2) && !f.is_solid(3));
+        assert_eq!(f.solid_count(), 2);
+    }
+
+    #[test]
+    fn errors_name_the_element_and_value() {
+        let o = vec![Vec3::X; 4];
+        let e = OrientationField::new(grid(), vec![1.0, 1.0, 1.0, Real::NAN], o.clone(), 0.5)
+            .unwrap_err();
+        assert!(matches!(
+            e,
+            FieldError::NonFiniteDensity {
+                index: 3,
+                coords: [1, 1, 0],
+                ..
+            }
+        ));
+        let e =
+            OrientationField::new(grid(), vec![1.0, 1.5, 1.0, 1.0], o.clone(), 0.5).unwrap_err();
+        assert!(e.to_string().contains("element 1 [1, 0, 0]") && e.to_string().contains("1.5"));
+        let mut bad = o.clone();
+        bad[2] = Vec3::new(0.0, Real::INFINITY, 0.0);
+        let e = OrientationField::new(grid(), vec![1.0; 4], bad, 0.5).unwrap_err();
+        assert!(matches!(
+            e,
+            FieldError::NonFiniteOrientation { index: 2, .. }
+        ));
+        let mut zero = o.clone();
+        zero[0] = Vec3::ZERO;
+        let e = OrientationField::new(grid(), vec![1.0; 4], zero, 0.5).unwrap_err();
+        assert!(matches!(e, FieldError::ZeroOrientation { index: 0, .. }));
+        let e = OrientationField::new(grid(), vec![1.0; 3], o.clone(), 0.5).unwrap_err();
+        assert!(matches!(
+            e,
+            FieldError::LengthMismatch {
+                what: "densities",
+                got: 3,
+                expected: 4
+            }
+        ));
+        let e = OrientationField::new(grid(), vec![0.1; 4], o, 0.5).unwrap_err();
+        assert!(matches!(e, FieldError::NoSolid { .. }));
+    }
+
+    #[test]
+    fn depth_measures_distance_to_void() {
+        // Solid on the left column (ix = 0), void on the right.
+        let f =
+            OrientationField::new(grid(), vec![1.0, 0.0, 1.0, 0.0], vec![Vec3::X; 4], 0.5).unwrap();
+        let d = f.depth_local(Vec3::new(0.7, 1.0, 0.5), 2.0).unwrap();
+        assert!((d - 0.3).abs() < 1e-12, "{d}");
+        let d = f.depth_local(Vec3::new(0.5, 1.0, 0.1), 2.0).unwrap();
+        assert!((d - 0.1).abs() < 1e-12, "{d}");
+        assert!(f.depth_local(Vec3::new(1.5, 0.5, 0.5), 2.0).is_none());
+    }
+}

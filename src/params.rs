@@ -1,0 +1,310 @@
+//! Planner parameters: the raw, deserialisable form and the validated form.
+//!
+//! Table 1 of the paper gives the defaults of the five named distances; every
+//! other default is explained on its field and in `config/default.toml`.
+//! Raw values are parsed (from TOML or `--set`) into [`PlanConfig`], then
+//! validated once into [`PlanParams`]; the planner only ever sees the latter.
+
+use crate::Real;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// The order in which open seeds are expanded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SeedOrder {
+    /// The paper's open list: element-centre seeds first, every path's
+    /// hexagon seeds appended at the back (first in, first out).
+    OpenList,
+    /// Jobard–Lefer: the seeds of the newest accepted path are tried first
+    /// (a stack of per-path seed lists); element-centre seeds only when no
+    /// path seed is left.
+    NewestFirst,
+    /// Liu et al.'s double queue: a queue of paths, each path's seeds tried
+    /// in order before the next path's; element-centre seeds only when the
+    /// queue is empty.
+    PathQueue,
+}
+
+/// Raw planner settings, as read from the `[plan]` table of a config file.
+/// Unknown keys are an error, so a typo never silently keeps a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlanConfig {
+    /// Seed separation (mm): the road width.
+    pub d_sep: Real,
+    /// Termination distance (mm): closest two distinct paths may come.
+    pub d_term: Real,
+    /// RK4 integration step (mm).
+    pub d_step: Real,
+    /// Maximum chord height of the linearisation (mm).
+    pub d_lin: Real,
+    /// Shortest path kept (mm).
+    pub l_min: Real,
+    /// Density at or above which an element is solid.
+    pub solid_threshold: Real,
+    /// How far inside the solid's surface a path centreline stays (mm).
+    pub boundary_inset: Real,
+    /// Closest a seed may be to an existing path (mm).
+    pub seed_clearance: Real,
+    /// Order in which seeds are expanded.
+    pub seed_order: SeedOrder,
+    /// Halvings of a failed final step before a path ends.
+    pub end_refinements: u32,
+    /// Samples per integration step kept on the path (Hermite cubic).
+    pub substeps: u32,
+    /// Longest path traced from one seed (mm).
+    pub max_path_length: Real,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        Self {
+            d_sep: 0.7,
+            d_term: 0.4,
+            d_step: 1.0,
+            d_lin: 0.2,
+            l_min: 1.0,
+            solid_threshold: 0.5,
+            boundary_inset: 0.0,
+            seed_clearance: 0.4,
+            seed_order: SeedOrder::NewestFirst,
+            end_refinements: 3,
+            substeps: 4,
+            max_path_length: 10_000.0,
+        }
+    }
+}
+
+/// Why a parameter set was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ParamError {
+    /// A distance is not a positive finite number.
+    #[error("{name} must be a positive finite number of mm, got {value}")]
+    NotPositive {
+        /// Parameter name as in the config file.
+        name: &'static str,
+        /// The value given.
+        value: Real,
+    },
+    /// A distance is negative or not finite.
+    #[error("{name} must be a finite number >= 0, got {value}")]
+    Negative {
+        /// Parameter name as in the config file.
+        name: &'static str,
+        /// The value given.
+        value: Real,
+    },
+    /// Two parameters are inconsistent.
+    #[error("{0}")]
+    Inconsistent(String),
+    /// An integer parameter is outside its range.
+    #[error("{name} must be in {min}..={max}, got {value}")]
+    OutOfRange {
+        /// Parameter name as in the config file.
+        name: &'static str,
+        /// The value given.
+        value: u32,
+        /// Smallest accepted.
+        min: u32,
+        /// Largest accepted.
+        max: u32,
+    },
+}
+
+/// Validated planner parameters. Build with [`PlanParams::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanParams {
+    cfg: PlanConfig,
+}
+
+impl Default for PlanParams {
+    fn default() -> Self {
+        Self::new(PlanConfig::default()).expect("defaults are valid")
+    }
+}
+
+impl PlanParams {
+    /// Validates raw settings.
+    pub fn new(cfg: PlanConfig) -> Result<Self, ParamError> {
+        let positive = |name, value: Real| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(ParamError::NotPositive { name, value })
+            }
+        };
+        let non_negative = |name, value: Real| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(ParamError::Negative { name, value })
+            }
+        };
+        positive("d_sep", cfg.d_sep)?;
+        positive("d_term", cfg.d_term)?;
+        positive("d_step", cfg.d_step)?;
+        positive("d_lin", cfg.d_lin)?;
+        positive("max_path_length", cfg.max_path_length)?;
+        non_negative("l_min", cfg.l_min)?;
+        non_negative("boundary_inset", cfg.boundary_inset)?;
+        non_negative("seed_clearance", cfg.seed_clearance)?;
+        if !(cfg.solid_threshold > 0.0 && cfg.solid_threshold <= 1.0) {
+            return Err(ParamError::Inconsistent(format!(
+                "solid_threshold must be in (0, 1], got {}",
+                cfg.solid_threshold
+            )));
+        }
+        if cfg.d_term > cfg.d_sep {
+            return Err(ParamError::Inconsistent(format!(
+                "d_term ({}) must not exceed d_sep ({}): seeds are placed d_sep from their \
+                 path and would be rejected at once",
+                cfg.d_term, cfg.d_sep
+            )));
+        }
+        if cfg.seed_clearance < cfg.d_term {
+            return Err(ParamError::Inconsistent(format!(
+                "seed_clearance ({}) must be at least d_term ({}): a seed closer than d_term \
+                 to a path would end its own path at its first step",
+                cfg.seed_clearance, cfg.d_term
+            )));
+        }
+        if cfg.seed_clearance > cfg.d_sep {
+            return Err(ParamError::Inconsistent(format!(
+                "seed_clearance ({}) must not exceed d_sep ({}): every hexagon seed lies d_sep \
+                 from its own path",
+                cfg.seed_clearance, cfg.d_sep
+            )));
+        }
+        if cfg.d_lin >= cfg.d_sep {
+            return Err(ParamError::Inconsistent(format!(
+                "d_lin ({}) must be smaller than d_sep ({})",
+                cfg.d_lin, cfg.d_sep
+            )));
+        }
+        if cfg.max_path_length < cfg.l_min {
+            return Err(ParamError::Inconsistent(format!(
+                "max_path_length ({}) is below l_min ({}): no path could be kept",
+                cfg.max_path_length, cfg.l_min
+            )));
+        }
+        for (name, value, min, max) in [
+            ("end_refinements", cfg.end_refinements, 0, 12),
+            ("substeps", cfg.substeps, 1, 64),
+        ] {
+            if !(min..=max).contains(&value) {
+                return Err(ParamError::OutOfRange {
+                    name,
+                    value,
+                    min,
+                    max,
+                });
+            }
+        }
+        Ok(Self { cfg })
+    }
+
+    /// The settings these parameters were built from.
+    pub fn config(&self) -> &PlanConfig {
+        &self.cfg
+    }
+
+    /// Seed separation / road width (mm).
+    pub fn d_sep(&self) -> Real {
+        self.cfg.d_sep
+    }
+    /// Termination distance (mm).
+    pub fn d_term(&self) -> Real {
+        self.cfg.d_term
+    }
+    /// Integration step (mm).
+    pub fn d_step(&self) -> Real {
+        self.cfg.d_step
+    }
+    /// Maximum chord height (mm).
+    pub fn d_lin(&self) -> Real {
+        self.cfg.d_lin
+    }
+    /// Shortest path kept (mm).
+    pub fn l_min(&self) -> Real {
+        self.cfg.l_min
+    }
+    /// Solid density threshold.
+    pub fn solid_threshold(&self) -> Real {
+        self.cfg.solid_threshold
+    }
+    /// Boundary inset (mm).
+    pub fn boundary_inset(&self) -> Real {
+        self.cfg.boundary_inset
+    }
+    /// Seed clearance (mm).
+    pub fn seed_clearance(&self) -> Real {
+        self.cfg.seed_clearance
+    }
+    /// Seed processing order.
+    pub fn seed_order(&self) -> SeedOrder {
+        self.cfg.seed_order
+    }
+    /// Halvings of a failed final step.
+    pub fn end_refinements(&self) -> u32 {
+        self.cfg.end_refinements
+    }
+    /// Samples kept per integration step.
+    pub fn substeps(&self) -> u32 {
+        self.cfg.substeps
+    }
+    /// Longest path (mm).
+    pub fn max_path_length(&self) -> Real {
+        self.cfg.max_path_length
+    }
+    /// Arc length along its own path beyond which a path's earlier part
+    /// counts as an obstacle (closed loops): `π·d_term`, half the
+    /// circumference of a circle of diameter `2·d_term`. A smooth path cannot
+    /// come back within `d_term` of a point that far behind without looping.
+    pub fn self_gap(&self) -> Real {
+        std::f64::consts::PI * self.cfg.d_term
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_table_1() {
+        let p = PlanParams::default();
+        assert_eq!(
+            (p.d_sep(), p.d_term(), p.d_step(), p.d_lin(), p.l_min()),
+            (0.7, 0.4, 1.0, 0.2, 1.0)
+        );
+    }
+
+    #[test]
+    fn impossible_parameters_are_refused() {
+        let bad = |f: fn(&mut PlanConfig)| {
+            let mut c = PlanConfig::default();
+            f(&mut c);
+            PlanParams::new(c).unwrap_err()
+        };
+        assert!(matches!(
+            bad(|c| c.d_sep = -1.0),
+            ParamError::NotPositive { name: "d_sep", .. }
+        ));
+        assert!(matches!(
+            bad(|c| c.d_step = Real::NAN),
+            ParamError::NotPositive { .. }
+        ));
+        assert!(matches!(
+            bad(|c| c.d_term = 0.9),
+            ParamError::Inconsistent(_)
+        ));
+        assert!(matches!(
+            bad(|c| c.substeps = 0),
+            ParamError::OutOfRange { .. }
+        ));
+        assert!(matches!(
+            bad(|c| c.boundary_inset = -0.1),
+            ParamError::Negative { .. }
+        ));
+    }
+}

@@ -1,0 +1,134 @@
+//! A uniform hash grid over segment bounding boxes.
+
+use super::{SegmentIndex, SegmentRecord};
+use crate::{Real, Vec3};
+use rustc_hash::FxHashMap;
+
+/// Uniform grid: each segment is listed in every cell its bounding box
+/// touches; a query visits the cells of its own box grown by the radius.
+/// With cells about the query radius wide, a query touches a handful of
+/// cells and never more candidates than lie in that neighbourhood.
+#[derive(Debug, Clone)]
+pub struct GridIndex {
+    cell: Real,
+    inv_cell: Real,
+    cells: FxHashMap<[i32; 3], Vec<u32>>,
+    segs: Vec<SegmentRecord>,
+}
+
+impl GridIndex {
+    /// An empty index with cubic cells of edge `cell` (> 0; about the usual
+    /// query radius is best).
+    ///
+    /// # Panics
+    /// If `cell` is not positive and finite (a broken caller invariant).
+    pub fn new(cell: Real) -> Self {
+        assert!(cell.is_finite() && cell > 0.0, "cell size must be positive");
+        Self {
+            cell,
+            inv_cell: 1.0 / cell,
+            cells: FxHashMap::default(),
+            segs: Vec::new(),
+        }
+    }
+
+    /// Edge length of a cell.
+    pub fn cell_size(&self) -> Real {
+        self.cell
+    }
+
+    #[inline]
+    fn key(&self, p: Vec3) -> [i32; 3] {
+        let q = (p * self.inv_cell).floor();
+        // Saturating float-to-int casts keep absurd coordinates in range;
+        // such points only share a far-away cell.
+        [q.x as i32, q.y as i32, q.z as i32]
+    }
+
+    #[inline]
+    fn for_each_candidate(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: Real,
+        mut f: impl FnMut(u32, &SegmentRecord) -> bool,
+    ) -> bool {
+        let lo = self.key(a.min(b) - radius);
+        let hi = self.key(a.max(b) + radius);
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    if let Some(list) = self.cells.get(&[x, y, z]) {
+                        for &i in list {
+                            if f(i, &self.segs[i as usize]) {
+                                return true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+impl SegmentIndex for GridIndex {
+    fn insert(&mut self, seg: SegmentRecord) {
+        let id = u32::try_from(self.segs.len()).expect("fewer than 2^32 segments");
+        let lo = self.key(seg.a.min(seg.b));
+        let hi = self.key(seg.a.max(seg.b));
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    self.cells.entry([x, y, z]).or_default().push(id);
+                }
+            }
+        }
+        self.segs.push(seg);
+    }
+
+    fn any_within(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: Real,
+        keep: &dyn Fn(&SegmentRecord) -> bool,
+    ) -> bool {
+        let r_sq = radius * radius;
+        self.for_each_candidate(a, b, radius, |_, s| {
+            s.distance_sq_to(a, b) < r_sq && keep(s)
+        })
+    }
+
+    fn all_within(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: Real,
+        keep: &dyn Fn(&SegmentRecord) -> bool,
+        out: &mut Vec<(SegmentRecord, Real)>,
+    ) {
+        let r_sq = radius * radius;
+        // A segment spanning several cells is met once per cell: keep ids.
+        let mut hits: Vec<(u32, Real)> = Vec::new();
+        self.for_each_candidate(a, b, radius, |i, s| {
+            let d = s.distance_sq_to(a, b);
+            if d < r_sq && keep(s) {
+                hits.push((i, d));
+            }
+            false
+        });
+        hits.sort_unstable_by_key(|h| h.0);
+        hits.dedup_by_key(|h| h.0);
+        out.extend(hits.into_iter().map(|(i, d)| (self.segs[i as usize], d)));
+    }
+
+    fn len(&self) -> usize {
+        self.segs.len()
+    }
+
+    fn clear(&mut self) {
+        self.cells.clear();
+        self.segs.clear();
+    }
+}

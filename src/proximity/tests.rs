@@ -1,0 +1,1 @@
+//! Oracle tests: every index against brute force.
