@@ -1,1 +1,163 @@
-//! TODO
+//! Chord-length linearisation (paper, section 3, "Linearize streamlines";
+//! Horst & Beichl's chord-length method) that keeps the spacing guarantee.
+//!
+//! Each streamline is spanned greedily by chords from its first point: a
+//! chord from point `i` is extended to point `j` while every point between
+//! them lies within `d_lin` of the chord (the chord height) **and** the
+//! chord keeps at least `d_term` from every other path. Without the second
+//! condition a chord can cut up to `d_lin` towards a neighbour, so distinct
+//! paths that were `d_term` apart could end `d_term − d_lin` apart.
+//!
+//! Paths are processed in order. Path `k`'s chords are checked against the
+//! *linearised* geometry of paths `< k` and the *original* geometry of paths
+//! `> k`. The single-piece chord `[p_i, p_{i+1}]` is a piece of the original
+//! streamline, which is at least `d_term` from every original path (placement
+//! guarantees it) and from every earlier linearised chord (those were checked
+//! against it), so a valid chord always exists and the final spacing of
+//! distinct paths is never below `d_term`.
+
+use crate::geometry::point_segment_distance_sq;
+use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
+use crate::{Real, Vec3};
+
+/// Linearises `lines` (each a polyline of ≥ 2 points) with maximum chord
+/// height `d_lin`, keeping distinct paths at least `clearance` apart.
+pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<Vec3>> {
+    // Cells of twice the query radius measured fastest (docs/benchmarks.md).
+    let cell = (2.0 * clearance).max(1e-6);
+    let mut original = GridIndex::new(cell);
+    for (k, line) in lines.iter().enumerate() {
+        for w in line.windows(2) {
+            original.insert(record(w[0], w[1], k));
+        }
+    }
+    let mut done = GridIndex::new(cell);
+    let d_lin_sq = d_lin * d_lin;
+    let mut out = Vec::with_capacity(lines.len());
+    let mut near: Vec<Vec<(SegmentRecord, Real)>> = Vec::new();
+    let mut candidates: Vec<SegmentRecord> = Vec::new();
+    for (k, line) in lines.iter().enumerate() {
+        let k32 = k as u32;
+        let later = |r: &SegmentRecord| r.path > k32;
+        // Every point of a chord whose vertices lie within d_lin of it is
+        // within d_lin of the original polyline between them (the polyline
+        // crosses the chord's normal plane there, at a distance from the
+        // chord no larger than its vertices'). So the only pieces of other
+        // paths that can come within `clearance` of the chord lie within
+        // `clearance + d_lin` of a piece of the polyline it spans: collect
+        // those once per piece, and test chords against them alone.
+        let reach = clearance + d_lin + 1e-9;
+        near.resize_with(line.len().saturating_sub(1), Vec::new);
+        for (s, w) in line.windows(2).enumerate() {
+            near[s].clear();
+            original.all_within(w[0], w[1], reach, &later, &mut near[s]);
+            done.all_within(w[0], w[1], reach, &|_| true, &mut near[s]);
+        }
+        let clearance_sq = clearance * clearance;
+        let mut kept = vec![line[0]];
+        let mut i = 0;
+        while i + 1 < line.len() {
+            // The next point is always reachable (see the module docs).
+            let mut best = i + 1;
+            candidates.clear();
+            candidates.extend(near[i].iter().map(|c| c.0));
+            for j in i + 2..line.len() {
+                let (a, b) = (line[i], line[j]);
+                let height_ok = line[i + 1..j]
+                    .iter()
+                    .all(|&p| point_segment_distance_sq(p, a, b) <= d_lin_sq);
+                if !height_ok {
+                    break;
+                }
+                candidates.extend(near[j - 1].iter().map(|c| c.0));
+                if candidates
+                    .iter()
+                    .any(|c| c.distance_sq_to(a, b) < clearance_sq)
+                {
+                    break;
+                }
+                best = j;
+            }
+            kept.push(line[best]);
+            i = best;
+        }
+        for w in kept.windows(2) {
+            done.insert(record(w[0], w[1], k));
+        }
+        out.push(kept);
+    }
+    out
+}
+
+fn record(a: Vec3, b: Vec3, path: usize) -> SegmentRecord {
+    SegmentRecord {
+        a,
+        b,
+        path: path as u32,
+        arc_a: 0.0,
+        arc_b: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::segment_segment_distance_sq;
+
+    fn arc(r: Real, y0: Real, n: usize) -> Vec<Vec3> {
+        (0..=n)
+            .map(|i| {
+                let t = i as Real / n as Real * std::f64::consts::PI;
+                Vec3::new(r * t.cos(), y0 + r * t.sin(), 0.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn straight_line_becomes_one_chord() {
+        let line: Vec<Vec3> = (0..50).map(|i| Vec3::X * i as Real * 0.25).collect();
+        let out = linearize(&[line.clone()], 0.2, 0.4);
+        assert_eq!(out[0], vec![line[0], line[49]]);
+    }
+
+    #[test]
+    fn chord_height_is_bounded() {
+        let line = arc(10.0, 0.0, 400);
+        let out = linearize(&[line.clone()], 0.2, 0.4);
+        assert!(out[0].len() < 40 && out[0].len() > 5, "{} points", out[0].len());
+        for p in &line {
+            let d = out[0]
+                .windows(2)
+                .map(|w| point_segment_distance_sq(*p, w[0], w[1]))
+                .fold(Real::INFINITY, Real::min)
+                .sqrt();
+            assert!(d <= 0.2 + 1e-9, "point {p} is {d} from the chords");
+        }
+        // Endpoints are kept.
+        assert_eq!(out[0][0], line[0]);
+        assert_eq!(*out[0].last().unwrap(), *line.last().unwrap());
+    }
+
+    #[test]
+    fn chords_do_not_cut_towards_a_neighbour() {
+        // Concentric half circles just over 0.4 apart: an unconstrained chord
+        // of the outer arc would cut to 0.4 − 0.2 from the inner one.
+        let inner = arc(10.0, 0.0, 600);
+        let outer = arc(10.401, 0.0, 600); // polylines ≥ 0.4 apart
+        let free = linearize(&[outer.clone()], 0.2, 0.4);
+        let dist = |a: &[Vec3], b: &[Vec3]| {
+            let mut m = Real::INFINITY;
+            for s in a.windows(2) {
+                for t in b.windows(2) {
+                    m = m.min(segment_segment_distance_sq(s[0], s[1], t[0], t[1]));
+                }
+            }
+            m.sqrt()
+        };
+        assert!(dist(&free[0], &inner) < 0.35, "the test must exercise the cut");
+        let out = linearize(&[inner.clone(), outer.clone()], 0.2, 0.4);
+        let d = dist(&out[0], &out[1]);
+        assert!(d >= 0.4 - 1e-12, "spacing after linearisation {d}");
+        assert!(out[1].len() < outer.len(), "the outer arc is still simplified");
+    }
+}

@@ -1,1 +1,544 @@
-//! TODO
+//! The streamline placement loop (paper, Fig. 3), with the corrections that
+//! keep the spacing guarantee true.
+//!
+//! For each seed taken from the open seeds (in [`SeedOrder`]): if it lies in
+//! the admissible region and at least `seed_clearance` from every placed
+//! path, a path is traced from it in both directions and joined. A half ends
+//! when a step
+//! - leaves the solid or comes closer than `boundary_inset` to its surface,
+//! - meets a degenerate field,
+//! - brings any RK stage point, or any piece of the new curve, closer than
+//!   `d_term` to another path (exact point/segment-to-segment distances),
+//! - brings the curve closer than `d_term` to its own part more than
+//!   [`PlanParams::self_gap`] behind (closed loops), or
+//! - would exceed `max_path_length`.
+//!
+//! A failed step is retried `end_refinements` times at half the length, so
+//! paths end close to what stopped them rather than up to a whole step
+//! short. A path shorter than `l_min` is dropped and its seeds with it; a kept
+//! path adds its hexagon seeds.
+//!
+//! Because every stored piece of every path was checked against every piece
+//! placed before it, no two distinct paths come closer than `d_term`.
+
+use crate::field::OrientationField;
+use crate::integrate::{hermite, rk4_step, StepFailure};
+use crate::interpolate::DirectionField;
+use crate::params::{PlanParams, SeedOrder};
+use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
+use crate::seed::hexagon;
+use crate::{Real, Vec3};
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// A traced, unlinearised path: points in local coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Streamline {
+    /// Points along the path, `substeps` per integration step.
+    pub points: Vec<Vec3>,
+    /// The seed it was traced from.
+    pub seed: Vec3,
+    /// Length of the polyline.
+    pub length: Real,
+}
+
+/// Why path halves ended, counted over all traced halves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct EndCounts {
+    /// Left the solid, or came within the boundary inset of its surface.
+    pub left_solid: usize,
+    /// Degenerate field.
+    pub degenerate: usize,
+    /// Came within `d_term` of another path.
+    pub near_other: usize,
+    /// Came within `d_term` of its own earlier part.
+    pub near_self: usize,
+    /// Reached `max_path_length`.
+    pub max_length: usize,
+}
+
+/// Counters of one placement run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct PlacementStats {
+    /// Seeds taken from the open list.
+    pub seeds_considered: usize,
+    /// Seeds outside the admissible region.
+    pub seeds_outside: usize,
+    /// Seeds closer than `seed_clearance` to a path.
+    pub seeds_too_close: usize,
+    /// Seeds where the field gives no direction.
+    pub seeds_degenerate: usize,
+    /// Paths traced but shorter than `l_min`.
+    pub paths_too_short: usize,
+    /// Paths kept.
+    pub paths_kept: usize,
+    /// RK4 steps accepted (in kept and dropped paths).
+    pub integration_steps: usize,
+    /// RK4 steps attempted and refused (including refinement retries).
+    pub refused_steps: usize,
+    /// How the path halves ended.
+    pub ends: EndCounts,
+}
+
+/// Progress of a placement run, reported after each traced seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// Initial (element-centre) seeds taken so far.
+    pub initial_done: usize,
+    /// Initial seeds in all.
+    pub initial_total: usize,
+    /// Paths kept so far.
+    pub paths: usize,
+}
+
+/// The admissible region: inside the solid and at least `inset` from its
+/// surface.
+struct Domain<'a> {
+    field: &'a OrientationField,
+    inset: Real,
+}
+
+impl Domain<'_> {
+    #[inline]
+    fn inside(&self, p: Vec3) -> bool {
+        let grid = self.field.grid();
+        let Some(([x, y, z], f)) = grid.locate_local(p) else {
+            return false;
+        };
+        if !self.field.is_solid(grid.element_index(x, y, z)) {
+            return false;
+        }
+        if self.inset <= 0.0 {
+            return true;
+        }
+        // Fast path: far enough from all faces of its own (solid) element.
+        let m = self.inset / grid.element_size();
+        if f.min_element() >= m && f.max_element() <= 1.0 - m {
+            return true;
+        }
+        self.field
+            .depth_local(p, self.inset)
+            .is_some_and(|d| d >= self.inset)
+    }
+}
+
+/// Open seeds in one of the [`SeedOrder`]s.
+struct SeedQueue {
+    order: SeedOrder,
+    initial: VecDeque<Vec3>,
+    /// OpenList: one FIFO of everything after the initial seeds.
+    /// NewestFirst: a stack of per-path lists. PathQueue: a queue of them.
+    paths: VecDeque<VecDeque<Vec3>>,
+}
+
+impl SeedQueue {
+    fn new(order: SeedOrder, initial: Vec<Vec3>) -> Self {
+        Self {
+            order,
+            initial: initial.into(),
+            paths: VecDeque::new(),
+        }
+    }
+
+    /// The next seed, and whether it is an initial one.
+    fn pop(&mut self) -> Option<(Vec3, bool)> {
+        match self.order {
+            SeedOrder::OpenList => {
+                if let Some(s) = self.initial.pop_front() {
+                    return Some((s, true));
+                }
+                let list = self.paths.front_mut()?;
+                let s = list.pop_front();
+                if list.is_empty() {
+                    self.paths.pop_front();
+                }
+                s.map(|s| (s, false))
+            }
+            SeedOrder::NewestFirst | SeedOrder::PathQueue => {
+                let newest = self.order == SeedOrder::NewestFirst;
+                loop {
+                    let list = if newest {
+                        self.paths.back_mut()
+                    } else {
+                        self.paths.front_mut()
+                    };
+                    let Some(list) = list else {
+                        return self.initial.pop_front().map(|s| (s, true));
+                    };
+                    if let Some(s) = list.pop_front() {
+                        return Some((s, false));
+                    }
+                    if newest {
+                        self.paths.pop_back();
+                    } else {
+                        self.paths.pop_front();
+                    }
+                }
+            }
+        }
+    }
+
+    fn push_path(&mut self, seeds: Vec<Vec3>) {
+        if !seeds.is_empty() {
+            self.paths.push_back(seeds.into());
+        }
+    }
+}
+
+/// One traced half of a path.
+struct Half {
+    points: Vec<Vec3>,
+    seeds: Vec<Vec3>,
+    length: Real,
+}
+
+/// The mutable state of a placement run.
+struct Placer<'a> {
+    df: &'a DirectionField<'a>,
+    params: &'a PlanParams,
+    domain: Domain<'a>,
+    placed: GridIndex,
+    current: GridIndex,
+    stats: PlacementStats,
+}
+
+/// Smallest gap between arc-length intervals `[a0, a1]` and `[b0, b1]`
+/// (either may be reversed).
+#[inline]
+fn arc_gap(a0: Real, a1: Real, b0: Real, b1: Real) -> Real {
+    let (alo, ahi) = (a0.min(a1), a0.max(a1));
+    let (blo, bhi) = (b0.min(b1), b0.max(b1));
+    (blo - ahi).max(alo - bhi).max(0.0)
+}
+
+enum Refusal {
+    Step(StepFailure),
+    NearOther,
+    NearSelf,
+}
+
+impl<'a> Placer<'a> {
+    /// Checks a candidate step's stage points and curve pieces; on success
+    /// returns the new curve points.
+    fn check_step(
+        &self,
+        x: Vec3,
+        tx: Vec3,
+        step: &crate::integrate::Step,
+        arc: Real,
+        sign: Real,
+        path: u32,
+        out: &mut Vec<(Vec3, Real)>,
+    ) -> Result<(), Refusal> {
+        let d_term = self.params.d_term();
+        let any = |_: &SegmentRecord| true;
+        for &p in &step.stages {
+            if self.placed.any_within(p, p, d_term, &any) {
+                return Err(Refusal::NearOther);
+            }
+        }
+        let n = self.params.substeps();
+        let self_gap = self.params.self_gap();
+        let mut prev = x;
+        let mut s = arc;
+        out.clear();
+        for i in 1..=n {
+            let q = if i == n {
+                step.end
+            } else {
+                hermite(x, tx, step.end, step.end_tangent, i as Real / n as Real)
+            };
+            if i < n && !self.domain.inside(q) {
+                return Err(Refusal::Step(StepFailure::Outside));
+            }
+            if self.placed.any_within(prev, q, d_term, &any) {
+                return Err(Refusal::NearOther);
+            }
+            let s_next = s + (q - prev).length();
+            let (ga, gb) = (sign * s, sign * s_next);
+            let far_behind = |r: &SegmentRecord| {
+                debug_assert_eq!(r.path, path);
+                arc_gap(r.arc_a, r.arc_b, ga, gb) > self_gap
+            };
+            if self.current.any_within(prev, q, d_term, &far_behind) {
+                return Err(Refusal::NearSelf);
+            }
+            out.push((q, s_next));
+            prev = q;
+            s = s_next;
+        }
+        Ok(())
+    }
+
+    /// Traces one half from `seed` along `dir`; `sign` is +1 forward and −1
+    /// backward (arc coordinates of the backward half are negative).
+    fn trace_half(&mut self, seed: Vec3, dir: Vec3, sign: Real, path: u32, budget: Real) -> Half {
+        let p = self.params;
+        let mut half = Half {
+            points: Vec::new(),
+            seeds: Vec::new(),
+            length: 0.0,
+        };
+        let mut x = seed;
+        let mut tx = dir;
+        let mut d = dir;
+        let mut h = p.d_step();
+        let mut retries = p.end_refinements();
+        let mut new_points = Vec::with_capacity(p.substeps() as usize);
+        let domain_inside = |q: Vec3| self.domain.inside(q);
+        loop {
+            if half.length >= budget {
+                self.stats.ends.max_length += 1;
+                break;
+            }
+            let h_now = h.min(budget - half.length);
+            let result = rk4_step(self.df, &domain_inside, x, d, h_now)
+                .map_err(Refusal::Step)
+                .and_then(|step| {
+                    self.check_step(x, tx, &step, half.length, sign, path, &mut new_points)
+                        .map(|()| step)
+                });
+            match result {
+                Ok(step) => {
+                    self.stats.integration_steps += 1;
+                    let mut prev = x;
+                    let mut prev_s = half.length;
+                    for &(q, s) in &new_points {
+                        self.current.insert(SegmentRecord {
+                            a: prev,
+                            b: q,
+                            path,
+                            arc_a: sign * prev_s,
+                            arc_b: sign * s,
+                        });
+                        half.points.push(q);
+                        prev = q;
+                        prev_s = s;
+                    }
+                    half.length = prev_s;
+                    half.seeds
+                        .extend(hexagon(step.end, step.end_tangent, p.d_sep()));
+                    d = (step.end - x).normalize_or(step.end_tangent);
+                    tx = step.end_tangent;
+                    x = step.end;
+                }
+                Err(why) => {
+                    self.stats.refused_steps += 1;
+                    if retries > 0 {
+                        retries -= 1;
+                        h *= 0.5;
+                        continue;
+                    }
+                    let e = &mut self.stats.ends;
+                    match why {
+                        Refusal::Step(StepFailure::Outside) => e.left_solid += 1,
+                        Refusal::Step(StepFailure::Degenerate) => e.degenerate += 1,
+                        Refusal::NearOther => e.near_other += 1,
+                        Refusal::NearSelf => e.near_self += 1,
+                    }
+                    break;
+                }
+            }
+        }
+        half
+    }
+
+    /// Traces a full path from `seed`, or says why the seed was refused.
+    fn trace(&mut self, seed: Vec3, path: u32) -> Option<(Streamline, Vec<Vec3>)> {
+        let p = self.params;
+        if !self.domain.inside(seed) {
+            self.stats.seeds_outside += 1;
+            return None;
+        }
+        if self
+            .placed
+            .any_within(seed, seed, p.seed_clearance(), &|_| true)
+        {
+            self.stats.seeds_too_close += 1;
+            return None;
+        }
+        let Some(dir) = self.df.seed_direction(seed) else {
+            self.stats.seeds_degenerate += 1;
+            return None;
+        };
+        self.current.clear();
+        let fwd = self.trace_half(seed, dir, 1.0, path, p.max_path_length());
+        let bwd = self.trace_half(seed, -dir, -1.0, path, p.max_path_length() - fwd.length);
+        let length = fwd.length + bwd.length;
+        if length < p.l_min() || length == 0.0 {
+            self.stats.paths_too_short += 1;
+            return None;
+        }
+        let mut points = Vec::with_capacity(fwd.points.len() + bwd.points.len() + 1);
+        points.extend(bwd.points.iter().rev());
+        points.push(seed);
+        points.extend(&fwd.points);
+        // Seeds in path order: backward end → seed → forward end.
+        let mut seeds = Vec::with_capacity(fwd.seeds.len() + bwd.seeds.len() + 6);
+        for chunk in bwd.seeds.chunks(6).rev() {
+            seeds.extend_from_slice(chunk);
+        }
+        seeds.extend(hexagon(seed, dir, p.d_sep()));
+        seeds.extend(fwd.seeds);
+        Some((
+            Streamline {
+                points,
+                seed,
+                length,
+            },
+            seeds,
+        ))
+    }
+}
+
+/// Places streamlines through `df` from the given initial seeds (local
+/// coordinates; sorted canonically first, see [`crate::seed::sort_canonical`]).
+pub fn place(
+    df: &DirectionField<'_>,
+    params: &PlanParams,
+    mut initial_seeds: Vec<Vec3>,
+    progress: &mut dyn FnMut(Progress),
+) -> (Vec<Streamline>, PlacementStats) {
+    crate::seed::sort_canonical(&mut initial_seeds);
+    let initial_total = initial_seeds.len();
+    // Cells of twice the query radius measured fastest (docs/benchmarks.md).
+    let cell = 2.0 * params.d_term().max(params.d_step() / params.substeps() as Real);
+    let mut placer = Placer {
+        df,
+        params,
+        domain: Domain {
+            field: df.field(),
+            inset: params.boundary_inset(),
+        },
+        placed: GridIndex::new(cell),
+        current: GridIndex::new(cell),
+        stats: PlacementStats::default(),
+    };
+    let mut queue = SeedQueue::new(params.seed_order(), initial_seeds);
+    let mut lines = Vec::new();
+    let mut initial_done = 0;
+    while let Some((seed, initial)) = queue.pop() {
+        placer.stats.seeds_considered += 1;
+        initial_done += usize::from(initial);
+        let id = u32::try_from(lines.len()).unwrap_or(u32::MAX);
+        if let Some((line, seeds)) = placer.trace(seed, id) {
+            for w in line.points.windows(2) {
+                placer.placed.insert(SegmentRecord {
+                    a: w[0],
+                    b: w[1],
+                    path: id,
+                    arc_a: 0.0,
+                    arc_b: 0.0,
+                });
+            }
+            placer.stats.paths_kept += 1;
+            lines.push(line);
+            queue.push_path(seeds);
+            progress(Progress {
+                initial_done,
+                initial_total,
+                paths: lines.len(),
+            });
+        } else if initial {
+            progress(Progress {
+                initial_done,
+                initial_total,
+                paths: lines.len(),
+            });
+        }
+    }
+    (lines, placer.stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::segment_segment_distance_sq;
+    use crate::grid::Grid;
+
+    fn block(nx: usize, ny: usize, nz: usize, e: Real, d: Vec3) -> OrientationField {
+        let g = Grid::new(nx, ny, nz, e, Vec3::ZERO).unwrap();
+        let n = g.element_count();
+        OrientationField::new(g, vec![1.0; n], vec![d; n], 0.5).unwrap()
+    }
+
+    fn min_distinct_spacing(lines: &[Streamline]) -> Real {
+        let mut best = Real::INFINITY;
+        for (i, a) in lines.iter().enumerate() {
+            for b in &lines[i + 1..] {
+                for s in a.points.windows(2) {
+                    for t in b.points.windows(2) {
+                        best = best.min(segment_segment_distance_sq(s[0], s[1], t[0], t[1]));
+                    }
+                }
+            }
+        }
+        best.sqrt()
+    }
+
+    fn run(field: &OrientationField, params: &PlanParams) -> (Vec<Streamline>, PlacementStats) {
+        let df = DirectionField::new(field);
+        place(&df, params, crate::seed::element_centres(field), &mut |_| {})
+    }
+
+    #[test]
+    fn uniform_field_gives_straight_parallel_layers() {
+        let f = block(5, 2, 1, 2.0, Vec3::X);
+        let (lines, stats) = run(&f, &PlanParams::default());
+        assert!(lines.len() > 4, "{stats:?}");
+        for l in &lines {
+            // Straight along x, spanning the whole block.
+            let y0 = l.points[0].y;
+            let z0 = l.points[0].z;
+            assert!(l.points.iter().all(|p| (p.y - y0).abs() < 1e-9 && (p.z - z0).abs() < 1e-9));
+            assert!(l.length > 9.0, "length {}", l.length);
+        }
+        assert!(min_distinct_spacing(&lines) >= 0.4 - 1e-12);
+    }
+
+    #[test]
+    fn spacing_never_below_d_term_on_a_curved_field() {
+        // Rotational field: circles around the block's centre axis.
+        let g = Grid::new(8, 8, 1, 1.0, Vec3::ZERO).unwrap();
+        let c = Vec3::new(4.0, 4.0, 0.0);
+        let o = (0..64)
+            .map(|i| {
+                let r = g.element_center_local(g.element_coords(i)) - c;
+                Vec3::new(-r.y, r.x, 0.0)
+            })
+            .collect();
+        let f = OrientationField::new(g, vec![1.0; 64], o, 0.5).unwrap();
+        let (lines, stats) = run(&f, &PlanParams::default());
+        assert!(lines.len() > 3, "{stats:?}");
+        let d = min_distinct_spacing(&lines);
+        assert!(d >= 0.4 - 1e-12, "min spacing {d}");
+        assert!(stats.ends.near_self + stats.ends.near_other > 0);
+    }
+
+    #[test]
+    fn short_paths_are_dropped() {
+        let f = block(1, 1, 1, 1.0, Vec3::X);
+        let mut cfg = crate::PlanConfig::default();
+        cfg.l_min = 5.0;
+        cfg.max_path_length = 10.0;
+        let (lines, stats) = run(&f, &PlanParams::new(cfg).unwrap());
+        assert!(lines.is_empty());
+        assert_eq!(stats.paths_too_short, 1, "{stats:?}");
+    }
+
+    #[test]
+    fn boundary_inset_keeps_paths_inside() {
+        let f = block(4, 2, 1, 2.0, Vec3::X);
+        let mut cfg = crate::PlanConfig::default();
+        cfg.boundary_inset = 0.35;
+        let (lines, _) = run(&f, &PlanParams::new(cfg).unwrap());
+        assert!(!lines.is_empty());
+        for l in &lines {
+            for p in &l.points {
+                let ext = f.grid().extent();
+                let depth = p.min_element().min((ext - *p).min_element());
+                assert!(depth >= 0.35 - 1e-9, "{p} is {depth} from the surface");
+            }
+        }
+    }
+}

@@ -45,6 +45,42 @@ impl GridIndex {
         [q.x as i32, q.y as i32, q.z as i32]
     }
 
+    /// Calls `f` with every cell within `grow` of segment `[a, b]`. Long
+    /// segments are covered piece by piece (pieces no longer than a cell), so
+    /// a long diagonal chord touches O(length / cell) cells, not its whole
+    /// bounding box. A cell may be visited more than once.
+    #[inline]
+    fn for_each_cell(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        grow: Real,
+        mut f: impl FnMut([i32; 3]) -> bool,
+    ) -> bool {
+        let len = (b - a).length();
+        let pieces = if len.is_finite() {
+            ((len * self.inv_cell).ceil() as usize).clamp(1, 1 << 20)
+        } else {
+            1
+        };
+        for k in 0..pieces {
+            let p = a.lerp(b, k as Real / pieces as Real);
+            let q = a.lerp(b, (k + 1) as Real / pieces as Real);
+            let lo = self.key(p.min(q) - grow);
+            let hi = self.key(p.max(q) + grow);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        if f([x, y, z]) {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+
     #[inline]
     fn for_each_candidate(
         &self,
@@ -53,35 +89,26 @@ impl GridIndex {
         radius: Real,
         mut f: impl FnMut(u32, &SegmentRecord) -> bool,
     ) -> bool {
-        let lo = self.key(a.min(b) - radius);
-        let hi = self.key(a.max(b) + radius);
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    if let Some(list) = self.cells.get(&[x, y, z]) {
-                        for &i in list {
-                            if f(i, &self.segs[i as usize]) {
-                                return true;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        false
+        self.for_each_cell(a, b, radius, |key| {
+            self.cells
+                .get(&key)
+                .is_some_and(|list| list.iter().any(|&i| f(i, &self.segs[i as usize])))
+        })
     }
 }
 
 impl SegmentIndex for GridIndex {
     fn insert(&mut self, seg: SegmentRecord) {
         let id = u32::try_from(self.segs.len()).expect("fewer than 2^32 segments");
-        let lo = self.key(seg.a.min(seg.b));
-        let hi = self.key(seg.a.max(seg.b));
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    self.cells.entry([x, y, z]).or_default().push(id);
-                }
+        let mut keys = Vec::new();
+        self.for_each_cell(seg.a, seg.b, 0.0, |key| {
+            keys.push(key);
+            false
+        });
+        for key in keys {
+            let list = self.cells.entry(key).or_default();
+            if list.last() != Some(&id) {
+                list.push(id);
             }
         }
         self.segs.push(seg);
