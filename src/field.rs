@@ -15,6 +15,12 @@ pub const DEFAULT_SOLID_THRESHOLD: Real = 0.5;
 /// Orientations shorter than this are treated as zero (no direction).
 const MIN_ORIENTATION_LENGTH: Real = 1e-12;
 
+/// Orientations whose length is within this of 1 are already unit and kept
+/// bit for bit, so normalisation is idempotent (a field written out and read
+/// back is identical). A normalised vector's computed length is within a
+/// few ulps of 1, well inside this.
+const UNIT_LENGTH_TOLERANCE: Real = 8.0 * Real::EPSILON;
+
 /// A validated orientation field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OrientationField {
@@ -157,7 +163,7 @@ impl OrientationField {
                     });
                 }
                 *o = Vec3::ZERO;
-            } else {
+            } else if (len - 1.0).abs() > UNIT_LENGTH_TOLERANCE {
                 *o /= len;
             }
             solid.push(is_solid);
@@ -305,6 +311,27 @@ mod tests {
         assert_eq!(f.orientations()[2], -Vec3::Z);
         assert!(f.is_solid(0) && !f.is_solid(1) && f.is_solid(2) && !f.is_solid(3));
         assert_eq!(f.solid_count(), 2);
+    }
+
+    #[test]
+    fn normalisation_is_idempotent() {
+        // A deterministic spread of directions and lengths.
+        let n = 4096;
+        let raw: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let t = i as Real;
+                Vec3::new((t * 0.37).sin(), (t * 1.13).cos(), (t * 0.071).sin() * 3.0)
+                    * (1.0 + t * 0.01)
+            })
+            .collect();
+        let g = Grid::new(n, 1, 1, 1.0, Vec3::ZERO).unwrap();
+        let once = OrientationField::new(g, vec![1.0; n], raw, 0.5).unwrap();
+        for o in once.orientations() {
+            assert!((o.length() - 1.0).abs() <= UNIT_LENGTH_TOLERANCE, "{o}");
+        }
+        let twice =
+            OrientationField::new(g, vec![1.0; n], once.orientations().to_vec(), 0.5).unwrap();
+        assert!(twice == once, "renormalising changed a unit orientation");
     }
 
     #[test]
