@@ -1,1 +1,30 @@
-fn main() {}
+//! Plan time of the whole pipeline (node mapping, placement,
+//! linearisation) on named fixtures, with throughput in integration steps.
+//!
+//! Run: `cargo bench --bench plan`. Figures: docs/benchmarks.md.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::time::Duration;
+use vdpg::{cases, plan, PlanParams};
+
+fn bench_plan(c: &mut Criterion) {
+    let params = PlanParams::default();
+    let fixtures = [
+        ("mbb-60x8x1", cases::mbb(0.5).expect("mbb")),
+        ("bench3d-120x60x20", cases::bench3d(120, 60, 20, 0.5).expect("bench3d")),
+    ];
+    let mut group = c.benchmark_group("plan");
+    group.sample_size(10);
+    group.warm_up_time(Duration::from_secs(1));
+    group.measurement_time(Duration::from_secs(20));
+    for (name, field) in &fixtures {
+        // Throughput in accepted RK4 steps; the count is deterministic.
+        let steps = plan::plan(field, &params).stats.integration_steps;
+        group.throughput(Throughput::Elements(steps as u64));
+        group.bench_function(*name, |b| b.iter(|| plan::plan(field, &params)));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_plan);
+criterion_main!(benches);

@@ -36,6 +36,9 @@ pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<V
     let mut out = Vec::with_capacity(lines.len());
     let mut near: Vec<Vec<(SegmentRecord, Real)>> = Vec::new();
     let mut candidates: Vec<SegmentRecord> = Vec::new();
+    // Neighbouring pieces share most of their neighbours: keep each once.
+    let mut seen: rustc_hash::FxHashSet<(u32, [u64; 3], [u64; 3])> = Default::default();
+    let key = |r: &SegmentRecord| (r.path, r.a.to_array().map(Real::to_bits), r.b.to_array().map(Real::to_bits));
     for (k, line) in lines.iter().enumerate() {
         let k32 = k as u32;
         let later = |r: &SegmentRecord| r.path > k32;
@@ -60,7 +63,12 @@ pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<V
             // The next point is always reachable (see the module docs).
             let mut best = i + 1;
             candidates.clear();
-            candidates.extend(near[i].iter().map(|c| c.0));
+            seen.clear();
+            for c in &near[i] {
+                if seen.insert(key(&c.0)) {
+                    candidates.push(c.0);
+                }
+            }
             for j in i + 2..line.len() {
                 let (a, b) = (line[i], line[j]);
                 let height_ok = line[i + 1..j]
@@ -69,7 +77,11 @@ pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<V
                 if !height_ok {
                     break;
                 }
-                candidates.extend(near[j - 1].iter().map(|c| c.0));
+                for c in &near[j - 1] {
+                    if seen.insert(key(&c.0)) {
+                        candidates.push(c.0);
+                    }
+                }
                 if candidates
                     .iter()
                     .any(|c| c.distance_sq_to(a, b) < clearance_sq)

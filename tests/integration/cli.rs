@@ -1,0 +1,112 @@
+//! The `vdpg` binary end to end: outputs, exit codes, error messages.
+
+use crate::util::{block_json, scratch_dir, text, vdpg};
+
+#[test]
+fn plan_builtin_mbb_writes_every_output() {
+    let dir = scratch_dir("cli_plan_mbb");
+    let out = vdpg(
+        &dir,
+        &[
+            "plan", "--case", "mbb", "--paths", "out/paths.json", "--svg", "out/preview.svg",
+            "--gcode", "out/plan.gcode", "--summary", "out/summary.json", "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(out.stdout.is_empty(), "--quiet prints nothing: {}", text(&out));
+    let paths: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/paths.json")).unwrap()).unwrap();
+    let list = paths["paths"].as_array().expect("paths array");
+    assert!(list.len() > 50, "{} paths", list.len());
+    for p in list {
+        let pts = p.as_array().unwrap();
+        assert!(pts.len() >= 2);
+        for q in pts {
+            assert_eq!(q.as_array().unwrap().len(), 3);
+        }
+    }
+    let svg = std::fs::read_to_string(dir.join("out/preview.svg")).unwrap();
+    assert!(svg.starts_with("<?xml") || svg.starts_with("<svg"), "{}", &svg[..80.min(svg.len())]);
+    assert!(svg.contains("<polyline"));
+    let gcode = std::fs::read_to_string(dir.join("out/plan.gcode")).unwrap();
+    assert!(gcode.lines().filter(|l| l.starts_with("G1")).count() > 100);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap();
+    let min = summary["metrics"]["min_spacing"].as_f64().expect("min spacing");
+    assert!(min >= 0.4 - 1e-9, "min spacing {min}");
+
+    // The metrics subcommand reads the plan back and agrees.
+    let out = vdpg(&dir, &["metrics", "--case", "mbb", "--paths", "out/paths.json", "--json"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let m: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(m["path_count"], summary["metrics"]["path_count"]);
+    let c1 = m["coverage"].as_f64().unwrap();
+    let c0 = summary["metrics"]["coverage"].as_f64().unwrap();
+    assert!((c1 - c0).abs() < 1e-9, "{c1} vs {c0}");
+
+    // And from the G-code: the same paths, so the same path count.
+    let out = vdpg(&dir, &["metrics", "--case", "mbb", "--gcode", "out/plan.gcode", "--json"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let g: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(g["path_count"], summary["metrics"]["path_count"]);
+    let cg = g["coverage"].as_f64().unwrap();
+    assert!((cg - c0).abs() < 0.002, "coverage from G-code {cg} vs plan {c0}");
+}
+
+#[test]
+fn plan_reads_a_field_file() {
+    let dir = scratch_dir("cli_field_file");
+    std::fs::write(dir.join("f.json"), block_json(4, 2, 1, 2.0, None)).unwrap();
+    let out = vdpg(&dir, &["plan", "--field", "f.json", "--paths", "p.json"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("paths planned"), "{stdout}");
+    assert!(stdout.contains("coverage"), "{stdout}");
+}
+
+#[test]
+fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
+    let dir = scratch_dir("cli_bad_inputs");
+    let cases: Vec<(&str, String, &[&str], &str)> = vec![
+        ("nan.json", block_json(2, 2, 1, 1.0, Some((3, "[1.0,null,0.0]"))), &[], "orientations[3]"),
+        ("zero.json", block_json(2, 2, 1, 1.0, Some((1, "[0,0,0]"))), &[], "element 1"),
+        (
+            "short.json",
+            r#"{"nx":2,"ny":2,"nz":1,"element_size":1,"origin":[0,0,0],"densities":[1,1,1],"orientations":[[1,0,0],[1,0,0],[1,0,0],[1,0,0]]}"#.to_owned(),
+            &[],
+            "densities",
+        ),
+        ("syntax.json", "{\"nx\": 2,".to_owned(), &[], "line"),
+        ("ok.json", block_json(2, 2, 1, 1.0, None), &["--set", "plan.d_term=2.0"], "d_term"),
+        ("ok2.json", block_json(2, 2, 1, 1.0, None), &["--set", "plan.d_sepp=1"], "d_sepp"),
+        ("ok3.json", block_json(2, 2, 1, 1.0, None), &["--set", "plan.d_step=-1"], "d_step"),
+    ];
+    for (name, body, extra, needle) in cases {
+        std::fs::write(dir.join(name), body).unwrap();
+        let mut args = vec!["plan", "--field", name];
+        args.extend_from_slice(extra);
+        let out = vdpg(&dir, &args);
+        assert_eq!(out.status.code(), Some(3), "{name}: {}", text(&out));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{name}: stderr lacks {needle:?}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+    let out = vdpg(&dir, &["plan", "--field", "missing.json"]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.json"));
+    let out = vdpg(&dir, &["plan", "--case", "nope"]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("mbb"), "lists known cases");
+    let out = vdpg(&dir, &["plan"]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    let out = vdpg(&dir, &["plan", "--bogus"]);
+    assert_eq!(out.status.code(), Some(2), "usage error: {}", text(&out));
+}
+
+#[test]
+fn unwritable_output_fails_with_code_4() {
+    let dir = scratch_dir("cli_unwritable");
+    std::fs::write(dir.join("blocker"), "a file, not a folder").unwrap();
+    let out = vdpg(&dir, &["plan", "--case", "mbb", "--no-metrics", "--quiet", "--paths", "blocker/p.json"]);
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
+}

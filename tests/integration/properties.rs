@@ -1,0 +1,75 @@
+//! Property tests on random smooth fields: the spacing guarantee and the
+//! containment guarantee hold for every plan, checked by the independent
+//! metrics code, not by the planner's own index.
+
+use proptest::prelude::*;
+use vdpg::{plan, Grid, OrientationField, PlanConfig, PlanParams, Real, Vec3};
+
+/// A smooth random field on a small grid: the orientation angle is a sum of
+/// low-frequency terms, some elements are void, and with `lift` the
+/// directions leave the XY plane.
+fn field(nx: usize, ny: usize, nz: usize, e: Real, k: [Real; 6], holes: u64, lift: Real) -> OrientationField {
+    let g = Grid::new(nx, ny, nz, e, Vec3::new(-3.0, 1.5, 0.25)).unwrap();
+    let mut dens = Vec::new();
+    let mut orients = Vec::new();
+    for i in 0..g.element_count() {
+        let [ix, iy, iz] = g.element_coords(i);
+        let c = g.element_center_local([ix, iy, iz]) / (e * nx as Real);
+        let a = k[0] + k[1] * c.x + k[2] * c.y + k[3] * (3.0 * c.x + k[4]).sin() + k[5] * c.y * c.x;
+        orients.push(Vec3::new(a.cos(), a.sin(), lift * (2.0 * c.x + c.z).sin()));
+        // A sparse pseudo-random pattern of void elements, never the first.
+        let bit = (holes >> ((ix * 7 + iy * 3 + iz) % 61)) & 1;
+        let void = i != 0 && bit == 1 && (ix + iy) % 3 == 0;
+        dens.push(if void { 0.1 } else { 1.0 });
+    }
+    OrientationField::new(g, dens, orients, 0.5).unwrap()
+}
+
+fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseError> {
+    let result = plan::plan(field, params);
+    let d_term = params.d_term();
+    for (name, lines) in [("streamlines", &result.streamlines), ("linearised", &result.paths)] {
+        let s = vdpg::metrics::spacing(lines, d_term * 2.0);
+        if let Some(min) = s.min {
+            prop_assert!(min >= d_term - 1e-9, "{name}: spacing {min} < d_term {d_term}");
+        }
+    }
+    let grid = field.grid();
+    let inset = params.boundary_inset();
+    for line in &result.streamlines {
+        for &p in line {
+            let local = grid.to_local(p);
+            let depth = field.depth_local(local, inset.max(1e-9));
+            prop_assert!(depth.is_some(), "point {p} outside the solid");
+            prop_assert!(depth.unwrap() >= inset - 1e-9, "point {p} within the inset");
+        }
+        prop_assert!(vdpg::geometry::polyline_length(line) >= params.l_min() - 1e-9);
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn planar_fields_keep_spacing_and_stay_inside(
+        k in prop::array::uniform6(-2.0..2.0f64),
+        holes in any::<u64>(),
+        inset in prop_oneof![Just(0.0), 0.1..0.4f64],
+        d_term in 0.3..0.5f64,
+    ) {
+        let f = field(8, 5, 1, 1.5, k, holes, 0.0);
+        let cfg = PlanConfig { boundary_inset: inset, d_term, seed_clearance: d_term, ..PlanConfig::default() };
+        check(&f, &PlanParams::new(cfg).unwrap())?;
+    }
+
+    #[test]
+    fn three_d_fields_keep_spacing_and_stay_inside(
+        k in prop::array::uniform6(-2.0..2.0f64),
+        holes in any::<u64>(),
+        lift in 0.2..1.0f64,
+    ) {
+        let f = field(4, 3, 3, 1.5, k, holes, lift);
+        check(&f, &PlanParams::default())?;
+    }
+}
