@@ -123,6 +123,8 @@ pub struct KdIndex {
     /// Runs in insertion order, covering `segs[..built]` without gaps.
     runs: Vec<Run>,
     built: usize,
+    /// Longest half-length among the pending `segs[built..]`.
+    pending_max_half: Real,
 }
 
 impl KdIndex {
@@ -177,6 +179,7 @@ impl KdIndex {
             halves: Vec::new(),
             runs: Vec::new(),
             built: 0,
+            pending_max_half: 0.0,
         }
     }
 
@@ -201,6 +204,7 @@ impl KdIndex {
         if !self.segs.is_empty() {
             self.runs.push(Run::build(0, &self.mids, &self.halves));
             self.built = self.segs.len();
+            self.pending_max_half = 0.0;
         }
     }
 
@@ -219,6 +223,7 @@ impl KdIndex {
                     &self.halves[start..end],
                 ));
                 self.built = end;
+                self.pending_max_half = 0.0;
                 // Binary-counter merges: fold the newest run into the one
                 // before it while that one is at most twice its size, so run
                 // sizes at least double towards the oldest.
@@ -285,16 +290,14 @@ impl KdIndex {
                 return true;
             }
         }
-        // Pending segments: exact midpoint prefilter, then the caller's test.
-        for i in self.built..self.segs.len() {
-            let reach = radius + self.halves[i] + hq + slack;
-            let m = self.mids[i];
-            let d = Vec3::from_array(m) - mq;
-            if d.length_squared() <= reach * reach && f(&self.segs[i]) {
-                return true;
-            }
-        }
-        false
+        // Pending segments: the same midpoint bound, then the caller's test.
+        let reach = radius + self.pending_max_half + hq + slack;
+        let reach_sq = reach * reach;
+        let pending = &self.mids[self.built..];
+        pending.iter().enumerate().any(|(i, m)| {
+            (Vec3::from_array(*m) - mq).length_squared() <= reach_sq
+                && f(&self.segs[self.built + i])
+        })
     }
 }
 
@@ -322,6 +325,7 @@ impl Clone for KdIndex {
             halves: self.halves.clone(),
             runs,
             built: self.built,
+            pending_max_half: self.pending_max_half,
         }
     }
 }
@@ -344,7 +348,9 @@ impl SegmentIndex for KdIndex {
             "fewer than 2^32 segments"
         );
         self.mids.push(((seg.a + seg.b) * 0.5).to_array());
-        self.halves.push((seg.b - seg.a).length() * 0.5);
+        let half = (seg.b - seg.a).length() * 0.5;
+        self.halves.push(half);
+        self.pending_max_half = self.pending_max_half.max(half);
         self.segs.push(seg);
         self.maybe_rebuild();
     }
@@ -397,5 +403,6 @@ impl SegmentIndex for KdIndex {
         self.halves.clear();
         self.runs.clear();
         self.built = 0;
+        self.pending_max_half = 0.0;
     }
 }
