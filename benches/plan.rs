@@ -11,7 +11,10 @@ fn bench_plan(c: &mut Criterion) {
     let params = PlanParams::default();
     let fixtures = [
         ("mbb-60x8x1", cases::mbb(0.5).expect("mbb")),
-        ("bench3d-120x60x20", cases::bench3d(120, 60, 20, 0.5).expect("bench3d")),
+        (
+            "bench3d-120x60x20",
+            cases::bench3d(120, 60, 20, 0.5).expect("bench3d"),
+        ),
     ];
     let mut group = c.benchmark_group("plan");
     group.sample_size(10);

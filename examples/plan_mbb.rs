@@ -29,7 +29,10 @@ fn main() -> ExitCode {
         }
     };
     let before = metrics::spacing(&result.streamlines, params.d_sep());
-    println!("MBB 60x8x1, Table 1 parameters: {} paths in {secs:.2} s", m.path_count);
+    println!(
+        "MBB 60x8x1, Table 1 parameters: {} paths in {secs:.2} s",
+        m.path_count
+    );
     println!(
         "coverage {:.2} %  overlap {:.2} %  over-deposition {:+.2} %  alignment {:.2} deg",
         m.coverage * 100.0,
@@ -42,7 +45,10 @@ fn main() -> ExitCode {
         let min = min.unwrap_or(f64::INFINITY);
         println!("min spacing {what} linearisation: {min:.4}");
         if min < params.d_term() - 1e-9 {
-            eprintln!("FAIL: spacing {what} linearisation {min} < d_term {}", params.d_term());
+            eprintln!(
+                "FAIL: spacing {what} linearisation {min} < d_term {}",
+                params.d_term()
+            );
             ok = false;
         }
     }

@@ -51,7 +51,9 @@ pub fn rk4_step(
         }
         field.direction(p, reference).ok_or(StepFailure::Degenerate)
     };
-    let k1 = field.direction(x, direction).ok_or(StepFailure::Degenerate)?;
+    let k1 = field
+        .direction(x, direction)
+        .ok_or(StepFailure::Degenerate)?;
     let p2 = x + k1 * (0.5 * h);
     let k2 = sample(p2, k1)?;
     let p3 = x + k2 * (0.5 * h);

@@ -138,7 +138,11 @@ mod tests {
         let d = Vec3::new(1.0, 2.0, 0.5).normalize();
         let f = field(vec![d, -d]);
         let df = DirectionField::new(&f);
-        for p in [Vec3::new(0.1, 0.2, 0.3), Vec3::new(1.0, 0.5, 0.5), Vec3::new(1.9, 0.9, 0.99)] {
+        for p in [
+            Vec3::new(0.1, 0.2, 0.3),
+            Vec3::new(1.0, 0.5, 0.5),
+            Vec3::new(1.9, 0.9, 0.99),
+        ] {
             let v = df.direction(p, Vec3::X).unwrap();
             assert!((v - d).length() < 1e-12, "{p}: {v}");
             let v = df.direction(p, -Vec3::X).unwrap();
@@ -173,7 +177,9 @@ mod tests {
         // Random orientations: the aligned direction never reverses travel.
         let mut state = 12345u64;
         let mut rnd = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((state >> 11) as Real / (1u64 << 53) as Real) * 2.0 - 1.0
         };
         let g = Grid::new(3, 3, 3, 1.0, Vec3::ZERO).unwrap();

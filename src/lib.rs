@@ -57,5 +57,5 @@ pub mod seed;
 
 pub use field::{FieldError, OrientationField};
 pub use grid::{Grid, GridError};
-pub use params::{ParamError, PlanConfig, PlanParams, SeedOrder};
+pub use params::{ParamError, PlanConfig, PlanParams, ProximityKind, SeedOrder};
 pub mod params;

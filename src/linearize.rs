@@ -38,7 +38,13 @@ pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<V
     let mut candidates: Vec<SegmentRecord> = Vec::new();
     // Neighbouring pieces share most of their neighbours: keep each once.
     let mut seen: rustc_hash::FxHashSet<(u32, [u64; 3], [u64; 3])> = Default::default();
-    let key = |r: &SegmentRecord| (r.path, r.a.to_array().map(Real::to_bits), r.b.to_array().map(Real::to_bits));
+    let key = |r: &SegmentRecord| {
+        (
+            r.path,
+            r.a.to_array().map(Real::to_bits),
+            r.b.to_array().map(Real::to_bits),
+        )
+    };
     for (k, line) in lines.iter().enumerate() {
         let k32 = k as u32;
         let later = |r: &SegmentRecord| r.path > k32;
@@ -136,7 +142,11 @@ mod tests {
     fn chord_height_is_bounded() {
         let line = arc(10.0, 0.0, 400);
         let out = linearize(&[line.clone()], 0.2, 0.4);
-        assert!(out[0].len() < 40 && out[0].len() > 5, "{} points", out[0].len());
+        assert!(
+            out[0].len() < 40 && out[0].len() > 5,
+            "{} points",
+            out[0].len()
+        );
         for p in &line {
             let d = out[0]
                 .windows(2)
@@ -166,10 +176,16 @@ mod tests {
             }
             m.sqrt()
         };
-        assert!(dist(&free[0], &inner) < 0.35, "the test must exercise the cut");
+        assert!(
+            dist(&free[0], &inner) < 0.35,
+            "the test must exercise the cut"
+        );
         let out = linearize(&[inner.clone(), outer.clone()], 0.2, 0.4);
         let d = dist(&out[0], &out[1]);
         assert!(d >= 0.4 - 1e-12, "spacing after linearisation {d}");
-        assert!(out[1].len() < outer.len(), "the outer arc is still simplified");
+        assert!(
+            out[1].len() < outer.len(),
+            "the outer arc is still simplified"
+        );
     }
 }

@@ -70,9 +70,10 @@ pub fn map_to_nodes(field: &OrientationField) -> NodeField {
                     }
                 }
                 // Densest first; the lower flat index wins a tie.
-                let Some(&fixed) = around.iter().min_by(|&&a, &&b| {
-                    dens[b].total_cmp(&dens[a]).then(a.cmp(&b))
-                }) else {
+                let Some(&fixed) = around
+                    .iter()
+                    .min_by(|&&a, &&b| dens[b].total_cmp(&dens[a]).then(a.cmp(&b)))
+                else {
                     continue;
                 };
                 let f = orients[fixed];
@@ -125,7 +126,10 @@ mod tests {
     fn densest_element_is_fixed() {
         let d = Vec3::new(1.0, 1.0, 0.0).normalize();
         // The second element is denser: its sign is kept.
-        let f = field(vec![0.6, 1.0], vec![d, Vec3::new(-1.0, -0.2, 0.0).normalize()]);
+        let f = field(
+            vec![0.6, 1.0],
+            vec![d, Vec3::new(-1.0, -0.2, 0.0).normalize()],
+        );
         let n = map_to_nodes(&f);
         let v = n.get(f.grid().node_index(1, 0, 0)).unwrap();
         assert!(v.x < 0.0, "sign of the densest element kept: {v}");
@@ -151,7 +155,10 @@ mod tests {
 
     #[test]
     fn flipping_the_field_negates_every_node_exactly() {
-        let f = field(vec![0.7, 0.9], vec![Vec3::new(0.3, 1.0, 0.2), Vec3::new(-1.0, 0.4, 0.0)]);
+        let f = field(
+            vec![0.7, 0.9],
+            vec![Vec3::new(0.3, 1.0, 0.2), Vec3::new(-1.0, 0.4, 0.0)],
+        );
         let a = map_to_nodes(&f);
         let b = map_to_nodes(&f.flipped());
         for i in 0..f.grid().node_count() {

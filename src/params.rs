@@ -26,6 +26,16 @@ pub enum SeedOrder {
     PathQueue,
 }
 
+/// Which fixed-radius proximity index the placement loop uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProximityKind {
+    /// Uniform hash grid (`proximity::GridIndex`): measured fastest.
+    Grid,
+    /// kiddo k-d trees (`proximity::KdIndex`).
+    KdTree,
+}
+
 /// Raw planner settings, as read from the `[plan]` table of a config file.
 /// Unknown keys are an error, so a typo never silently keeps a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,6 +65,8 @@ pub struct PlanConfig {
     pub substeps: u32,
     /// Longest path traced from one seed (mm).
     pub max_path_length: Real,
+    /// Proximity index of the placement loop.
+    pub proximity: ProximityKind,
 }
 
 impl Default for PlanConfig {
@@ -72,6 +84,7 @@ impl Default for PlanConfig {
             end_refinements: 3,
             substeps: 4,
             max_path_length: 10_000.0,
+            proximity: ProximityKind::Grid,
         }
     }
 }
@@ -256,6 +269,10 @@ impl PlanParams {
     /// Longest path (mm).
     pub fn max_path_length(&self) -> Real {
         self.cfg.max_path_length
+    }
+    /// Proximity index of the placement loop.
+    pub fn proximity(&self) -> ProximityKind {
+        self.cfg.proximity
     }
     /// Arc length along its own path beyond which a path's earlier part
     /// counts as an obstacle (closed loops): `π·d_term`, half the

@@ -24,8 +24,8 @@
 use crate::field::OrientationField;
 use crate::integrate::{hermite, rk4_step, StepFailure};
 use crate::interpolate::DirectionField;
-use crate::params::{PlanParams, SeedOrder};
-use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
+use crate::params::{PlanParams, ProximityKind, SeedOrder};
+use crate::proximity::{GridIndex, KdIndex, SegmentIndex, SegmentRecord};
 use crate::seed::hexagon;
 use crate::{Real, Vec3};
 use serde::Serialize;
@@ -193,12 +193,12 @@ struct Half {
 }
 
 /// The mutable state of a placement run.
-struct Placer<'a> {
+struct Placer<'a, I> {
     df: &'a DirectionField<'a>,
     params: &'a PlanParams,
     domain: Domain<'a>,
-    placed: GridIndex,
-    current: GridIndex,
+    placed: I,
+    current: I,
     stats: PlacementStats,
 }
 
@@ -217,7 +217,7 @@ enum Refusal {
     NearSelf,
 }
 
-impl<'a> Placer<'a> {
+impl<I: SegmentIndex> Placer<'_, I> {
     /// Checks a candidate step's stage points and curve pieces; on success
     /// returns the new curve points.
     fn check_step(
@@ -396,13 +396,32 @@ impl<'a> Placer<'a> {
 pub fn place(
     df: &DirectionField<'_>,
     params: &PlanParams,
+    initial_seeds: Vec<Vec3>,
+    progress: &mut dyn FnMut(Progress),
+) -> (Vec<Streamline>, PlacementStats) {
+    match params.proximity() {
+        ProximityKind::Grid => {
+            // Cells of two to three query radii measured fastest
+            // (docs/benchmarks.md, "Proximity index").
+            let cell = 2.0
+                * params
+                    .d_term()
+                    .max(params.d_step() / params.substeps() as Real);
+            place_with(df, params, initial_seeds, progress, || GridIndex::new(cell))
+        }
+        ProximityKind::KdTree => place_with(df, params, initial_seeds, progress, KdIndex::new),
+    }
+}
+
+fn place_with<I: SegmentIndex>(
+    df: &DirectionField<'_>,
+    params: &PlanParams,
     mut initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
+    new_index: impl Fn() -> I,
 ) -> (Vec<Streamline>, PlacementStats) {
     crate::seed::sort_canonical(&mut initial_seeds);
     let initial_total = initial_seeds.len();
-    // Cells of twice the query radius measured fastest (docs/benchmarks.md).
-    let cell = 2.0 * params.d_term().max(params.d_step() / params.substeps() as Real);
     let mut placer = Placer {
         df,
         params,
@@ -410,8 +429,8 @@ pub fn place(
             field: df.field(),
             inset: params.boundary_inset(),
         },
-        placed: GridIndex::new(cell),
-        current: GridIndex::new(cell),
+        placed: new_index(),
+        current: new_index(),
         stats: PlacementStats::default(),
     };
     let mut queue = SeedQueue::new(params.seed_order(), initial_seeds);
@@ -478,7 +497,14 @@ mod tests {
 
     fn run(field: &OrientationField, params: &PlanParams) -> (Vec<Streamline>, PlacementStats) {
         let df = DirectionField::new(field);
-        place(&df, params, crate::seed::element_centres(field), &mut |_| {})
+        let seeds = crate::seed::element_centres(field);
+        let grid = place(&df, params, seeds.clone(), &mut |_| {});
+        // The k-d tree index must give the very same plan.
+        let mut cfg = params.config().clone();
+        cfg.proximity = ProximityKind::KdTree;
+        let kd = place(&df, &PlanParams::new(cfg).unwrap(), seeds, &mut |_| {});
+        assert_eq!(grid.0, kd.0, "grid and k-d tree placements differ");
+        grid
     }
 
     #[test]
@@ -490,7 +516,10 @@ mod tests {
             // Straight along x, spanning the whole block.
             let y0 = l.points[0].y;
             let z0 = l.points[0].z;
-            assert!(l.points.iter().all(|p| (p.y - y0).abs() < 1e-9 && (p.z - z0).abs() < 1e-9));
+            assert!(l
+                .points
+                .iter()
+                .all(|p| (p.y - y0).abs() < 1e-9 && (p.z - z0).abs() < 1e-9));
             assert!(l.length > 9.0, "length {}", l.length);
         }
         assert!(min_distinct_spacing(&lines) >= 0.4 - 1e-12);

@@ -100,6 +100,8 @@ mod tests {
     #[test]
     fn vertical_tangent_uses_the_fallback_axis() {
         let h = hexagon(Vec3::ZERO, Vec3::Z, 1.0);
-        assert!(h.iter().all(|p| p.z.abs() < 1e-12 && (p.length() - 1.0).abs() < 1e-12));
+        assert!(h
+            .iter()
+            .all(|p| p.z.abs() < 1e-12 && (p.length() - 1.0).abs() < 1e-12));
     }
 }

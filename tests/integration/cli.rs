@@ -8,14 +8,29 @@ fn plan_builtin_mbb_writes_every_output() {
     let out = vdpg(
         &dir,
         &[
-            "plan", "--case", "mbb", "--paths", "out/paths.json", "--svg", "out/preview.svg",
-            "--gcode", "out/plan.gcode", "--summary", "out/summary.json", "--quiet",
+            "plan",
+            "--case",
+            "mbb",
+            "--paths",
+            "out/paths.json",
+            "--svg",
+            "out/preview.svg",
+            "--gcode",
+            "out/plan.gcode",
+            "--summary",
+            "out/summary.json",
+            "--quiet",
         ],
     );
     assert!(out.status.success(), "{}", text(&out));
-    assert!(out.stdout.is_empty(), "--quiet prints nothing: {}", text(&out));
+    assert!(
+        out.stdout.is_empty(),
+        "--quiet prints nothing: {}",
+        text(&out)
+    );
     let paths: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("out/paths.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/paths.json")).unwrap())
+            .unwrap();
     let list = paths["paths"].as_array().expect("paths array");
     assert!(list.len() > 50, "{} paths", list.len());
     for p in list {
@@ -26,17 +41,34 @@ fn plan_builtin_mbb_writes_every_output() {
         }
     }
     let svg = std::fs::read_to_string(dir.join("out/preview.svg")).unwrap();
-    assert!(svg.starts_with("<?xml") || svg.starts_with("<svg"), "{}", &svg[..80.min(svg.len())]);
+    assert!(
+        svg.starts_with("<?xml") || svg.starts_with("<svg"),
+        "{}",
+        &svg[..80.min(svg.len())]
+    );
     assert!(svg.contains("<polyline"));
     let gcode = std::fs::read_to_string(dir.join("out/plan.gcode")).unwrap();
     assert!(gcode.lines().filter(|l| l.starts_with("G1")).count() > 100);
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap();
-    let min = summary["metrics"]["min_spacing"].as_f64().expect("min spacing");
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap())
+            .unwrap();
+    let min = summary["metrics"]["min_spacing"]
+        .as_f64()
+        .expect("min spacing");
     assert!(min >= 0.4 - 1e-9, "min spacing {min}");
 
     // The metrics subcommand reads the plan back and agrees.
-    let out = vdpg(&dir, &["metrics", "--case", "mbb", "--paths", "out/paths.json", "--json"]);
+    let out = vdpg(
+        &dir,
+        &[
+            "metrics",
+            "--case",
+            "mbb",
+            "--paths",
+            "out/paths.json",
+            "--json",
+        ],
+    );
     assert!(out.status.success(), "{}", text(&out));
     let m: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(m["path_count"], summary["metrics"]["path_count"]);
@@ -45,12 +77,25 @@ fn plan_builtin_mbb_writes_every_output() {
     assert!((c1 - c0).abs() < 1e-9, "{c1} vs {c0}");
 
     // And from the G-code: the same paths, so the same path count.
-    let out = vdpg(&dir, &["metrics", "--case", "mbb", "--gcode", "out/plan.gcode", "--json"]);
+    let out = vdpg(
+        &dir,
+        &[
+            "metrics",
+            "--case",
+            "mbb",
+            "--gcode",
+            "out/plan.gcode",
+            "--json",
+        ],
+    );
     assert!(out.status.success(), "{}", text(&out));
     let g: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(g["path_count"], summary["metrics"]["path_count"]);
     let cg = g["coverage"].as_f64().unwrap();
-    assert!((cg - c0).abs() < 0.002, "coverage from G-code {cg} vs plan {c0}");
+    assert!(
+        (cg - c0).abs() < 0.002,
+        "coverage from G-code {cg} vs plan {c0}"
+    );
 }
 
 #[test]
@@ -88,7 +133,10 @@ fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
         let out = vdpg(&dir, &args);
         assert_eq!(out.status.code(), Some(3), "{name}: {}", text(&out));
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(needle), "{name}: stderr lacks {needle:?}: {err}");
+        assert!(
+            err.contains(needle),
+            "{name}: stderr lacks {needle:?}: {err}"
+        );
         assert!(!err.contains("panicked"), "{name}: {err}");
     }
     let out = vdpg(&dir, &["plan", "--field", "missing.json"]);
@@ -96,7 +144,10 @@ fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.json"));
     let out = vdpg(&dir, &["plan", "--case", "nope"]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("mbb"), "lists known cases");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("mbb"),
+        "lists known cases"
+    );
     let out = vdpg(&dir, &["plan"]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
     let out = vdpg(&dir, &["plan", "--bogus"]);
@@ -107,6 +158,17 @@ fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
 fn unwritable_output_fails_with_code_4() {
     let dir = scratch_dir("cli_unwritable");
     std::fs::write(dir.join("blocker"), "a file, not a folder").unwrap();
-    let out = vdpg(&dir, &["plan", "--case", "mbb", "--no-metrics", "--quiet", "--paths", "blocker/p.json"]);
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb",
+            "--no-metrics",
+            "--quiet",
+            "--paths",
+            "blocker/p.json",
+        ],
+    );
     assert_eq!(out.status.code(), Some(4), "{}", text(&out));
 }

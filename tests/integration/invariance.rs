@@ -28,7 +28,13 @@ fn flipping_a_random_subset_of_orientations_changes_nothing() {
     let flipped: Vec<Vec3> = field
         .orientations()
         .iter()
-        .map(|&o| if rand::Rng::random_bool(&mut rng, 0.5) { -o } else { o })
+        .map(|&o| {
+            if rand::Rng::random_bool(&mut rng, 0.5) {
+                -o
+            } else {
+                o
+            }
+        })
         .collect();
     let other = vdpg::OrientationField::new(
         *field.grid(),
@@ -38,7 +44,10 @@ fn flipping_a_random_subset_of_orientations_changes_nothing() {
     )
     .unwrap();
     let params = PlanParams::default();
-    assert_eq!(plan::plan(&field, &params).paths, plan::plan(&other, &params).paths);
+    assert_eq!(
+        plan::plan(&field, &params).paths,
+        plan::plan(&other, &params).paths
+    );
 }
 
 #[test]
@@ -59,7 +68,12 @@ fn translating_the_grid_translates_the_plan() {
     let cfg = vdpg::metrics::MetricsConfig::default();
     let ma = vdpg::metrics::evaluate(&a.paths, &field, &cfg).unwrap();
     let mb = vdpg::metrics::evaluate(&b.paths, &moved, &cfg).unwrap();
-    assert!((ma.coverage - mb.coverage).abs() < 1e-3, "{} vs {}", ma.coverage, mb.coverage);
+    assert!(
+        (ma.coverage - mb.coverage).abs() < 1e-3,
+        "{} vs {}",
+        ma.coverage,
+        mb.coverage
+    );
     assert_eq!(ma.path_count, mb.path_count);
     let (sa, sb) = (ma.min_spacing.unwrap(), mb.min_spacing.unwrap());
     assert!((sa - sb).abs() < 1e-9);

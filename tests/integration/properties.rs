@@ -8,7 +8,15 @@ use vdpg::{plan, Grid, OrientationField, PlanConfig, PlanParams, Real, Vec3};
 /// A smooth random field on a small grid: the orientation angle is a sum of
 /// low-frequency terms, some elements are void, and with `lift` the
 /// directions leave the XY plane.
-fn field(nx: usize, ny: usize, nz: usize, e: Real, k: [Real; 6], holes: u64, lift: Real) -> OrientationField {
+fn field(
+    nx: usize,
+    ny: usize,
+    nz: usize,
+    e: Real,
+    k: [Real; 6],
+    holes: u64,
+    lift: Real,
+) -> OrientationField {
     let g = Grid::new(nx, ny, nz, e, Vec3::new(-3.0, 1.5, 0.25)).unwrap();
     let mut dens = Vec::new();
     let mut orients = Vec::new();
@@ -28,10 +36,16 @@ fn field(nx: usize, ny: usize, nz: usize, e: Real, k: [Real; 6], holes: u64, lif
 fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseError> {
     let result = plan::plan(field, params);
     let d_term = params.d_term();
-    for (name, lines) in [("streamlines", &result.streamlines), ("linearised", &result.paths)] {
+    for (name, lines) in [
+        ("streamlines", &result.streamlines),
+        ("linearised", &result.paths),
+    ] {
         let s = vdpg::metrics::spacing(lines, d_term * 2.0);
         if let Some(min) = s.min {
-            prop_assert!(min >= d_term - 1e-9, "{name}: spacing {min} < d_term {d_term}");
+            prop_assert!(
+                min >= d_term - 1e-9,
+                "{name}: spacing {min} < d_term {d_term}"
+            );
         }
     }
     let grid = field.grid();

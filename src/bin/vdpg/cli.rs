@@ -32,7 +32,11 @@ impl<T> Code<T> for Result<T> {
 }
 
 #[derive(Parser)]
-#[command(name = "vdpg", version, about = "Field-aligned deposition paths for material-extrusion 3D printing (VDPG)")]
+#[command(
+    name = "vdpg",
+    version,
+    about = "Field-aligned deposition paths for material-extrusion 3D printing (VDPG)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -180,7 +184,11 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| anyhow!("{} is not a file path", path.display()))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let result = (|| -> Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -196,9 +204,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 
 fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
     let loaded = load(&args.input).code(EXIT_INPUT)?;
-    let Loaded {
-        params, field, ..
-    } = &loaded;
+    let Loaded { params, field, .. } = &loaded;
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
@@ -264,7 +270,8 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             road_width: params.d_sep(),
             ..Default::default()
         };
-        write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes()).code(EXIT_OUTPUT)?;
+        write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
+            .code(EXIT_OUTPUT)?;
     }
     if let Some(path) = &args.gcode {
         let mut ordered = result.paths.clone();
@@ -284,7 +291,12 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)?;
     }
     if !args.quiet {
-        println!("{}: {} paths planned in {:.2} s", loaded.source, result.paths.len(), plan_seconds);
+        println!(
+            "{}: {} paths planned in {:.2} s",
+            loaded.source,
+            result.paths.len(),
+            plan_seconds
+        );
         let s = &result.stats;
         println!(
             "  {} integration steps ({:.0}/s), {} seeds considered, {} short paths dropped",
@@ -340,7 +352,10 @@ fn print_metrics(m: &PlanMetrics, before: Option<&metrics::SpacingStats>, secs: 
         "  volumes: solid {:.0}  union in solid {:.0}  tubes {:.0} mm³",
         m.solid_volume, m.union_volume_in_solid, m.tube_volume
     );
-    println!("  alignment error {:.2}°  (metrics took {:.2} s)", m.alignment_error_deg, secs);
+    println!(
+        "  alignment error {:.2}°  (metrics took {:.2} s)",
+        m.alignment_error_deg, secs
+    );
 }
 
 fn cmd_metrics(args: MetricsArgs) -> std::result::Result<(), Failure> {
