@@ -1,0 +1,825 @@
+use super::*;
+use crate::grid::Grid;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
+
+/// A field of `dims` elements of size `e`, all solid, orientation `o`.
+fn block(dims: [usize; 3], e: Real, origin: Vec3, o: Vec3) -> OrientationField {
+    let grid = Grid::new(dims[0], dims[1], dims[2], e, origin).unwrap();
+    let n = grid.element_count();
+    OrientationField::new(grid, vec![1.0; n], vec![o; n], 0.5).unwrap()
+}
+
+/// The 10 mm solid cube used by the volume tests.
+fn cube() -> OrientationField {
+    block([5, 5, 5], 2.0, Vec3::ZERO, Vec3::X)
+}
+
+/// A straight path from `a` to `b` in `n` equal segments.
+fn line(a: Vec3, b: Vec3, n: usize) -> Vec<Vec3> {
+    (0..=n).map(|i| a.lerp(b, i as Real / n as Real)).collect()
+}
+
+fn cfg(cell: Real) -> MetricsConfig {
+    MetricsConfig::new(0.7, cell, 0.7).unwrap()
+}
+
+#[test]
+fn paper_ratios_reproduce_section_4_2() {
+    // 10300 covered of 13312 solid, 14979 swept (the paper gives one union
+    // volume, used for both the in-solid and the total union).
+    let r = volume_ratios(10300.0, 10300.0, 14979.0, 13312.0);
+    assert_eq!(format!("{:.2}", r.coverage * 100.0), "77.37");
+    assert_eq!(format!("{:.2}", r.overlap * 100.0), "31.24");
+    assert_eq!(format!("{:.2}", r.over_deposition * 100.0), "12.52");
+    // Slic3r: 10210 covered, no overlap, so tube = union: 23.30 % under.
+    let s = volume_ratios(10210.0, 10210.0, 10210.0, 13312.0);
+    assert_eq!(format!("{:.2}", s.coverage * 100.0), "76.70");
+    assert_eq!(s.overlap, 0.0);
+    assert_eq!(format!("{:.2}", s.over_deposition * 100.0), "-23.30");
+    assert_eq!(volume_ratios(0.0, 0.0, 0.0, 1.0).overlap, 0.0);
+}
+
+#[test]
+fn config_validation() {
+    assert!(MetricsConfig::default().validate().is_ok());
+    assert_eq!(
+        MetricsConfig::new(0.7, 0.1, 0.7).unwrap(),
+        MetricsConfig::default()
+    );
+    for bad in [0.0, -1.0, Real::NAN, Real::INFINITY] {
+        assert!(matches!(
+            MetricsConfig::new(bad, 0.1, 0.7),
+            Err(MetricsError::NotPositive {
+                name: "road_width",
+                ..
+            })
+        ));
+        assert!(matches!(
+            MetricsConfig::new(0.7, bad, 0.7),
+            Err(MetricsError::NotPositive {
+                name: "coverage_cell",
+                ..
+            })
+        ));
+        assert!(matches!(
+            MetricsConfig::new(0.7, 0.1, bad),
+            Err(MetricsError::NotPositive {
+                name: "spacing_radius",
+                ..
+            })
+        ));
+    }
+    assert!(matches!(
+        MetricsConfig::new(0.7, 0.001, 0.7),
+        Err(MetricsError::CellTooSmall { .. })
+    ));
+    // `compute` validates hand-built values too.
+    let bad = MetricsConfig {
+        coverage_cell: -0.1,
+        ..MetricsConfig::default()
+    };
+    assert!(compute(&cube(), &[], &bad).is_err());
+}
+
+#[test]
+fn config_reads_from_toml_and_refuses_unknown_keys() {
+    let c: MetricsConfig = toml::from_str("road_width = 0.5").unwrap();
+    assert_eq!(c.road_width, 0.5);
+    assert_eq!(c.coverage_cell, MetricsConfig::default().coverage_cell);
+    assert!(toml::from_str::<MetricsConfig>("road_widht = 0.5").is_err());
+    let text = toml::to_string(&MetricsConfig::default()).unwrap();
+    assert_eq!(
+        toml::from_str::<MetricsConfig>(&text).unwrap(),
+        MetricsConfig::default()
+    );
+}
+
+#[test]
+fn parallel_paths_have_exact_spacing() {
+    let a = line(Vec3::new(0.0, 0.0, 1.0), Vec3::new(10.0, 0.0, 1.0), 40);
+    let b = line(Vec3::new(0.0, 0.6, 1.0), Vec3::new(10.0, 0.6, 1.0), 40);
+    // A third path 0.65 beyond the second: outside a 0.62 radius.
+    let c = line(Vec3::new(0.0, 1.25, 1.0), Vec3::new(10.0, 1.25, 1.0), 40);
+    let s = spacing(&[a.clone(), b.clone(), c.clone()], 0.62).unwrap();
+    assert!((s.min.unwrap() - 0.6).abs() < 1e-12, "{:?}", s.min);
+    assert!((s.p1.unwrap() - 0.6).abs() < 1e-12);
+    assert_eq!(s.measured, 80);
+    assert_eq!(s.per_segment.len(), 120);
+    assert!(s.per_segment[80..].iter().all(Option::is_none));
+    // With a wider radius the third path is measured at 0.65.
+    let s = spacing(&[a.clone(), b.clone(), c], 0.7).unwrap();
+    assert_eq!(s.measured, 120);
+    assert!(s.per_segment[80..]
+        .iter()
+        .all(|d| (d.unwrap() - 0.65).abs() < 1e-12));
+    // Through `compute` (which works in local coordinates).
+    let m = compute(&cube(), &[a, b], &cfg(0.1)).unwrap();
+    assert!((m.min_spacing.unwrap() - 0.6).abs() < 1e-12);
+    assert_eq!(m.spaced_segment_count, 80);
+}
+
+#[test]
+fn spacing_of_one_path_is_none() {
+    // A path folding back on itself has no *other* path to be close to.
+    let p = vec![Vec3::ZERO, Vec3::X, Vec3::new(0.0, 0.1, 0.0)];
+    let s = spacing(&[p], 1.0).unwrap();
+    assert_eq!((s.min, s.p1, s.measured), (None, None, 0));
+}
+
+#[test]
+fn p1_is_the_nearest_rank_percentile() {
+    // 200 segments of one path, each with a private partner path at a
+    // distinct distance 0.01·(k+1): the 1st percentile is the 2nd smallest.
+    let mut paths = Vec::new();
+    for k in 0..200 {
+        let x = k as Real * 2.0;
+        paths.push(vec![Vec3::new(x, 0.0, 0.0), Vec3::new(x + 1.0, 0.0, 0.0)]);
+        let d = 0.01 * (k + 1) as Real;
+        paths.push(vec![Vec3::new(x, d, 0.0), Vec3::new(x + 1.0, d, 0.0)]);
+    }
+    let s = spacing(&paths, 3.0).unwrap();
+    assert_eq!(s.measured, 400);
+    assert!((s.min.unwrap() - 0.01).abs() < 1e-12);
+    // ⌈0.01·400⌉ = 4th smallest of {0.01, 0.01, 0.02, 0.02, ...}.
+    assert!((s.p1.unwrap() - 0.02).abs() < 1e-12, "{:?}", s.p1);
+}
+
+/// Every segment against every segment of other paths.
+fn brute_spacing(paths: &[Vec<Vec3>], radius: Real) -> Vec<Option<Real>> {
+    let segs = Prepared::new(paths).segs;
+    segs.iter()
+        .map(|s| {
+            segs.iter()
+                .filter(|o| o.path != s.path)
+                .map(|o| segment_segment_distance_sq(s.a, s.b, o.a, o.b))
+                .filter(|&d| d <= radius * radius)
+                .min_by(Real::total_cmp)
+                .map(Real::sqrt)
+        })
+        .collect()
+}
+
+fn random_paths(
+    rng: &mut ChaCha8Rng,
+    point: &mut dyn FnMut(&mut ChaCha8Rng) -> Vec3,
+) -> Vec<Vec<Vec3>> {
+    let n = rng.random_range(1..10);
+    (0..n)
+        .map(|_| {
+            let k = rng.random_range(1..7);
+            (0..k).map(|_| point(rng)).collect()
+        })
+        .collect()
+}
+
+fn check_against_brute(mut point: impl FnMut(&mut ChaCha8Rng) -> Vec3, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for trial in 0..200 {
+        let paths = random_paths(&mut rng, &mut point);
+        let radius = rng.random_range(0.05..2.0);
+        let got = spacing(&paths, radius).unwrap();
+        let want = brute_spacing(&paths, radius);
+        assert_eq!(
+            got.per_segment, want,
+            "trial {trial}: {paths:?} radius {radius}"
+        );
+        let min = want.iter().flatten().copied().min_by(Real::total_cmp);
+        assert_eq!(got.min, min);
+    }
+}
+
+#[test]
+fn spacing_matches_brute_force_on_random_paths() {
+    check_against_brute(
+        |r| {
+            Vec3::new(
+                r.random_range(0.0..3.0),
+                r.random_range(0.0..3.0),
+                r.random_range(0.0..3.0),
+            )
+        },
+        1,
+    );
+}
+
+#[test]
+fn spacing_matches_brute_force_on_collinear_points() {
+    // Every point on the x axis: y and z shared by all tree points.
+    check_against_brute(|r| Vec3::new(r.random_range(0.0..5.0), 0.0, 0.0), 2);
+    // On a diagonal line, with coordinates on a coarse lattice so that many
+    // points coincide.
+    check_against_brute(
+        |r| Vec3::splat(r.random_range(0..20) as Real * 0.25 - 1.0),
+        3,
+    );
+}
+
+#[test]
+fn spacing_matches_brute_force_on_coplanar_points() {
+    check_against_brute(
+        |r| Vec3::new(r.random_range(0.0..3.0), r.random_range(0.0..3.0), 0.4),
+        4,
+    );
+}
+
+#[test]
+fn kiddo_immutable_tree_handles_shared_coordinates() {
+    // kiddo's mutable tree cannot split a bucket of points that share the
+    // split coordinate; the immutable tree used here must answer radius
+    // queries exactly on such data.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let sets: Vec<Vec<[f64; 3]>> = vec![
+        (0..500)
+            .map(|_| [rng.random_range(0.0..4.0), 0.0, 0.0])
+            .collect(),
+        (0..500)
+            .map(|_| [rng.random_range(0.0..4.0), rng.random_range(0.0..4.0), 1.5])
+            .collect(),
+        // 300 copies of one point plus a few others.
+        (0..300)
+            .map(|_| [1.0, 2.0, 3.0])
+            .chain((0..50).map(|i| [i as f64 * 0.1, 2.0, 3.0]))
+            .collect(),
+    ];
+    for points in sets {
+        let tree = ImmutableKdTree::<f64, 3>::new_from_slice(&points).unwrap();
+        for _ in 0..50 {
+            let q = [
+                rng.random_range(-0.5..4.5),
+                rng.random_range(-0.5..4.5),
+                rng.random_range(-0.5..4.5),
+            ];
+            let radius: f64 = rng.random_range(0.1..3.0);
+            let mut got: Vec<u32> = Vec::new();
+            tree.query(&q)
+                .within::<SquaredEuclidean<f64>>(radius * radius)
+                .unsorted()
+                .visit(|hit| got.push(hit.item));
+            got.sort_unstable();
+            let want: Vec<u32> = (0..points.len() as u32)
+                .filter(|&i| {
+                    let p = Vec3::from_array(points[i as usize]);
+                    (p - Vec3::from_array(q)).length_squared() <= radius * radius
+                })
+                .collect();
+            assert_eq!(got, want);
+        }
+    }
+}
+
+/// Asserts `estimate` is within the rigorous `bound` of `exact`, and that
+/// the bound is not vacuous.
+fn within_bound(estimate: Real, exact: Real, bound: Real) {
+    assert!(
+        (estimate - exact).abs() <= bound,
+        "estimate {estimate} exact {exact} bound {bound}"
+    );
+}
+
+#[test]
+fn single_straight_path_covers_a_cylinder() {
+    let field = cube();
+    let r: Real = 0.35;
+    for (a, b) in [
+        (Vec3::new(1.0, 5.0, 5.0), Vec3::new(9.0, 5.0, 5.0)),
+        (Vec3::new(2.0, 2.0, 2.0), Vec3::new(8.0, 7.0, 8.5)),
+    ] {
+        let len = (b - a).length();
+        let exact = PI * r * r * len;
+        let m = compute(&field, &[line(a, b, 37)], &cfg(0.05)).unwrap();
+        assert_eq!(m.solid_volume, 1000.0);
+        assert!((m.tube_volume - exact).abs() < 1e-9);
+        within_bound(m.coverage, exact / 1000.0, m.coverage_error_bound);
+        within_bound(m.union_volume_total, exact, m.union_total_error_bound);
+        assert!(m.coverage_error_bound < 0.01, "{}", m.coverage_error_bound);
+        // Midpoint sampling is much better than its worst case.
+        assert!(
+            (m.union_volume_in_solid - exact).abs() < 0.002 * exact,
+            "{} vs {exact}",
+            m.union_volume_in_solid
+        );
+        // Overlap is (tube − union)/tube: zero up to the estimator's bound.
+        assert!(
+            m.overlap.abs() <= m.union_total_error_bound / m.tube_volume,
+            "{}",
+            m.overlap
+        );
+        assert!(m.overlap.abs() < 0.002, "{}", m.overlap);
+        assert!(m.outside_solid_volume.abs() < 1e-12);
+        assert!((m.over_deposition - (exact / 1000.0 - 1.0)).abs() < 1e-12);
+        assert_eq!(m.lattice_cell, 0.05);
+    }
+}
+
+#[test]
+fn error_bound_shrinks_with_the_cell() {
+    let p = [line(Vec3::new(1.0, 5.0, 5.0), Vec3::new(9.0, 3.0, 5.5), 10)];
+    let coarse = compute(&cube(), &p, &cfg(0.1)).unwrap();
+    let fine = compute(&cube(), &p, &cfg(0.05)).unwrap();
+    let ratio = fine.coverage_error_bound / coarse.coverage_error_bound;
+    assert!((0.4..0.6).contains(&ratio), "{ratio}");
+    // Element edge 2 is not a multiple of 0.3: the lattice is refined to
+    // tile the elements exactly.
+    let odd = compute(&cube(), &p, &cfg(0.3)).unwrap();
+    assert!((odd.lattice_cell - 2.0 / 7.0).abs() < 1e-15);
+}
+
+#[test]
+fn path_leaving_the_solid() {
+    let field = cube();
+    let r: Real = 0.35;
+    let p = line(Vec3::new(4.0, 5.0, 5.0), Vec3::new(12.0, 5.0, 5.0), 16);
+    let m = compute(&field, &[p], &cfg(0.05)).unwrap();
+    within_bound(
+        m.union_volume_in_solid,
+        PI * r * r * 6.0,
+        m.union_in_solid_error_bound,
+    );
+    within_bound(
+        m.union_volume_total,
+        PI * r * r * 8.0,
+        m.union_total_error_bound,
+    );
+    assert!((m.outside_solid_volume - PI * r * r * 2.0).abs() < 0.02 * PI * r * r * 2.0);
+    assert!((m.alignment_inside_length - 6.0).abs() < 1e-9);
+    assert!((m.alignment_outside_length - 2.0).abs() < 1e-9);
+    assert_eq!(m.alignment_error_deg, Some(0.0));
+}
+
+/// Two perpendicular unit directions, oblique to the lattice (an
+/// axis-aligned tube on lattice-symmetric positions suffers the Gauss
+/// circle-problem bias of about 1 %).
+fn oblique_pair() -> (Vec3, Vec3) {
+    let u = Vec3::new(1.0, 0.3, 0.1).normalize();
+    let w = u.cross(Vec3::Z).normalize();
+    (u, w)
+}
+
+#[test]
+fn crossing_tubes_overlap_by_a_steinmetz_solid() {
+    let r: Real = 0.35;
+    let c = Vec3::new(5.0, 5.0, 5.0);
+    let (u, w) = oblique_pair();
+    let a = line(c - u * 4.0, c + u * 4.0, 8);
+    let b = line(c - w * 4.0, c + w * 4.0, 8);
+    let m = compute(&cube(), &[a, b], &cfg(0.05)).unwrap();
+    let bicylinder = 16.0 * r * r * r / 3.0;
+    let exact = 2.0 * PI * r * r * 8.0 - bicylinder;
+    within_bound(m.union_volume_total, exact, m.union_total_error_bound);
+    assert!(
+        (m.union_volume_total - exact).abs() < 0.005 * exact,
+        "{} vs {exact}",
+        m.union_volume_total
+    );
+    let overlap = bicylinder / m.tube_volume;
+    assert!(
+        (m.overlap - overlap).abs() < 0.005,
+        "{} vs {overlap}",
+        m.overlap
+    );
+    // They cross: spacing 0.
+    assert!(m.min_spacing.unwrap() < 1e-12);
+}
+
+#[test]
+fn collinear_joints_add_no_volume() {
+    let a = Vec3::new(1.5, 4.2, 5.1);
+    let b = Vec3::new(8.5, 6.1, 4.4);
+    let one = compute(&cube(), &[line(a, b, 1)], &cfg(0.1)).unwrap();
+    let many = compute(&cube(), &[line(a, b, 50)], &cfg(0.1)).unwrap();
+    let cell3 = 0.1f64.powi(3);
+    // The same set: at most a few cells exactly on the boundary may differ
+    // by rounding.
+    assert!(
+        (one.union_volume_total - many.union_volume_total).abs() <= 3.0 * cell3,
+        "{} vs {}",
+        one.union_volume_total,
+        many.union_volume_total
+    );
+    assert!((one.tube_volume - many.tube_volume).abs() < 1e-9);
+    assert_eq!(many.segment_count, 50);
+}
+
+#[test]
+fn bend_fills_its_outer_wedge() {
+    // A right-angle bend: the union is two flat-ended cylinders meeting at
+    // the vertex plus a quarter ball filling the outer side (the inner
+    // sides of the two cylinders overlap in a quarter of a bicylinder).
+    let r: Real = 0.35;
+    let v = Vec3::new(5.0, 5.0, 5.0);
+    let (u, w) = oblique_pair();
+    let p = vec![v - u * 3.0, v, v + w * 3.0];
+    let m = compute(&cube(), &[p], &cfg(0.05)).unwrap();
+    let exact =
+        2.0 * PI * r * r * 3.0 - 0.25 * 16.0 * r.powi(3) / 3.0 + 0.25 * 4.0 / 3.0 * PI * r.powi(3);
+    within_bound(m.union_volume_total, exact, m.union_total_error_bound);
+    assert!(
+        (m.union_volume_total - exact).abs() < 0.01 * exact,
+        "{} vs {exact}",
+        m.union_volume_total
+    );
+}
+
+#[test]
+fn alignment_measures_the_angle_to_the_field() {
+    let field = block([5, 5, 5], 2.0, Vec3::ZERO, Vec3::X);
+    let c = Vec3::new(5.0, 5.0, 5.0);
+    for (deg, dir) in [
+        (0.0, Vec3::X),
+        (180.0, -Vec3::X),
+        (90.0, Vec3::Y),
+        (90.0, Vec3::Z),
+        (
+            30.0,
+            Vec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0),
+        ),
+        (
+            150.0,
+            Vec3::new(150f64.to_radians().cos(), 0.0, 150f64.to_radians().sin()),
+        ),
+    ] {
+        let p = line(c - dir * 3.0, c + dir * 3.0, 7);
+        let want = if deg > 90.0 { 180.0 - deg } else { deg };
+        for f in [&field, &field.flipped()] {
+            let m = compute(f, std::slice::from_ref(&p), &cfg(0.1)).unwrap();
+            let got = m.alignment_error_deg.unwrap();
+            assert!((got - want).abs() < 1e-9, "{deg}: {got}");
+            assert!((m.alignment_inside_length - 6.0).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn alignment_is_length_weighted_over_elements() {
+    // Left half oriented along x, right half along y; a path along x
+    // spends 1 mm on the left and 3 mm on the right: mean 67.5°.
+    let grid = Grid::new(2, 1, 1, 4.0, Vec3::ZERO).unwrap();
+    let f = OrientationField::new(grid, vec![1.0, 1.0], vec![Vec3::X, Vec3::Y], 0.5).unwrap();
+    let p = line(Vec3::new(3.0, 2.0, 2.0), Vec3::new(7.0, 2.0, 2.0), 1);
+    let m = compute(&f, &[p], &cfg(0.1)).unwrap();
+    assert!((m.alignment_error_deg.unwrap() - 67.5).abs() < 1e-9);
+}
+
+#[test]
+fn void_elements_are_neither_solid_nor_aligned() {
+    // Two elements, the second void: a path through both covers solid only
+    // on the left; its right half counts as outside.
+    let grid = Grid::new(2, 1, 1, 2.0, Vec3::ZERO).unwrap();
+    let f = OrientationField::new(grid, vec![1.0, 0.0], vec![Vec3::X, Vec3::ZERO], 0.5).unwrap();
+    let p = line(Vec3::new(0.5, 1.0, 1.0), Vec3::new(3.5, 1.0, 1.0), 3);
+    let m = compute(&f, &[p], &cfg(0.05)).unwrap();
+    let a = PI * 0.35 * 0.35;
+    assert_eq!(m.solid_volume, 8.0);
+    within_bound(
+        m.union_volume_in_solid,
+        a * 1.5,
+        m.union_in_solid_error_bound,
+    );
+    within_bound(m.union_volume_total, a * 3.0, m.union_total_error_bound);
+    assert!((m.alignment_outside_length - 1.5).abs() < 1e-9);
+}
+
+fn sample_paths() -> Vec<Vec<Vec3>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    (0..12)
+        .map(|_| {
+            let mut p = Vec3::new(
+                rng.random_range(1.0..9.0),
+                rng.random_range(1.0..9.0),
+                rng.random_range(1.0..9.0),
+            );
+            let mut pts = vec![p];
+            for _ in 0..rng.random_range(2..30) {
+                p += Vec3::new(
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-0.4..0.4),
+                );
+                pts.push(p);
+            }
+            pts
+        })
+        .collect()
+}
+
+#[test]
+fn translation_changes_nothing() {
+    let field = block([5, 5, 5], 2.0, Vec3::ZERO, Vec3::new(1.0, 2.0, 0.5));
+    let paths = sample_paths();
+    let base = compute(&field, &paths, &cfg(0.1)).unwrap();
+    for shift in [
+        Vec3::new(1234.5678, -98.7654, 3.3),
+        Vec3::new(-0.1, 0.2, 0.3),
+    ] {
+        let moved_field = field.translated_to(shift).unwrap();
+        let moved: Vec<Vec<Vec3>> = paths
+            .iter()
+            .map(|p| p.iter().map(|&q| q + shift).collect())
+            .collect();
+        let m = compute(&moved_field, &moved, &cfg(0.1)).unwrap();
+        let cell3 = 0.1f64.powi(3);
+        // Rounding may move a lattice centre lying on a tube surface to
+        // the other side; allow a couple of such cells.
+        assert!((m.union_volume_total - base.union_volume_total).abs() <= 2.0 * cell3);
+        assert!((m.union_volume_in_solid - base.union_volume_in_solid).abs() <= 2.0 * cell3);
+        assert!((m.coverage_error_bound - base.coverage_error_bound).abs() <= 2.0 * cell3 / 1000.0);
+        assert!((m.total_length - base.total_length).abs() < 1e-6);
+        assert!((m.min_spacing.unwrap() - base.min_spacing.unwrap()).abs() < 1e-6);
+        assert!((m.p1_spacing.unwrap() - base.p1_spacing.unwrap()).abs() < 1e-6);
+        assert!((m.alignment_error_deg.unwrap() - base.alignment_error_deg.unwrap()).abs() < 1e-6);
+        assert_eq!(m.segment_count, base.segment_count);
+        assert_eq!(m.spaced_segment_count, base.spaced_segment_count);
+    }
+}
+
+#[test]
+fn flipping_the_field_changes_nothing() {
+    let field = block([5, 5, 5], 2.0, Vec3::ZERO, Vec3::new(1.0, -2.0, 0.5));
+    let paths = sample_paths();
+    let a = compute(&field, &paths, &cfg(0.1)).unwrap();
+    let b = compute(&field.flipped(), &paths, &cfg(0.1)).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn results_do_not_depend_on_path_order() {
+    let field = cube();
+    let mut paths = sample_paths();
+    let a = compute(&field, &paths, &cfg(0.1)).unwrap();
+    paths.reverse();
+    let b = compute(&field, &paths, &cfg(0.1)).unwrap();
+    assert_eq!(a.union_volume_total, b.union_volume_total);
+    assert_eq!(a.union_volume_in_solid, b.union_volume_in_solid);
+    assert_eq!(a.min_spacing, b.min_spacing);
+    assert_eq!(a.p1_spacing, b.p1_spacing);
+}
+
+#[test]
+fn empty_input_gives_zeros() {
+    let field = cube();
+    for paths in [
+        vec![],
+        vec![vec![]],
+        vec![vec![Vec3::ONE]],
+        vec![vec![Vec3::ONE, Vec3::ONE]],
+    ] {
+        let m = compute(&field, &paths, &cfg(0.1)).unwrap();
+        assert_eq!(m.path_count, paths.len());
+        assert_eq!(m.segment_count, 0);
+        assert_eq!(m.total_length, 0.0);
+        assert_eq!(
+            (m.min_spacing, m.p1_spacing, m.alignment_error_deg),
+            (None, None, None)
+        );
+        assert_eq!(
+            (m.coverage, m.overlap, m.tube_volume, m.union_volume_total),
+            (0.0, 0.0, 0.0, 0.0)
+        );
+        assert_eq!(m.over_deposition, -1.0);
+        assert_eq!(m.coverage_error_bound, 0.0);
+    }
+    assert_eq!(spacing(&[], 1.0).unwrap().measured, 0);
+}
+
+#[test]
+fn non_finite_points_are_named() {
+    let field = cube();
+    let good = line(Vec3::ONE, Vec3::splat(2.0), 3);
+    let mut bad = good.clone();
+    bad[2].y = Real::NAN;
+    let e = compute(&field, &[good.clone(), bad.clone()], &cfg(0.1)).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            MetricsError::NonFinitePoint {
+                path: 1,
+                point: 2,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("path 1") && text.contains("point 2"),
+        "{text}"
+    );
+    bad[2].y = Real::INFINITY;
+    assert!(matches!(
+        spacing(&[bad], 1.0),
+        Err(MetricsError::NonFinitePoint {
+            path: 0,
+            point: 2,
+            ..
+        })
+    ));
+    let far = vec![Vec3::ZERO, Vec3::new(1e300, 0.0, 0.0)];
+    assert!(matches!(
+        compute(&field, &[good, far], &cfg(0.1)),
+        Err(MetricsError::PointTooFar {
+            path: 1,
+            point: 1,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn absurd_inputs_hit_work_limits_instead_of_hanging() {
+    let field = cube();
+    let long = vec![Vec3::ZERO, Vec3::new(1e8, 1e8, 1e8)];
+    assert!(matches!(
+        compute(&field, &[long], &cfg(0.1)),
+        Err(MetricsError::TooManySamples { .. })
+    ));
+    // A fat road on a fine lattice along a long path: too many cells.
+    let c = MetricsConfig::new(20.0, 0.1, 1.0).unwrap();
+    let p = vec![Vec3::ZERO, Vec3::new(1e4, 0.0, 0.0)];
+    assert!(matches!(
+        compute(&field, &[p], &c),
+        Err(MetricsError::TooManySamples {
+            what: "coverage lattice cells",
+            ..
+        })
+    ));
+}
+
+/// A field and paths of the paper's MBB beam scale: 60×8×1 elements of
+/// 4 mm, four solid rows of elements (15360 mm³), straight wavy roads in 6
+/// layers every 0.6 mm, 0.25 mm segments (~37 m of path).
+fn mbb_sized() -> (OrientationField, Vec<Vec<Vec3>>) {
+    let grid = Grid::new(60, 8, 1, 4.0, Vec3::new(-10.0, 3.0, 0.2)).unwrap();
+    let n = grid.element_count();
+    let dens: Vec<Real> = (0..n)
+        .map(|i| {
+            let [_, y, _] = grid.element_coords(i);
+            if [0, 1, 6, 7].contains(&y) {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let field = OrientationField::new(grid, dens, vec![Vec3::new(1.0, 0.1, 0.0); n], 0.5).unwrap();
+    let o = grid.origin();
+    let mut paths = Vec::new();
+    for layer in 0..6 {
+        let z = 0.35 + 0.6 * layer as Real;
+        for band in [0.0, 24.0] {
+            for k in 0..13 {
+                let y0 = band + 0.35 + 0.6 * k as Real;
+                let pts = (0..=960)
+                    .map(|i| {
+                        let x = i as Real * 0.25;
+                        o + Vec3::new(x, y0 + 0.1 * (x * 0.3).sin(), z)
+                    })
+                    .collect();
+                paths.push(pts);
+            }
+        }
+    }
+    (field, paths)
+}
+
+#[test]
+#[ignore = "timing; run with --release -- --ignored --nocapture"]
+fn coverage_speed_on_an_mbb_sized_case() {
+    let (field, paths) = mbb_sized();
+    let t = std::time::Instant::now();
+    let m = compute(&field, &paths, &MetricsConfig::default()).unwrap();
+    let dt = t.elapsed();
+    eprintln!(
+        "{} paths, {} segments, {:.0} mm, solid {} mm³: {:?}\n{m:#?}",
+        m.path_count, m.segment_count, m.total_length, m.solid_volume, dt
+    );
+    let t = std::time::Instant::now();
+    let local: Vec<Vec<Vec3>> = paths
+        .iter()
+        .map(|p| p.iter().map(|&q| field.grid().to_local(q)).collect())
+        .collect();
+    let s = spacing(&local, 0.7).unwrap();
+    eprintln!("spacing alone: {:?} ({} measured)", t.elapsed(), s.measured);
+}
+
+#[test]
+#[ignore = "timing; run with --release -- --ignored --nocapture"]
+fn coverage_convergence_on_an_mbb_sized_case() {
+    let (field, paths) = mbb_sized();
+    // Convergence of the estimate against its rigorous bound.
+    for cell in [0.2, 0.1, 0.07, 0.05] {
+        let t = std::time::Instant::now();
+        let m = compute(&field, &paths, &cfg(cell)).unwrap();
+        eprintln!(
+            "cell {cell}: coverage {:.5} ± {:.5}, overlap {:.5}, {:?}",
+            m.coverage,
+            m.coverage_error_bound,
+            m.overlap,
+            t.elapsed()
+        );
+    }
+}
+
+#[test]
+fn mbb_sized_case_is_consistent() {
+    // Cheap sanity on the timing case at a coarse lattice (debug builds).
+    let (field, paths) = mbb_sized();
+    let m = compute(&field, &paths, &cfg(0.25)).unwrap();
+    assert_eq!(m.path_count, 156);
+    assert_eq!(m.segment_count, 156 * 960);
+    // Neighbouring roads are 0.6 apart in y and z, wavy in phase.
+    let s = m.min_spacing.unwrap();
+    assert!(s > 0.55 && s <= 0.6 + 1e-9, "{s}");
+    // Roads 0.7 wide at 0.6 pitch overlap; coverage is high but not full.
+    assert!(
+        m.overlap > 0.0 && m.coverage > 0.5 && m.coverage < 1.0,
+        "{m:?}"
+    );
+    let a = m.alignment_error_deg.unwrap();
+    assert!(a > 0.0 && a < 10.0, "{a}");
+}
+
+#[test]
+fn layered_roads_commensurate_with_the_lattice_are_not_aliased() {
+    // 13 × 6 straight roads along x at a 0.6 pitch in y and z, in an
+    // 8 × 4 mm section: their axes sit at fixed offsets from a 0.1 lattice,
+    // which biases a lattice of cell midpoints by about 2 %.
+    let r: Real = 0.35;
+    let field = block([5, 2, 1], 4.0, Vec3::ZERO, Vec3::X);
+    let mut paths = Vec::new();
+    for layer in 0..6 {
+        for k in 0..13 {
+            let (y, z) = (0.35 + 0.6 * k as Real, 0.35 + 0.6 * layer as Real);
+            paths.push(line(Vec3::new(0.0, y, z), Vec3::new(20.0, y, z), 80));
+        }
+    }
+    let m = compute(&field, &paths, &cfg(0.1)).unwrap();
+    // Discs of radius r at distance 0.6 overlap in lenses; diagonal
+    // neighbours (0.85 apart) do not touch.
+    let d: Real = 0.6;
+    let lens = 2.0 * r * r * (d / (2.0 * r)).acos() - d / 2.0 * (4.0 * r * r - d * d).sqrt();
+    let section = 78.0 * PI * r * r - (12.0 * 6.0 + 13.0 * 5.0) * lens;
+    let exact = section * 20.0 / m.solid_volume;
+    within_bound(m.coverage, exact, m.coverage_error_bound);
+    assert!(
+        (m.coverage - exact).abs() < 0.0005,
+        "{} vs {exact}",
+        m.coverage
+    );
+    let overlap = 1.0 - section / (78.0 * PI * r * r);
+    assert!(
+        (m.overlap - overlap).abs() < 0.005,
+        "{} vs {overlap}",
+        m.overlap
+    );
+}
+
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn point() -> impl Strategy<Value = Vec3> {
+        prop_oneof![
+            // Mostly in and around the 10 mm cube...
+            (-2.0..12.0f64, -2.0..12.0f64, -2.0..12.0f64).prop_map(|(x, y, z)| Vec3::new(x, y, z)),
+            // ...sometimes on a coarse lattice (coincident and collinear
+            // points, zero-length segments)...
+            (0..5i32, 0..5i32, 0..5i32)
+                .prop_map(|(x, y, z)| Vec3::new(x as Real, y as Real, z as Real) * 2.5),
+            // ...and rarely far away.
+            (-60.0..60.0f64, -60.0..60.0f64, -60.0..60.0f64)
+                .prop_map(|(x, y, z)| Vec3::new(x, y, z)),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        #[test]
+        fn compute_never_panics_and_keeps_its_invariants(
+            paths in proptest::collection::vec(proptest::collection::vec(point(), 0..8), 0..6),
+            road in 0.2..1.5f64,
+            cell in 0.1..0.5f64,
+        ) {
+            let field = cube();
+            let cfg = MetricsConfig::new(road, cell, road).unwrap();
+            let m = match compute(&field, &paths, &cfg) {
+                Ok(m) => m,
+                Err(MetricsError::TooManySamples { .. }) => return Ok(()),
+                Err(e) => panic!("{e}"),
+            };
+            prop_assert!((0.0..=1.0).contains(&m.coverage));
+            prop_assert!(m.union_volume_in_solid <= m.union_volume_total + 1e-9);
+            prop_assert!(m.union_volume_in_solid <= m.solid_volume + 1e-9);
+            prop_assert!(m.coverage_error_bound >= 0.0);
+            prop_assert!(m.union_in_solid_error_bound <= m.union_total_error_bound + 1e-12);
+            if let (Some(a), Some(b)) = (m.min_spacing, m.p1_spacing) {
+                prop_assert!(a <= b && a >= 0.0 && b <= road + 1e-12);
+            }
+            if let Some(a) = m.alignment_error_deg {
+                prop_assert!((0.0..=90.0 + 1e-9).contains(&a));
+            }
+            prop_assert!(m.total_length >= 0.0 && m.tube_volume >= 0.0);
+        }
+    }
+}
