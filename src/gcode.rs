@@ -1,1 +1,653 @@
-//! TODO
+//! Reading G-code toolpaths back into polylines, and a minimal writer.
+//!
+//! # Reading
+//!
+//! [`read_toolpath`] interprets the subset of Marlin-flavour G-code that
+//! describes where material goes:
+//!
+//! * `G0`/`G1` linear moves with `X Y Z E` (other parameters, such as `F`,
+//!   are read and ignored). The two are treated alike, as Marlin does: what
+//!   makes a move an extrusion is its `E`, not its number.
+//! * `G90`/`G91` make `X Y Z` **and `E`** absolute/relative; `M82`/`M83`
+//!   make only `E` absolute/relative (so `M83` after `G90` keeps relative
+//!   extrusion, as slicers emit it).
+//! * `G92` sets the current logical position of the axes it names without
+//!   moving (no axis named: all to 0). Paths are reported in *machine*
+//!   coordinates: a `G92 X…` shifts how later coordinates are read, not
+//!   where the earlier points were. `G92 E0` is the usual extrusion reset.
+//! * `G20` (inches) / `G21` (millimetres) select the unit of all later
+//!   lengths; everything is returned in millimetres.
+//! * `G28` homes the named axes (all of `X Y Z` if none is named; the axis
+//!   letters may stand without values) to 0 and ends the current extruded
+//!   path; it is not counted as a travel.
+//! * `G2`/`G3` arcs are refused ([`GcodeError::Arc`]): vdpg never writes
+//!   them, and approximating them silently would hide a mismatch.
+//! * Anything else (`M104`, `T0`, `M117 text…`, …) is ignored without being
+//!   parsed, and counted in [`Toolpath::ignored_commands`].
+//!
+//! Comments (`; …` to the end of the line and `( … )`), a leading line
+//! number `N123` and a trailing checksum `*71` are stripped. Letters are
+//! case-insensitive and may be separated from their numbers by spaces;
+//! numbers are decimal without exponent (`X1e3` reads as `X1 E3`, as G-code
+//! has it). Several commands on one line (`G21 G90`) are executed in order,
+//! sharing the line's parameters.
+//!
+//! A move *extrudes* when its `E` increases and its `X Y Z` position
+//! changes; such moves in an unbroken run form one extruded polyline. A
+//! move that names `X`, `Y` or `Z` without increasing `E` is a *travel* and
+//! ends the run, even when it goes nowhere (so two paths meeting end to
+//! start stay two paths). A move that names no axis but `E` (a retract or
+//! unretract, a prime), or increases `E` without moving, is neither: it
+//! neither counts as travel nor breaks the run, since the nozzle has not
+//! moved. The position before the first move is taken to be the origin.
+//!
+//! # Writing
+//!
+//! [`write_basic`] emits `G21 G90 M83`, then per path a `G0` travel to its
+//! first point and a `G1 X Y Z E F` per further point, with
+//! `E = length · A / (π d²/4)` for the slicers' rounded-rectangle bead
+//! `A = h·(w − h·(1 − π/4))` (road width `w`, layer height `h`, filament
+//! diameter `d`). It does no Z-hop, retraction or ordering: it stands in
+//! until the full emitter lands.
+
+use crate::{Real, Vec3};
+use thiserror::Error;
+
+/// Millimetres per inch.
+const MM_PER_INCH: Real = 25.4;
+
+/// Longest piece of source text quoted in an error.
+const MAX_QUOTE: usize = 80;
+
+/// What [`read_toolpath`] found.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Toolpath {
+    /// Extruded polylines in machine coordinates (mm), in file order; each
+    /// has at least two points.
+    pub paths: Vec<Vec<Vec3>>,
+    /// Moves that changed `X Y Z` without increasing `E`.
+    pub travel_moves: usize,
+    /// Moves that changed `X Y Z` while increasing `E`.
+    pub extrusion_moves: usize,
+    /// Total `E` increase of extruding moves (mm of filament).
+    pub filament_length: Real,
+    /// Commands skipped as unknown (whole lines, or commands on a line).
+    pub ignored_commands: usize,
+    /// Lines of text read.
+    pub lines: usize,
+}
+
+/// Why G-code could not be read. Every variant carries the 1-based line
+/// number and the offending text (shortened to 80 characters).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum GcodeError {
+    /// A letter is not followed by a valid decimal number.
+    #[error("line {line}: bad number in {text:?}")]
+    BadNumber {
+        /// 1-based line number.
+        line: usize,
+        /// The word as written.
+        text: String,
+    },
+    /// A number is too large to represent, or a position overflows.
+    #[error("line {line}: {text:?} gives a coordinate that is not finite")]
+    NonFinite {
+        /// 1-based line number.
+        line: usize,
+        /// The word as written.
+        text: String,
+    },
+    /// A character that cannot start a word in a command we execute.
+    #[error("line {line}: unexpected {text:?} in a motion or mode command")]
+    Unexpected {
+        /// 1-based line number.
+        line: usize,
+        /// The offending character(s).
+        text: String,
+    },
+    /// A `G2`/`G3` arc, which this reader refuses.
+    #[error("line {line}: arcs (G2/G3) are not supported: {text:?}")]
+    Arc {
+        /// 1-based line number.
+        line: usize,
+        /// The line, without comments.
+        text: String,
+    },
+}
+
+/// Reads extruded polylines and move counts from G-code text (see the
+/// module docs for the dialect). Never panics.
+pub fn read_toolpath(text: &str) -> Result<Toolpath, GcodeError> {
+    let mut st = State::default();
+    for (i, raw) in text.lines().enumerate() {
+        st.out.lines += 1;
+        st.line(raw, i + 1)?;
+    }
+    st.close_path();
+    Ok(st.out)
+}
+
+/// Machine state while reading.
+struct State {
+    /// Machine position (mm).
+    pos: Vec3,
+    /// Machine position minus logical position, per axis (set by `G92`).
+    offset: Vec3,
+    /// Logical extruder position (mm).
+    e: Real,
+    /// Millimetres per input unit.
+    unit: Real,
+    relative_xyz: bool,
+    relative_e: bool,
+    /// The extruded run being built.
+    open: Vec<Vec3>,
+    out: Toolpath,
+}
+
+impl Default for State {
+    fn default() -> Self {
+        Self {
+            pos: Vec3::ZERO,
+            offset: Vec3::ZERO,
+            e: 0.0,
+            unit: 1.0,
+            relative_xyz: false,
+            relative_e: false,
+            open: Vec::new(),
+            out: Toolpath::default(),
+        }
+    }
+}
+
+/// A word: letter (upper case), its text, and its value if it parsed.
+struct Word<'a> {
+    letter: char,
+    text: &'a str,
+    value: Option<Real>,
+}
+
+impl State {
+    fn line(&mut self, raw: &str, line: usize) -> Result<(), GcodeError> {
+        let clean = strip(raw);
+        let words = tokenize(&clean);
+        let first_command = words
+            .iter()
+            .position(|w| matches!(w, Ok(w) if matches!(w.letter, 'G' | 'M' | 'T')));
+        let Some(first) = first_command else {
+            // Blank, comment-only, or no command (e.g. a bare N word).
+            if words.iter().any(|w| !matches!(w, Ok(w) if w.letter == 'N')) {
+                self.out.ignored_commands += 1;
+            }
+            return Ok(());
+        };
+        let Ok(cmd) = &words[first] else {
+            return Ok(());
+        };
+        if !handled(cmd) {
+            // Unknown command: its arguments may be free text (M117).
+            self.out.ignored_commands += 1;
+            return Ok(());
+        }
+        // `G28 X Y` names axes without values.
+        let homing = cmd.letter == 'G' && cmd.value.and_then(code) == Some(28);
+        // From here the line is ours: every word must be well formed.
+        let mut parsed = Vec::with_capacity(words.len());
+        for w in words {
+            match w {
+                Ok(w) => match w.value {
+                    Some(v) if v.is_finite() => parsed.push((w.letter, v, w.text)),
+                    Some(_) => {
+                        return Err(GcodeError::NonFinite {
+                            line,
+                            text: quote(w.text),
+                        })
+                    }
+                    None if homing && matches!(w.letter, 'X' | 'Y' | 'Z') => {
+                        parsed.push((w.letter, 0.0, w.text))
+                    }
+                    None => {
+                        return Err(GcodeError::BadNumber {
+                            line,
+                            text: quote(w.text),
+                        })
+                    }
+                },
+                Err(text) => {
+                    return Err(GcodeError::Unexpected {
+                        line,
+                        text: quote(text),
+                    })
+                }
+            }
+        }
+        let params: Vec<(char, Real, &str)> = parsed
+            .iter()
+            .filter(|(l, _, _)| !matches!(l, 'G' | 'M' | 'T' | 'N'))
+            .copied()
+            .collect();
+        for &(letter, value, _) in parsed
+            .iter()
+            .filter(|(l, _, _)| matches!(l, 'G' | 'M' | 'T'))
+        {
+            self.command(letter, value, &params, line, &clean)?;
+        }
+        Ok(())
+    }
+
+    fn command(
+        &mut self,
+        letter: char,
+        value: Real,
+        params: &[(char, Real, &str)],
+        line: usize,
+        clean: &str,
+    ) -> Result<(), GcodeError> {
+        match (letter, code(value)) {
+            ('G', Some(0 | 1)) => self.linear(params, line)?,
+            ('G', Some(2 | 3)) => {
+                return Err(GcodeError::Arc {
+                    line,
+                    text: quote(clean.trim()),
+                })
+            }
+            ('G', Some(20)) => self.unit = MM_PER_INCH,
+            ('G', Some(21)) => self.unit = 1.0,
+            ('G', Some(28)) => self.home(params),
+            ('G', Some(90)) => (self.relative_xyz, self.relative_e) = (false, false),
+            ('G', Some(91)) => (self.relative_xyz, self.relative_e) = (true, true),
+            ('G', Some(92)) => self.set_position(params, line)?,
+            ('M', Some(82)) => self.relative_e = false,
+            ('M', Some(83)) => self.relative_e = true,
+            _ => self.out.ignored_commands += 1,
+        }
+        Ok(())
+    }
+
+    fn linear(&mut self, params: &[(char, Real, &str)], line: usize) -> Result<(), GcodeError> {
+        let mut target = self.pos;
+        let mut de = 0.0;
+        let mut e = self.e;
+        let mut names_xyz = false;
+        for &(letter, v, text) in params {
+            let v = v * self.unit;
+            let non_finite = || GcodeError::NonFinite {
+                line,
+                text: quote(text),
+            };
+            match letter {
+                'X' | 'Y' | 'Z' => {
+                    names_xyz = true;
+                    let a = (letter as usize) - ('X' as usize);
+                    target[a] = if self.relative_xyz {
+                        target[a] + v
+                    } else {
+                        v + self.offset[a]
+                    };
+                    if !target[a].is_finite() {
+                        return Err(non_finite());
+                    }
+                }
+                'E' => {
+                    let new = if self.relative_e { e + v } else { v };
+                    if !new.is_finite() {
+                        return Err(non_finite());
+                    }
+                    de += new - e;
+                    e = new;
+                }
+                _ => {}
+            }
+        }
+        self.e = e;
+        let moved = target != self.pos;
+        if moved && de > 0.0 {
+            if self.open.is_empty() {
+                self.open.push(self.pos);
+            }
+            self.open.push(target);
+            self.out.extrusion_moves += 1;
+            self.out.filament_length += de;
+        } else if names_xyz && de <= 0.0 {
+            // A travel, even of zero length: the file asked to go somewhere
+            // without extruding, so the extruded run ends.
+            self.close_path();
+            self.out.travel_moves += 1;
+        }
+        self.pos = target;
+        Ok(())
+    }
+
+    fn home(&mut self, params: &[(char, Real, &str)]) {
+        let named: Vec<usize> = params
+            .iter()
+            .filter_map(|&(l, _, _)| match l {
+                'X' | 'Y' | 'Z' => Some(l as usize - 'X' as usize),
+                _ => None,
+            })
+            .collect();
+        let axes = if named.is_empty() {
+            vec![0, 1, 2]
+        } else {
+            named
+        };
+        self.close_path();
+        for a in axes {
+            self.pos[a] = 0.0;
+            self.offset[a] = 0.0;
+        }
+    }
+
+    fn set_position(
+        &mut self,
+        params: &[(char, Real, &str)],
+        line: usize,
+    ) -> Result<(), GcodeError> {
+        let mut any = false;
+        for &(letter, v, text) in params {
+            let v = v * self.unit;
+            match letter {
+                'X' | 'Y' | 'Z' => {
+                    let a = letter as usize - 'X' as usize;
+                    self.offset[a] = self.pos[a] - v;
+                    if !self.offset[a].is_finite() {
+                        return Err(GcodeError::NonFinite {
+                            line,
+                            text: quote(text),
+                        });
+                    }
+                    any = true;
+                }
+                'E' => {
+                    self.e = v;
+                    any = true;
+                }
+                _ => {}
+            }
+        }
+        if !any {
+            self.offset = self.pos;
+            self.e = 0.0;
+        }
+        Ok(())
+    }
+
+    fn close_path(&mut self) {
+        if self.open.len() >= 2 {
+            self.out.paths.push(std::mem::take(&mut self.open));
+        } else {
+            self.open.clear();
+        }
+    }
+}
+
+/// Whether a command word is one we execute (and so parse strictly).
+fn handled(w: &Word<'_>) -> bool {
+    let Some(n) = w.value.and_then(code) else {
+        return false;
+    };
+    match w.letter {
+        'G' => matches!(n, 0 | 1 | 2 | 3 | 20 | 21 | 28 | 90 | 91 | 92),
+        'M' => matches!(n, 82 | 83),
+        _ => false,
+    }
+}
+
+/// The integer code of a command number (`1`, `01`, `1.0`), if it is one.
+fn code(v: Real) -> Option<u32> {
+    (v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 10_000.0).then_some(v as u32)
+}
+
+/// Removes `;` and `( … )` comments and a trailing `*checksum`.
+fn strip(raw: &str) -> String {
+    let mut out = String::with_capacity(raw.len());
+    let mut in_paren = false;
+    for ch in raw.chars() {
+        if in_paren {
+            if ch == ')' {
+                in_paren = false;
+            }
+            continue;
+        }
+        match ch {
+            ';' => break,
+            '(' => in_paren = true,
+            _ => out.push(ch),
+        }
+    }
+    if let Some(star) = out.rfind('*') {
+        if out[star + 1..].trim().chars().all(|c| c.is_ascii_digit()) {
+            out.truncate(star);
+        }
+    }
+    out
+}
+
+/// Splits a cleaned line into words; a character that cannot start a word
+/// becomes an `Err` with its text.
+fn tokenize(line: &str) -> Vec<Result<Word<'_>, &str>> {
+    let mut words = Vec::new();
+    let mut rest = line;
+    loop {
+        rest = rest.trim_start();
+        let Some(first) = rest.chars().next() else {
+            break;
+        };
+        let flen = first.len_utf8();
+        if !first.is_ascii_alphabetic() {
+            words.push(Err(&rest[..flen]));
+            rest = &rest[flen..];
+            continue;
+        }
+        // Letter, optional spaces, then the number characters.
+        let after = &rest[flen..];
+        let num_start = after.len() - after.trim_start_matches([' ', '\t']).len();
+        let digits = &after[num_start..];
+        let num_len = digits
+            .char_indices()
+            .find(|&(_, c)| !(c.is_ascii_digit() || matches!(c, '.' | '+' | '-')))
+            .map_or(digits.len(), |(i, _)| i);
+        let number = &digits[..num_len];
+        let word_len = flen + num_start + num_len;
+        words.push(Ok(Word {
+            letter: first.to_ascii_uppercase(),
+            text: &rest[..word_len],
+            value: parse_number(number),
+        }));
+        rest = &rest[word_len..];
+    }
+    words
+}
+
+/// A strict decimal: optional sign, digits with an optional fraction, no
+/// exponent.
+fn parse_number(s: &str) -> Option<Real> {
+    let body = s.strip_prefix(['+', '-']).unwrap_or(s);
+    let (int, frac) = body.split_once('.').unwrap_or((body, ""));
+    let digits = |t: &str| t.chars().all(|c| c.is_ascii_digit());
+    if (int.is_empty() && frac.is_empty()) || !digits(int) || !digits(frac) {
+        return None;
+    }
+    s.parse().ok()
+}
+
+/// `s` cut to [`MAX_QUOTE`] characters.
+fn quote(s: &str) -> String {
+    if s.chars().count() <= MAX_QUOTE {
+        s.to_string()
+    } else {
+        let mut q: String = s.chars().take(MAX_QUOTE).collect();
+        q.push('…');
+        q
+    }
+}
+
+/// Settings of [`write_basic`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BasicGcodeOptions {
+    /// Bead width `w` (mm).
+    pub road_width: Real,
+    /// Bead height `h` (mm); with `h = w` the bead is a circle of diameter
+    /// `w`, the paper's model of a road.
+    pub layer_height: Real,
+    /// Filament diameter `d` (mm).
+    pub filament_diameter: Real,
+    /// Feed rate of extruding moves (mm/min).
+    pub print_feed: Real,
+    /// Feed rate of travels (mm/min).
+    pub travel_feed: Real,
+}
+
+impl Default for BasicGcodeOptions {
+    /// The paper's 0.7 mm round road, 1.75 mm filament, 30 mm/s printing,
+    /// 100 mm/s travel.
+    fn default() -> Self {
+        Self {
+            road_width: 0.7,
+            layer_height: 0.7,
+            filament_diameter: 1.75,
+            print_feed: 1800.0,
+            travel_feed: 6000.0,
+        }
+    }
+}
+
+/// Why [`write_basic_checked`] refused to write.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum WriteError {
+    /// An option is not a positive finite number.
+    #[error("G-code option {name} must be a positive finite number, got {value}")]
+    NotPositive {
+        /// Option name.
+        name: &'static str,
+        /// The value given.
+        value: Real,
+    },
+    /// The layer height exceeds the road width, so the bead area formula
+    /// does not apply.
+    #[error("layer_height {layer_height} exceeds road_width {road_width}")]
+    TooFlat {
+        /// The layer height.
+        layer_height: Real,
+        /// The road width.
+        road_width: Real,
+    },
+    /// A path point has a NaN or infinite coordinate.
+    #[error("path {path}, point {point} is not finite ({value:?})")]
+    NonFinitePoint {
+        /// Index of the path.
+        path: usize,
+        /// Index of the point in the path.
+        point: usize,
+        /// The coordinates.
+        value: [Real; 3],
+    },
+}
+
+impl BasicGcodeOptions {
+    /// Checks that every value is positive and finite and that
+    /// `layer_height ≤ road_width`.
+    pub fn validate(&self) -> Result<(), WriteError> {
+        for (name, value) in [
+            ("road_width", self.road_width),
+            ("layer_height", self.layer_height),
+            ("filament_diameter", self.filament_diameter),
+            ("print_feed", self.print_feed),
+            ("travel_feed", self.travel_feed),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(WriteError::NotPositive { name, value });
+            }
+        }
+        if self.layer_height > self.road_width {
+            return Err(WriteError::TooFlat {
+                layer_height: self.layer_height,
+                road_width: self.road_width,
+            });
+        }
+        Ok(())
+    }
+
+    /// Bead cross-section `h·(w − h·(1 − π/4))` (mm²).
+    pub fn bead_area(&self) -> Real {
+        let (w, h) = (self.road_width, self.layer_height);
+        h * (w - h * (1.0 - std::f64::consts::FRAC_PI_4))
+    }
+
+    /// Filament length per mm of road: bead area over filament section.
+    pub fn e_per_mm(&self) -> Real {
+        let d = self.filament_diameter;
+        self.bead_area() / (std::f64::consts::FRAC_PI_4 * d * d)
+    }
+}
+
+/// [`write_basic`] after checking the options and that every point is
+/// finite.
+pub fn write_basic_checked(
+    paths: &[Vec<Vec3>],
+    opts: &BasicGcodeOptions,
+) -> Result<String, WriteError> {
+    opts.validate()?;
+    for (path, pts) in paths.iter().enumerate() {
+        if let Some(point) = pts.iter().position(|p| !p.is_finite()) {
+            return Err(WriteError::NonFinitePoint {
+                path,
+                point,
+                value: pts[point].to_array(),
+            });
+        }
+    }
+    Ok(write_basic(paths, opts))
+}
+
+/// Minimal Marlin G-code for `paths` (mm, machine coordinates): see the
+/// module docs. Coordinates are written to 0.001 mm, `E` to 0.00001 mm;
+/// a point that rounds to the previous written point, or whose filament
+/// rounds to 0, is merged into the next one (its filament carried over). Paths with fewer than two points
+/// are skipped. Expects valid options and finite points (see
+/// [`write_basic_checked`]); otherwise the output is meaningless, though
+/// producing it never panics.
+pub fn write_basic(paths: &[Vec<Vec3>], opts: &BasicGcodeOptions) -> String {
+    use std::fmt::Write as _;
+    let e_per_mm = opts.e_per_mm();
+    let mut out = String::new();
+    let printable = paths.iter().filter(|p| p.len() >= 2).count();
+    // Writing into a String cannot fail.
+    let _ = writeln!(out, "; vdpg basic G-code: {printable} paths");
+    let _ = writeln!(
+        out,
+        "; road width {} mm, layer height {} mm, filament {} mm, {:.5} mm E per mm",
+        opts.road_width, opts.layer_height, opts.filament_diameter, e_per_mm
+    );
+    out.push_str("G21 ; millimetres\nG90 ; absolute XYZ\nM83 ; relative E\n");
+    let fmt = |p: Vec3| [p.x, p.y, p.z].map(|v| format!("{v:.3}"));
+    for pts in paths.iter().filter(|p| p.len() >= 2) {
+        let mut last = fmt(pts[0]);
+        let _ = writeln!(
+            out,
+            "G0 X{} Y{} Z{} F{:.0}",
+            last[0], last[1], last[2], opts.travel_feed
+        );
+        let mut pending = 0.0;
+        for w in pts.windows(2) {
+            pending += (w[1] - w[0]).length() * e_per_mm;
+            let here = fmt(w[1]);
+            let e = format!("{pending:.5}");
+            // Nothing visible to move or extrude: merge into the next point
+            // (a written E of 0 would read back as a travel).
+            if here == last || e == "0.00000" {
+                continue;
+            }
+            let _ = writeln!(
+                out,
+                "G1 X{} Y{} Z{} E{e} F{:.0}",
+                here[0], here[1], here[2], opts.print_feed
+            );
+            pending = 0.0;
+            last = here;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;
