@@ -421,8 +421,9 @@ pub struct Spacing {
 }
 
 /// Spacing of `paths` (any coordinates: spacing is translation-invariant),
-/// counting neighbours at most `radius` away. Checks the points as
-/// [`compute`] does.
+/// counting neighbours at most `radius` away; the same computation as in
+/// [`compute`]. Refuses non-finite points and a radius that is not positive
+/// and finite.
 pub fn spacing(paths: &[Vec<Vec3>], radius: Real) -> Result<Spacing, MetricsError> {
     if !(radius.is_finite() && radius > 0.0) {
         return Err(MetricsError::NotPositive {
@@ -641,7 +642,7 @@ impl CandidateIndex {
             count = count.saturating_add((s.len / part).ceil().max(1.0) as u64);
             if count > MAX_INDEX_POINTS {
                 return Err(MetricsError::TooManySamples {
-                    what: "kd-tree points (segments split at road_width)",
+                    what: "kd-tree points (segments split into pieces)",
                     count,
                     max: MAX_INDEX_POINTS,
                 });
