@@ -21,14 +21,20 @@ fn main() -> ExitCode {
     let t = std::time::Instant::now();
     let result = plan::plan(&field, &params);
     let secs = t.elapsed().as_secs_f64();
-    let m = match metrics::evaluate(&result.paths, &field, &MetricsConfig::default()) {
+    let m = match metrics::compute(&field, &result.paths, &MetricsConfig::default()) {
         Ok(m) => m,
         Err(e) => {
             eprintln!("metrics failed: {e}");
             return ExitCode::FAILURE;
         }
     };
-    let before = metrics::spacing(&result.streamlines, params.d_sep());
+    let before = match metrics::spacing(&result.streamlines, params.d_sep()) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("spacing failed: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     println!(
         "MBB 60x8x1, Table 1 parameters: {} paths in {secs:.2} s",
         m.path_count
@@ -38,7 +44,7 @@ fn main() -> ExitCode {
         m.coverage * 100.0,
         m.overlap * 100.0,
         m.over_deposition * 100.0,
-        m.alignment_error_deg
+        m.alignment_error_deg.unwrap_or(f64::NAN)
     );
     let mut ok = true;
     for (what, min) in [("before", before.min), ("after", m.min_spacing)] {

@@ -4,7 +4,9 @@
 //! silently keeps a default; plus `key=value` overrides as the CLI's `--set`
 //! gives them.
 
+use crate::metrics::{MetricsConfig, MetricsError};
 use crate::params::PlanConfig;
+use crate::Real;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -14,6 +16,45 @@ use thiserror::Error;
 pub struct Config {
     /// The `[plan]` table: planner parameters.
     pub plan: PlanConfig,
+    /// The `[metrics]` table: settings of the quality figures.
+    pub metrics: MetricsSettings,
+}
+
+/// The `[metrics]` table. The road width and the spacing radius follow
+/// `plan.d_sep` unless set, so changing the road width in one place changes
+/// both the plan and how it is judged.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MetricsSettings {
+    /// Diameter of the swept disc (mm); `plan.d_sep` if unset.
+    pub road_width: Option<Real>,
+    /// Largest lattice spacing of the coverage estimator (mm).
+    pub coverage_cell: Real,
+    /// Neighbours farther than this (mm) do not count for spacing figures;
+    /// `plan.d_sep` if unset.
+    pub spacing_radius: Option<Real>,
+}
+
+impl Default for MetricsSettings {
+    fn default() -> Self {
+        Self {
+            road_width: None,
+            coverage_cell: MetricsConfig::default().coverage_cell,
+            spacing_radius: None,
+        }
+    }
+}
+
+impl MetricsSettings {
+    /// The validated metrics configuration for a plan with seed separation
+    /// `d_sep`.
+    pub fn resolve(&self, d_sep: Real) -> Result<MetricsConfig, MetricsError> {
+        MetricsConfig::new(
+            self.road_width.unwrap_or(d_sep),
+            self.coverage_cell,
+            self.spacing_radius.unwrap_or(d_sep),
+        )
+    }
 }
 
 /// Why a configuration was refused.
@@ -42,8 +83,12 @@ impl Config {
     pub fn from_toml(text: &str, overrides: &[String]) -> Result<Self, ConfigError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        let defaults = toml::Table::try_from(Config::default())
-            .map_err(|e| ConfigError::Parse(e.to_string()))?;
+        // Every key, optional ones included, for resolving `--set` keys.
+        let mut schema = Config::default();
+        schema.metrics.road_width = Some(0.0);
+        schema.metrics.spacing_radius = Some(0.0);
+        let defaults =
+            toml::Table::try_from(schema).map_err(|e| ConfigError::Parse(e.to_string()))?;
         for o in overrides {
             let (key, raw) = o
                 .split_once('=')
@@ -122,6 +167,9 @@ mod tests {
         assert_eq!(c.plan.d_term, 0.3);
         assert_eq!(c.plan.seed_order, SeedOrder::OpenList);
         assert_eq!(c.plan.d_lin, PlanConfig::default().d_lin);
+        let c = Config::from_toml("", &["metrics.road_width=0.5".into()]).unwrap();
+        assert_eq!(c.metrics.resolve(0.7).unwrap().road_width, 0.5);
+        assert_eq!(c.metrics.resolve(0.7).unwrap().spacing_radius, 0.7);
     }
 
     #[test]

@@ -134,14 +134,14 @@ mod tests {
     #[test]
     fn straight_line_becomes_one_chord() {
         let line: Vec<Vec3> = (0..50).map(|i| Vec3::X * i as Real * 0.25).collect();
-        let out = linearize(&[line.clone()], 0.2, 0.4);
+        let out = linearize(std::slice::from_ref(&line), 0.2, 0.4);
         assert_eq!(out[0], vec![line[0], line[49]]);
     }
 
     #[test]
     fn chord_height_is_bounded() {
         let line = arc(10.0, 0.0, 400);
-        let out = linearize(&[line.clone()], 0.2, 0.4);
+        let out = linearize(std::slice::from_ref(&line), 0.2, 0.4);
         assert!(
             out[0].len() < 40 && out[0].len() > 5,
             "{} points",
@@ -166,7 +166,7 @@ mod tests {
         // of the outer arc would cut to 0.4 − 0.2 from the inner one.
         let inner = arc(10.0, 0.0, 600);
         let outer = arc(10.401, 0.0, 600); // polylines ≥ 0.4 apart
-        let free = linearize(&[outer.clone()], 0.2, 0.4);
+        let free = linearize(std::slice::from_ref(&outer), 0.2, 0.4);
         let dist = |a: &[Vec3], b: &[Vec3]| {
             let mut m = Real::INFINITY;
             for s in a.windows(2) {

@@ -222,12 +222,9 @@ impl<I: SegmentIndex> Placer<'_, I> {
     /// returns the new curve points.
     fn check_step(
         &self,
-        x: Vec3,
-        tx: Vec3,
+        (x, tx, arc): (Vec3, Vec3, Real),
         step: &crate::integrate::Step,
-        arc: Real,
-        sign: Real,
-        path: u32,
+        (sign, path): (Real, u32),
         out: &mut Vec<(Vec3, Real)>,
     ) -> Result<(), Refusal> {
         let d_term = self.params.d_term();
@@ -295,7 +292,7 @@ impl<I: SegmentIndex> Placer<'_, I> {
             let result = rk4_step(self.df, &domain_inside, x, d, h_now)
                 .map_err(Refusal::Step)
                 .and_then(|step| {
-                    self.check_step(x, tx, &step, half.length, sign, path, &mut new_points)
+                    self.check_step((x, tx, half.length), &step, (sign, path), &mut new_points)
                         .map(|()| step)
                 });
             match result {
@@ -547,9 +544,11 @@ mod tests {
     #[test]
     fn short_paths_are_dropped() {
         let f = block(1, 1, 1, 1.0, Vec3::X);
-        let mut cfg = crate::PlanConfig::default();
-        cfg.l_min = 5.0;
-        cfg.max_path_length = 10.0;
+        let cfg = crate::PlanConfig {
+            l_min: 5.0,
+            max_path_length: 10.0,
+            ..Default::default()
+        };
         let (lines, stats) = run(&f, &PlanParams::new(cfg).unwrap());
         assert!(lines.is_empty());
         assert_eq!(stats.paths_too_short, 1, "{stats:?}");
@@ -558,8 +557,10 @@ mod tests {
     #[test]
     fn boundary_inset_keeps_paths_inside() {
         let f = block(4, 2, 1, 2.0, Vec3::X);
-        let mut cfg = crate::PlanConfig::default();
-        cfg.boundary_inset = 0.35;
+        let cfg = crate::PlanConfig {
+            boundary_inset: 0.35,
+            ..Default::default()
+        };
         let (lines, _) = run(&f, &PlanParams::new(cfg).unwrap());
         assert!(!lines.is_empty());
         for l in &lines {

@@ -10,11 +10,3 @@
 /// Version of the wire protocol; every message header will carry it and a
 /// peer with a different version is refused.
 pub const PROTOCOL_VERSION: u32 = 1;
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn protocol_version_is_positive() {
-        assert!(super::PROTOCOL_VERSION >= 1);
-    }
-}

@@ -66,8 +66,8 @@ fn translating_the_grid_translates_the_plan() {
         }
     }
     let cfg = vdpg::metrics::MetricsConfig::default();
-    let ma = vdpg::metrics::evaluate(&a.paths, &field, &cfg).unwrap();
-    let mb = vdpg::metrics::evaluate(&b.paths, &moved, &cfg).unwrap();
+    let ma = vdpg::metrics::compute(&field, &a.paths, &cfg).unwrap();
+    let mb = vdpg::metrics::compute(&moved, &b.paths, &cfg).unwrap();
     assert!(
         (ma.coverage - mb.coverage).abs() < 1e-3,
         "{} vs {}",

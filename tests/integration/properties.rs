@@ -40,7 +40,7 @@ fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseEr
         ("streamlines", &result.streamlines),
         ("linearised", &result.paths),
     ] {
-        let s = vdpg::metrics::spacing(lines, d_term * 2.0);
+        let s = vdpg::metrics::spacing(lines, d_term * 2.0).expect("spacing");
         if let Some(min) = s.min {
             prop_assert!(
                 min >= d_term - 1e-9,

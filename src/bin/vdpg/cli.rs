@@ -143,7 +143,7 @@ fn load(args: &FieldArgs) -> Result<Loaded> {
     let params = PlanParams::new(config.plan.clone()).context("invalid [plan] parameters")?;
     let metrics = config
         .metrics
-        .validate(params.d_sep())
+        .resolve(params.d_sep())
         .context("invalid [metrics] settings")?;
     let threshold = params.solid_threshold();
     let (field, source) = match (&args.case, &args.field) {
@@ -230,8 +230,10 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         None
     } else {
         let t = Instant::now();
-        let before = metrics::spacing(&result.streamlines, loaded.metrics.spacing_radius);
-        let after = metrics::evaluate(&result.paths, field, &loaded.metrics)
+        let before = metrics::spacing(&result.streamlines, loaded.metrics.spacing_radius)
+            .context("computing spacing")
+            .code(EXIT_FAILURE)?;
+        let after = metrics::compute(field, &result.paths, &loaded.metrics)
             .context("computing metrics")
             .code(EXIT_FAILURE)?;
         Some((before, after, t.elapsed().as_secs_f64()))
@@ -244,7 +246,9 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         "plan_seconds": plan_seconds,
         "stats": result.stats,
         "metrics": figures.as_ref().map(|f| &f.1),
-        "spacing_before_linearization": figures.as_ref().map(|f| &f.0),
+        "spacing_before_linearization": figures.as_ref().map(|f| json!({
+            "min_spacing": f.0.min, "p1_spacing": f.0.p1, "measured_segments": f.0.measured,
+        })),
         "metrics_seconds": figures.as_ref().map(|f| f.2),
     });
     if let Some(path) = &args.paths {
@@ -323,10 +327,10 @@ fn fmt_opt(v: Option<f64>) -> String {
     v.map_or_else(|| "n/a".to_owned(), |v| format!("{v:.4}"))
 }
 
-fn print_metrics(m: &PlanMetrics, before: Option<&metrics::SpacingStats>, secs: f64) {
+fn print_metrics(m: &PlanMetrics, before: Option<&metrics::Spacing>, secs: f64) {
     println!(
         "  paths: {}  total length {:.1} mm  (mean {:.2}, min {:.2}, max {:.2})",
-        m.path_count, m.total_length, m.mean_length, m.min_length, m.max_length
+        m.path_count, m.total_length, m.mean_path_length, m.min_path_length, m.max_path_length
     );
     if let Some(b) = before {
         println!(
@@ -353,8 +357,9 @@ fn print_metrics(m: &PlanMetrics, before: Option<&metrics::SpacingStats>, secs: 
         m.solid_volume, m.union_volume_in_solid, m.tube_volume
     );
     println!(
-        "  alignment error {:.2}°  (metrics took {:.2} s)",
-        m.alignment_error_deg, secs
+        "  alignment error {}°  (metrics took {:.2} s)",
+        fmt_opt(m.alignment_error_deg),
+        secs
     );
 }
 
@@ -379,7 +384,7 @@ fn cmd_metrics(args: MetricsArgs) -> std::result::Result<(), Failure> {
         unreachable!("clap requires --paths or --gcode")
     };
     let t = Instant::now();
-    let m = metrics::evaluate(&paths, &loaded.field, &loaded.metrics)
+    let m = metrics::compute(&loaded.field, &paths, &loaded.metrics)
         .context("computing metrics")
         .code(EXIT_INPUT)?;
     if args.json {
