@@ -5,7 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::time::Duration;
-use vdpg::{cases, plan, PlanParams};
+use vdpg::{cases, plan, PlanConfig, PlanParams, ProximityKind};
 
 fn bench_plan(c: &mut Criterion) {
     let params = PlanParams::default();
@@ -26,6 +26,16 @@ fn bench_plan(c: &mut Criterion) {
         group.throughput(Throughput::Elements(steps as u64));
         group.bench_function(*name, |b| b.iter(|| plan::plan(field, &params)));
     }
+    // The same MBB plan with the k-d tree index, as a same-run baseline.
+    let kd = PlanParams::new(PlanConfig {
+        proximity: ProximityKind::KdTree,
+        ..PlanConfig::default()
+    })
+    .expect("valid parameters");
+    let field = &fixtures[0].1;
+    let steps = plan::plan(field, &kd).stats.integration_steps;
+    group.throughput(Throughput::Elements(steps as u64));
+    group.bench_function("mbb-60x8x1-kd-tree", |b| b.iter(|| plan::plan(field, &kd)));
     group.finish();
 }
 
