@@ -78,6 +78,10 @@ struct PlanArgs {
     /// Write an SVG preview (XY projection, paths coloured by layer).
     #[arg(long, value_name = "FILE")]
     svg: Option<PathBuf>,
+    /// Draw only the layer around this Z in the SVG preview (paths whose
+    /// mean Z lies within half a layer of it).
+    #[arg(long, value_name = "Z", requires = "svg")]
+    layer: Option<f64>,
     /// Write a basic G-code file (Marlin flavour, paths in ascending Z).
     #[arg(long, value_name = "FILE")]
     gcode: Option<PathBuf>,
@@ -272,6 +276,8 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         let opts = preview::PreviewOptions {
             title: Some(title),
             road_width: params.d_sep(),
+            layer: args.layer,
+            layer_height: params.d_sep() * (std::f64::consts::PI / 3.0).sin(),
             ..Default::default()
         };
         write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
