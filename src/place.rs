@@ -542,6 +542,54 @@ mod tests {
     }
 
     #[test]
+    fn a_closed_orbit_stops_before_it_overlaps_itself() {
+        // Circles around (4, 4): one seed at radius 2 traces an orbit that
+        // must end when it comes back within d_term of its start.
+        let g = Grid::new(8, 8, 1, 1.0, Vec3::ZERO).unwrap();
+        let c = Vec3::new(4.0, 4.0, 0.5);
+        let o = (0..64)
+            .map(|i| {
+                let r = g.element_center_local(g.element_coords(i)) - c;
+                Vec3::new(-r.y, r.x, 0.0)
+            })
+            .collect();
+        let f = OrientationField::new(g, vec![1.0; 64], o, 0.5).unwrap();
+        let df = DirectionField::new(&f);
+        let seed = c + Vec3::new(2.0, 0.0, 0.0);
+        let (lines, stats) = place(&df, &PlanParams::default(), vec![seed], &mut |_| {});
+        assert!(stats.ends.near_self >= 1, "{stats:?}");
+        let first = &lines[0];
+        let circumference = 2.0 * std::f64::consts::PI * 2.0;
+        assert!(
+            first.length < circumference,
+            "{} >= {circumference}",
+            first.length
+        );
+        assert!(
+            first.length > circumference - 2.0,
+            "stopped far too early: {}",
+            first.length
+        );
+        // No two pieces of the path more than self_gap apart along it come
+        // closer than d_term.
+        let pts = &first.points;
+        let mut arc = vec![0.0];
+        for w in pts.windows(2) {
+            arc.push(arc.last().unwrap() + (w[1] - w[0]).length());
+        }
+        let gap = PlanParams::default().self_gap();
+        for i in 0..pts.len() - 1 {
+            for j in i + 1..pts.len() - 1 {
+                if arc[j] - arc[i + 1] > gap {
+                    let d =
+                        segment_segment_distance_sq(pts[i], pts[i + 1], pts[j], pts[j + 1]).sqrt();
+                    assert!(d >= 0.4 - 1e-9, "pieces {i} and {j} are {d} apart");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn short_paths_are_dropped() {
         let f = block(1, 1, 1, 1.0, Vec3::X);
         let cfg = crate::PlanConfig {
