@@ -478,6 +478,19 @@ mod tests {
         OrientationField::new(g, vec![1.0; n], vec![d; n], 0.5).unwrap()
     }
 
+    /// Circles around the axis x = y = 4 of an 8 × 8 × 1 block.
+    fn vortex() -> OrientationField {
+        let g = Grid::new(8, 8, 1, 1.0, Vec3::ZERO).unwrap();
+        let c = Vec3::new(4.0, 4.0, 0.0);
+        let o = (0..64)
+            .map(|i| {
+                let r = g.element_center_local(g.element_coords(i)) - c;
+                Vec3::new(-r.y, r.x, 0.0)
+            })
+            .collect();
+        OrientationField::new(g, vec![1.0; 64], o, 0.5).unwrap()
+    }
+
     fn min_distinct_spacing(lines: &[Streamline]) -> Real {
         let mut best = Real::INFINITY;
         for (i, a) in lines.iter().enumerate() {
@@ -524,16 +537,7 @@ mod tests {
 
     #[test]
     fn spacing_never_below_d_term_on_a_curved_field() {
-        // Rotational field: circles around the block's centre axis.
-        let g = Grid::new(8, 8, 1, 1.0, Vec3::ZERO).unwrap();
-        let c = Vec3::new(4.0, 4.0, 0.0);
-        let o = (0..64)
-            .map(|i| {
-                let r = g.element_center_local(g.element_coords(i)) - c;
-                Vec3::new(-r.y, r.x, 0.0)
-            })
-            .collect();
-        let f = OrientationField::new(g, vec![1.0; 64], o, 0.5).unwrap();
+        let f = vortex();
         let (lines, stats) = run(&f, &PlanParams::default());
         assert!(lines.len() > 3, "{stats:?}");
         let d = min_distinct_spacing(&lines);
@@ -543,17 +547,10 @@ mod tests {
 
     #[test]
     fn a_closed_orbit_stops_before_it_overlaps_itself() {
-        // Circles around (4, 4): one seed at radius 2 traces an orbit that
-        // must end when it comes back within d_term of its start.
-        let g = Grid::new(8, 8, 1, 1.0, Vec3::ZERO).unwrap();
+        // One seed at radius 2 traces an orbit that must end when it comes
+        // back within d_term of its start.
+        let f = vortex();
         let c = Vec3::new(4.0, 4.0, 0.5);
-        let o = (0..64)
-            .map(|i| {
-                let r = g.element_center_local(g.element_coords(i)) - c;
-                Vec3::new(-r.y, r.x, 0.0)
-            })
-            .collect();
-        let f = OrientationField::new(g, vec![1.0; 64], o, 0.5).unwrap();
         let df = DirectionField::new(&f);
         let seed = c + Vec3::new(2.0, 0.0, 0.0);
         let (lines, stats) = place(&df, &PlanParams::default(), vec![seed], &mut |_| {});
