@@ -49,6 +49,7 @@ pub mod io;
 pub mod linearize;
 pub mod metrics;
 pub mod nodes;
+pub mod order;
 pub mod place;
 pub mod plan;
 pub mod preview;
