@@ -47,11 +47,13 @@
 //! first point and a `G1 X Y Z E F` per further point, with
 //! `E = length · A / (π d²/4)` for the slicers' rounded-rectangle bead
 //! `A = h·(w − h·(1 − π/4))` (road width `w`, layer height `h`, filament
-//! diameter `d`). It does no Z-hop, retraction or ordering: it stands in
-//! until the full emitter lands.
+//! diameter `d`). It does no Z-hop, retraction or ordering; the printable
+//! emitter is [`emit`] (ordering, placement on the bed, printer profiles).
 
 use crate::{Real, Vec3};
 use thiserror::Error;
+
+pub mod emit;
 
 /// Millimetres per inch.
 const MM_PER_INCH: Real = 25.4;

@@ -53,6 +53,7 @@ pub mod order;
 pub mod place;
 pub mod plan;
 pub mod preview;
+pub mod printer;
 pub mod proximity;
 pub mod seed;
 

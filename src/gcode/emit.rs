@@ -1,0 +1,643 @@
+//! The G-code emitter: an ordered, placed, printable file for a planar
+//! plan, in the Marlin/RepRap flavour (which Klipper also accepts).
+//!
+//! The model, in the order [`emit`] applies it (docs/gcode.md has the
+//! reasoning):
+//!
+//! 1. **Order** — [`crate::order::order`]: layers by Z, ascending; within a
+//!    layer greedy nearest end, then 2-opt / Or-opt. A path whose Z varies
+//!    by more than [`EmitOptions::order`]'s `planar_tolerance` makes the
+//!    plan non-planar and the emitter refuses it ([`EmitError::NonPlanar`]):
+//!    three-axis moves along a tilted road would need a different bead
+//!    model and collision checks vdpg does not have.
+//! 2. **Road** — width `w` ([`EmitOptions::road_width`], the plan's
+//!    `d_sep`), height `h` ([`EmitOptions::layer_height`], the plan's layer
+//!    pitch `d_sep·sin 60°`); bead area `A = h·(w − h·(1 − π/4))`; E per mm
+//!    of road `A / (π d²/4) · multiplier`. Refused when `h` exceeds the
+//!    nozzle bore, `w` exceeds twice the bore or `h > w`.
+//! 3. **Placement** — the plan is translated, never scaled or rotated: the
+//!    XY centre of its bounding box goes to the bed centre, and the lowest
+//!    layer's road centres go to `h/2` above the bed. G-code `Z` is the
+//!    nozzle tip, which sits on the road's top, so layer `k` is written at
+//!    `Z = (z_k − z_0) + h`. The translation is reported
+//!    ([`EmitReport::offset`], machine = plan + offset) and written into
+//!    the file as `;vdpg:offset X.. Y.. Z..` so readers can undo it
+//!    ([`read_offset`]). Every road (± `w/2`) and every lifted travel must
+//!    lie inside `0..bed_x`, `0..bed_y`, `0..max_z`, or the emitter refuses
+//!    ([`EmitError::OutsideBuildVolume`]).
+//! 4. **Feeds** — print feed `min(speed.print, max_volumetric_flow / A)`,
+//!    the first layer at `min(speed.first_layer, …)`.
+//! 5. **Short-segment floor** — the shortest segment written is
+//!    `feed / max_segment_rate`: interior points closer than that to the
+//!    last kept point are dropped (a final piece shorter than the floor is
+//!    merged into the one before it), so the firmware's planner is never
+//!    asked for more segments per second than it sustains. A path shorter
+//!    than the floor keeps its two end points. [`MergeReport`] says how many
+//!    points went and how far the new chords lie from them at most.
+//! 6. **Travel** — between paths a travel of more than
+//!    `retraction.min_travel` (and every layer change) retracts, lifts by
+//!    `z_hop`, moves, lowers and unretracts; shorter travels move straight.
+//!    With absolute E, `G92 E0` resets E at every layer change.
+//! 7. **Comments and progress** — `;LAYER_CHANGE`, `;Z:`, `;HEIGHT:`,
+//!    `;TYPE:Solid infill` (a type PrusaSlicer's viewer knows; vdpg's roads
+//!    fill the solid), `;WIDTH:`, and `M73 P<percent> R<minutes left>` at
+//!    every layer, from the time estimate.
+//!
+//! **Time and filament estimate.** Acceleration-free: every move takes its
+//! length over its feed (Z-only moves at `speed.z`, retractions at
+//! `retraction.speed`); heating, homing, the templates and the first XY move
+//! (from wherever homing left the nozzle) are not counted.
+//! Real printers accelerate, so on short segments and many travels the
+//! real time is longer (often by 10–30 %); the figure is a lower bound, not
+//! a prediction. Filament is the sum of extruded E (retractions excluded).
+
+use crate::order::{order, OrderError, OrderOptions, Travel};
+use crate::printer::PrinterProfile;
+use crate::{Real, Vec3};
+use std::fmt::Write as _;
+use thiserror::Error;
+
+/// Inputs of [`emit`] besides the paths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmitOptions<'a> {
+    /// The printer.
+    pub printer: &'a PrinterProfile,
+    /// Road width `w` (mm): the plan's `d_sep`.
+    pub road_width: Real,
+    /// Road height `h` (mm): the plan's layer pitch, `d_sep·sin 60°`.
+    pub layer_height: Real,
+    /// Ordering settings (tolerances, 2-opt budget).
+    pub order: OrderOptions,
+}
+
+/// What the short-segment floor merged.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MergeReport {
+    /// Shortest segment of the first layer (mm): first-layer feed over the
+    /// segment rate.
+    pub min_segment_first_layer: Real,
+    /// Shortest segment of the other layers (mm).
+    pub min_segment: Real,
+    /// Points removed.
+    pub points_removed: usize,
+    /// Paths that lost at least one point.
+    pub paths_changed: usize,
+    /// Paths left with one segment shorter than the floor (they were
+    /// shorter than it end to end).
+    pub short_paths: usize,
+    /// Largest distance from a removed point to the chord that replaced it
+    /// (mm).
+    pub max_deviation: Real,
+}
+
+/// Figures of an emitted file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmitReport {
+    /// Layers written.
+    pub layers: usize,
+    /// Paths written (paths with fewer than two points are skipped).
+    pub paths: usize,
+    /// Machine = plan + offset (mm).
+    pub offset: Vec3,
+    /// Travel of the print order (plan coordinates; translation does not
+    /// change it).
+    pub travel: Travel,
+    /// Travel of the input order, layered the same way.
+    pub input_travel: Travel,
+    /// Travel of the greedy tours before 2-opt / Or-opt.
+    pub greedy_travel: Travel,
+    /// Whether the improvement's evaluation budget ran out in some layer.
+    pub order_budget_exhausted: bool,
+    /// Travels that retracted (layer changes included).
+    pub retractions: usize,
+    /// Length printed (mm of road).
+    pub print_length: Real,
+    /// Printing feed of the layers above the first (mm/s), after the flow
+    /// limit.
+    pub print_feed: Real,
+    /// Printing feed of the first layer (mm/s), after the flow limit.
+    pub first_layer_feed: Real,
+    /// Filament extruded (mm).
+    pub filament_length: Real,
+    /// Filament extruded (mm³).
+    pub filament_volume: Real,
+    /// Filament mass (g).
+    pub filament_mass: Real,
+    /// Acceleration-free print-time estimate (s); see the module docs.
+    pub print_time: Real,
+    /// Bead cross-section (mm²).
+    pub bead_area: Real,
+    /// E per mm of road (mm), multiplier included.
+    pub e_per_mm: Real,
+    /// The short-segment floor's report.
+    pub merged: MergeReport,
+}
+
+/// Why [`emit`] refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum EmitError {
+    /// The plan is not a stack of flat layers (or a path is not finite).
+    #[error("cannot write G-code for this plan: {0}; vdpg writes G-code for planar plans only")]
+    NonPlanar(#[source] OrderError),
+    /// The road does not suit the nozzle (or is not a positive size).
+    #[error(
+        "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
+         printer {printer:?}: {why}"
+    )]
+    Road {
+        /// Road width (mm).
+        width: Real,
+        /// Road height (mm).
+        height: Real,
+        /// Nozzle bore (mm).
+        nozzle: Real,
+        /// Profile name.
+        printer: String,
+        /// What is wrong, with a hint.
+        why: &'static str,
+    },
+    /// The plan does not fit the build volume.
+    #[error(
+        "the plan does not fit printer {printer:?}: it needs {needed:.2} mm along {axis}, \
+         the build volume has {available:.2} mm"
+    )]
+    OutsideBuildVolume {
+        /// Profile name.
+        printer: String,
+        /// `X`, `Y` or `Z`.
+        axis: char,
+        /// Extent the plan needs (roads, Z-hop included).
+        needed: Real,
+        /// Extent available.
+        available: Real,
+    },
+    /// There is nothing to print.
+    #[error("the plan has no path with two or more points: nothing to print")]
+    Empty,
+}
+
+/// The emitted file and its figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Emitted {
+    /// The G-code text.
+    pub text: String,
+    /// Its figures.
+    pub report: EmitReport,
+}
+
+/// Marker of the placement comment.
+const OFFSET_TAG: &str = ";vdpg:offset";
+
+/// Orders, places and writes `paths` as G-code (see the module docs).
+/// Never panics.
+pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, EmitError> {
+    let p = opts.printer;
+    let m = &p.machine;
+    let (w, h) = (opts.road_width, opts.layer_height);
+    let road = |why| EmitError::Road {
+        width: w,
+        height: h,
+        nozzle: m.nozzle_diameter,
+        printer: p.name.clone(),
+        why,
+    };
+    if !(w.is_finite() && h.is_finite() && w > 0.0 && h > 0.0) {
+        return Err(road("width and height must be positive finite numbers"));
+    }
+    if h > w {
+        return Err(road("the layer is taller than the road is wide"));
+    }
+    if h > m.nozzle_diameter {
+        return Err(road(
+            "the layer is taller than the nozzle bore; use a profile with a larger nozzle \
+             (the default generic-175-08 fits d_sep 0.7) or a smaller plan.d_sep",
+        ));
+    }
+    if w > 2.0 * m.nozzle_diameter {
+        return Err(road(
+            "the road is more than twice the nozzle bore; use a larger nozzle or a smaller plan.d_sep",
+        ));
+    }
+    let ordering = order(paths, &opts.order).map_err(EmitError::NonPlanar)?;
+    if ordering.layers.is_empty() {
+        return Err(EmitError::Empty);
+    }
+
+    let area = h * (w - h * (1.0 - std::f64::consts::FRAC_PI_4));
+    let fil_area = std::f64::consts::FRAC_PI_4 * m.filament_diameter * m.filament_diameter;
+    let e_per_mm = area / fil_area * p.extrusion.multiplier;
+    let flow_feed = p.speed.max_volumetric_flow / area;
+    let print_feed = p.speed.print.min(flow_feed);
+    let first_feed = p.speed.first_layer.min(flow_feed);
+
+    // Placement.
+    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for o in ordering.sequence() {
+        for q in &paths[o.index] {
+            lo = lo.min(*q);
+            hi = hi.max(*q);
+        }
+    }
+    let z0 = ordering.layers[0].z;
+    let centre = (lo + hi) * 0.5;
+    let offset = Vec3::new(m.bed_x / 2.0 - centre.x, m.bed_y / 2.0 - centre.y, h - z0);
+    let top = ordering.layers.last().map_or(z0, |l| l.z) - z0 + h;
+    for (axis, needed, available) in [
+        ('X', hi.x - lo.x + w, m.bed_x),
+        ('Y', hi.y - lo.y + w, m.bed_y),
+        ('Z', top + p.retraction.z_hop, m.max_z),
+    ] {
+        if needed > available {
+            return Err(EmitError::OutsideBuildVolume {
+                printer: p.name.clone(),
+                axis,
+                needed,
+                available,
+            });
+        }
+    }
+
+    // Layers of placed, merged polylines.
+    let mut merged = MergeReport {
+        min_segment_first_layer: first_feed / m.max_segment_rate,
+        min_segment: print_feed / m.max_segment_rate,
+        ..Default::default()
+    };
+    let mut layers: Vec<(Real, Vec<Vec<Vec3>>)> = Vec::with_capacity(ordering.layers.len());
+    for (k, layer) in ordering.layers.iter().enumerate() {
+        let floor = if k == 0 {
+            merged.min_segment_first_layer
+        } else {
+            merged.min_segment
+        };
+        let roads = layer
+            .paths
+            .iter()
+            .map(|o| {
+                let mut pts: Vec<Vec3> = paths[o.index].iter().map(|&q| q + offset).collect();
+                if o.reversed {
+                    pts.reverse();
+                }
+                // Write at the layer's Z exactly (within planar tolerance).
+                let z = layer.z + offset.z;
+                pts.iter_mut().for_each(|q| q.z = z);
+                floor_segments(&pts, floor, &mut merged)
+            })
+            .collect();
+        layers.push((layer.z + offset.z, roads));
+    }
+
+    let ctx = Ctx {
+        p,
+        layers: &layers,
+        w,
+        h,
+        e_per_mm,
+        print_feed,
+        first_feed,
+        offset,
+    };
+    let (_, dry) = ctx.render(None);
+    let (text, run) = ctx.render(Some(dry.time));
+    let report = EmitReport {
+        layers: layers.len(),
+        paths: layers.iter().map(|l| l.1.len()).sum(),
+        offset,
+        travel: ordering.travel,
+        input_travel: ordering.input_travel,
+        greedy_travel: ordering.greedy_travel,
+        order_budget_exhausted: ordering.budget_exhausted,
+        retractions: run.retractions,
+        print_length: run.print_length,
+        print_feed,
+        first_layer_feed: first_feed,
+        filament_length: run.filament,
+        filament_volume: run.filament * fil_area,
+        filament_mass: run.filament * fil_area * m.filament_density / 1000.0,
+        print_time: run.time,
+        bead_area: area,
+        e_per_mm,
+        merged,
+    };
+    Ok(Emitted { text, report })
+}
+
+/// The placement offset written by [`emit`] (`;vdpg:offset X.. Y.. Z..`),
+/// if `text` has one: machine = plan + offset.
+pub fn read_offset(text: &str) -> Option<Vec3> {
+    let line = text
+        .lines()
+        .take(200)
+        .find_map(|l| l.trim().strip_prefix(OFFSET_TAG))?;
+    let mut v = [None; 3];
+    for word in line.split_whitespace() {
+        let (axis, num) = word.split_at_checked(1)?;
+        let i = match axis {
+            "X" => 0,
+            "Y" => 1,
+            "Z" => 2,
+            _ => continue,
+        };
+        v[i] = num.parse::<Real>().ok().filter(|x| x.is_finite());
+    }
+    Some(Vec3::new(v[0]?, v[1]?, v[2]?))
+}
+
+/// `pts` with interior points dropped so that no segment is shorter than
+/// `floor` where avoidable; updates `report`.
+fn floor_segments(pts: &[Vec3], floor: Real, report: &mut MergeReport) -> Vec<Vec3> {
+    let n = pts.len();
+    if n < 2 {
+        return pts.to_vec();
+    }
+    let mut kept: Vec<usize> = vec![0];
+    for i in 1..n - 1 {
+        if pts[kept[kept.len() - 1]].distance(pts[i]) >= floor {
+            kept.push(i);
+        }
+    }
+    if kept.len() >= 2 && pts[kept[kept.len() - 1]].distance(pts[n - 1]) < floor {
+        kept.pop();
+    }
+    kept.push(n - 1);
+    let removed = n - kept.len();
+    if removed > 0 {
+        report.points_removed += removed;
+        report.paths_changed += 1;
+        for pair in kept.windows(2) {
+            let (a, b) = (pts[pair[0]], pts[pair[1]]);
+            for q in &pts[pair[0] + 1..pair[1]] {
+                let d = crate::geometry::point_segment_distance_sq(*q, a, b).sqrt();
+                report.max_deviation = report.max_deviation.max(d);
+            }
+        }
+    }
+    if kept.len() == 2 && pts[0].distance(pts[n - 1]) < floor {
+        report.short_paths += 1;
+    }
+    kept.into_iter().map(|i| pts[i]).collect()
+}
+
+/// Everything the writer needs.
+struct Ctx<'a> {
+    p: &'a PrinterProfile,
+    layers: &'a [(Real, Vec<Vec<Vec3>>)],
+    w: Real,
+    h: Real,
+    e_per_mm: Real,
+    print_feed: Real,
+    first_feed: Real,
+    offset: Vec3,
+}
+
+/// Counters of one rendering.
+#[derive(Default)]
+struct Run {
+    time: Real,
+    retractions: usize,
+    print_length: Real,
+    filament: Real,
+}
+
+/// Writer state: where the nozzle is and what E reads.
+struct Head {
+    pos: Option<Vec3>,
+    e: Real,
+    retracted: bool,
+}
+
+impl Ctx<'_> {
+    /// Writes the file; `total` (s) enables M73 progress.
+    fn render(&self, total: Option<Real>) -> (String, Run) {
+        let p = self.p;
+        let t = &p.temperature;
+        let abs = p.extrusion.absolute_e;
+        let mut out = String::new();
+        let mut run = Run::default();
+        let mut head = Head {
+            pos: None,
+            e: 0.0,
+            retracted: false,
+        };
+        // Writing into a String cannot fail.
+        let _ = writeln!(out, "; generated by vdpg {}", env!("CARGO_PKG_VERSION"));
+        let _ = writeln!(out, "; printer profile: {}", p.name);
+        let _ = writeln!(
+            out,
+            "{OFFSET_TAG} X{:.6} Y{:.6} Z{:.6} ; machine = plan + offset (mm)",
+            self.offset.x, self.offset.y, self.offset.z
+        );
+        let _ = writeln!(
+            out,
+            "; road width {:.4} mm, layer height {:.4} mm, {:.5} mm E per mm, {} layers",
+            self.w,
+            self.h,
+            self.e_per_mm,
+            self.layers.len()
+        );
+        if let Some(total) = total {
+            let _ = writeln!(
+                out,
+                "; estimated printing time (acceleration-free, lower bound) = {:.0} s",
+                total
+            );
+        }
+        if t.bed > 0 {
+            let _ = writeln!(out, "M140 S{} ; bed", t.bed);
+        }
+        let _ = writeln!(out, "M104 S{} ; nozzle", t.nozzle);
+        if t.bed > 0 {
+            let _ = writeln!(out, "M190 S{} ; wait for the bed", t.bed);
+        }
+        let _ = writeln!(out, "M109 S{} ; wait for the nozzle", t.nozzle);
+        // Validated profiles fill without error; fall back to the raw text.
+        let start = p
+            .fill(&p.gcode.start)
+            .unwrap_or_else(|_| p.gcode.start.clone());
+        out.push_str(start.trim_matches('\n'));
+        out.push('\n');
+        out.push_str("G21 ; millimetres\nG90 ; absolute XYZ\n");
+        out.push_str(if abs {
+            "M82 ; absolute E\n"
+        } else {
+            "M83 ; relative E\n"
+        });
+        out.push_str("G92 E0\nM107 ; fan off\n");
+        let travel_f = p.speed.travel * 60.0;
+        let mut prev_z = None;
+        for (k, (z, roads)) in self.layers.iter().enumerate() {
+            let z = *z;
+            let feed = if k == 0 {
+                self.first_feed
+            } else {
+                self.print_feed
+            };
+            // Leave the previous layer: retract before anything else.
+            if k > 0 {
+                self.retract(&mut out, &mut head, &mut run);
+            }
+            let _ = writeln!(out, ";LAYER_CHANGE");
+            let _ = writeln!(out, ";Z:{z:.3}");
+            let height = prev_z.map_or(self.h, |pz| z - pz);
+            let _ = writeln!(out, ";HEIGHT:{height:.3}");
+            prev_z = Some(z);
+            if let Some(total) = total {
+                let pct = if total > 0.0 {
+                    (100.0 * run.time / total).floor().clamp(0.0, 99.0)
+                } else {
+                    0.0
+                };
+                let left = ((total - run.time).max(0.0) / 60.0).ceil();
+                let _ = writeln!(out, "M73 P{pct:.0} R{left:.0}");
+            }
+            if abs {
+                // E is relative to this layer from here; a retracted head
+                // unretracts to E = retraction length.
+                let e0 = if head.retracted {
+                    -p.retraction.length
+                } else {
+                    0.0
+                };
+                let _ = writeln!(out, "G92 E{}", fmt_e(e0));
+                head.e = e0;
+            }
+            if k + 1 == t.fan_from_layer as usize && t.fan_percent > 0 {
+                let _ = writeln!(out, "M106 S{:.0}", 255.0 * t.fan_percent as Real / 100.0);
+            }
+            let _ = writeln!(out, ";TYPE:Solid infill");
+            let _ = writeln!(out, ";WIDTH:{:.3}", self.w);
+            for road in roads {
+                self.travel_to(&mut out, &mut head, &mut run, road[0], travel_f);
+                self.unretract(&mut out, &mut head, &mut run);
+                let mut at = road[0];
+                for &q in &road[1..] {
+                    let len = at.distance(q);
+                    let de = len * self.e_per_mm;
+                    let e = if abs { head.e + de } else { de };
+                    let _ = writeln!(
+                        out,
+                        "G1 X{:.3} Y{:.3} E{} F{:.0}",
+                        q.x,
+                        q.y,
+                        fmt_e(e),
+                        feed * 60.0
+                    );
+                    head.e = e;
+                    run.filament += de;
+                    run.print_length += len;
+                    run.time += len / feed;
+                    at = q;
+                }
+                head.pos = Some(at);
+            }
+        }
+        self.retract(&mut out, &mut head, &mut run);
+        out.push_str("M107 ; fan off\nM104 S0 ; nozzle off\n");
+        if t.bed > 0 {
+            out.push_str("M140 S0 ; bed off\n");
+        }
+        if total.is_some() {
+            out.push_str("M73 P100 R0\n");
+        }
+        let end = p.fill(&p.gcode.end).unwrap_or_else(|_| p.gcode.end.clone());
+        out.push_str(end.trim_matches('\n'));
+        out.push('\n');
+        (out, run)
+    }
+
+    fn retract(&self, out: &mut String, head: &mut Head, run: &mut Run) {
+        let r = &self.p.retraction;
+        if head.retracted || r.length <= 0.0 || head.pos.is_none() {
+            return;
+        }
+        let e = if self.p.extrusion.absolute_e {
+            head.e - r.length
+        } else {
+            -r.length
+        };
+        let _ = writeln!(out, "G1 E{} F{:.0} ; retract", fmt_e(e), r.speed * 60.0);
+        if self.p.extrusion.absolute_e {
+            head.e = e;
+        }
+        head.retracted = true;
+        run.retractions += 1;
+        run.time += r.length / r.speed;
+    }
+
+    fn unretract(&self, out: &mut String, head: &mut Head, run: &mut Run) {
+        let r = &self.p.retraction;
+        if !head.retracted {
+            return;
+        }
+        let e = if self.p.extrusion.absolute_e {
+            head.e + r.length
+        } else {
+            r.length
+        };
+        let _ = writeln!(out, "G1 E{} F{:.0} ; unretract", fmt_e(e), r.speed * 60.0);
+        if self.p.extrusion.absolute_e {
+            head.e = e;
+        }
+        head.retracted = false;
+        run.time += r.length / r.speed;
+    }
+
+    /// Moves to `target` without extruding: straight when short and in
+    /// the same layer, else retract, lift, move, lower.
+    fn travel_to(
+        &self,
+        out: &mut String,
+        head: &mut Head,
+        run: &mut Run,
+        target: Vec3,
+        feed: Real,
+    ) {
+        let r = &self.p.retraction;
+        let zf = self.p.speed.z;
+        let Some(from) = head.pos else {
+            // First move: lift above the first layer, go there, lower.
+            let lift = target.z + r.z_hop.max(self.h);
+            let _ = writeln!(out, "G0 Z{:.3} F{:.0}", lift, zf * 60.0);
+            let _ = writeln!(out, "G0 X{:.3} Y{:.3} F{feed:.0}", target.x, target.y);
+            let _ = writeln!(out, "G0 Z{:.3} F{:.0}", target.z, zf * 60.0);
+            // Up and down; the XY move from wherever homing left the
+            // nozzle is not counted (that position is the firmware's).
+            run.time += 2.0 * (lift - target.z) / zf;
+            head.pos = Some(target);
+            return;
+        };
+        let xy = (target - from).truncate().length();
+        let same_layer = (target.z - from.z).abs() < 1e-9;
+        if same_layer && xy <= r.min_travel {
+            let _ = writeln!(out, "G0 X{:.3} Y{:.3} F{feed:.0}", target.x, target.y);
+            run.time += xy / (feed / 60.0);
+        } else {
+            self.retract(out, head, run);
+            let lift = from.z.max(target.z) + r.z_hop;
+            if lift > from.z {
+                let _ = writeln!(out, "G0 Z{lift:.3} F{:.0}", zf * 60.0);
+                run.time += (lift - from.z) / zf;
+            }
+            let _ = writeln!(out, "G0 X{:.3} Y{:.3} F{feed:.0}", target.x, target.y);
+            run.time += xy / (feed / 60.0);
+            if lift > target.z {
+                let _ = writeln!(out, "G0 Z{:.3} F{:.0}", target.z, zf * 60.0);
+                run.time += (lift - target.z) / zf;
+            }
+        }
+        head.pos = Some(target);
+    }
+}
+
+/// E written to 0.00001 mm, without a negative zero.
+fn fmt_e(e: Real) -> String {
+    let s = format!("{e:.5}");
+    if s == "-0.00000" {
+        "0.00000".to_owned()
+    } else {
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests;
