@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vdpg::config::Config;
 use vdpg::metrics::{self, MetricsConfig, PlanMetrics};
-use vdpg::{cases, io, plan, preview, OrientationField, PlanParams, Vec3};
+use vdpg::gcode::emit::{self, EmitError, EmitOptions, EmitReport};
+use vdpg::printer::PrinterProfile;
+use vdpg::{cases, io, plan, preview, OrientationField, PlanParams};
 
 /// An error with the exit code it maps to.
 pub struct Failure {
@@ -50,6 +52,8 @@ enum Command {
     Metrics(MetricsArgs),
     /// List the built-in cases.
     Cases,
+    /// List the built-in printer profiles.
+    Printers,
 }
 
 #[derive(Args)]
@@ -82,9 +86,14 @@ struct PlanArgs {
     /// mean Z lies within half a layer of it).
     #[arg(long, value_name = "Z", requires = "svg")]
     layer: Option<f64>,
-    /// Write a basic G-code file (Marlin flavour, paths in ascending Z).
-    #[arg(long, value_name = "FILE")]
-    gcode: Option<PathBuf>,
+    /// Write the G-code (Marlin/RepRap flavour, Klipper-compatible): paths
+    /// ordered by layer with short travels, placed on the printer's bed.
+    #[arg(long, short = 'o', visible_alias = "gcode", value_name = "FILE")]
+    output: Option<PathBuf>,
+    /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
+    /// file (docs/gcode.md).
+    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
+    printer: String,
     /// Write the summary (parameters, counters, metrics) as JSON.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -119,6 +128,20 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");
+            }
+            Ok(())
+        }
+        Command::Printers => {
+            for (name, _) in vdpg::printer::BUILTIN_PRINTERS {
+                let p = PrinterProfile::builtin(name)
+                    .with_context(|| format!("built-in profile {name}"))
+                    .code(EXIT_FAILURE)?;
+                let default = if name == vdpg::printer::DEFAULT_PRINTER {
+                    " (default)"
+                } else {
+                    ""
+                };
+                println!("{name}{default}: {}", p.name);
             }
             Ok(())
         }
@@ -175,6 +198,20 @@ fn load(args: &FieldArgs) -> Result<Loaded> {
         field,
         source,
     })
+}
+
+/// A built-in printer profile by name, or a profile file by path (a value
+/// ending in `.toml` or naming an existing file).
+fn load_printer(spec: &str) -> Result<PrinterProfile> {
+    let path = Path::new(spec);
+    if spec.ends_with(".toml") || path.is_file() {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read printer profile {}", path.display()))?;
+        PrinterProfile::from_toml(&text)
+            .with_context(|| format!("in printer profile {}", path.display()))
+    } else {
+        PrinterProfile::builtin(spec).context("--printer")
+    }
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed
@@ -243,6 +280,17 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         Some((before, after, t.elapsed().as_secs_f64()))
     };
 
+    let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
+    let layer_height = params.d_sep() * (std::f64::consts::PI / 3.0).sin();
+    let emitted = emit::emit(
+        &result.paths,
+        &EmitOptions {
+            printer: &printer,
+            road_width: params.d_sep(),
+            layer_height,
+            order: Default::default(),
+        },
+    );
     let summary = json!({
         "source": loaded.source,
         "plan": loaded.config.plan,
@@ -254,6 +302,11 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             "min_spacing": f.0.min, "p1_spacing": f.0.p1, "measured_segments": f.0.measured,
         })),
         "metrics_seconds": figures.as_ref().map(|f| f.2),
+        "printer": printer.name,
+        "gcode": match &emitted {
+            Ok(e) => report_json(&e.report),
+            Err(e) => json!({ "refused": format!("{e:#}") }),
+        },
     });
     if let Some(path) = &args.paths {
         let text = io::paths_to_json(
@@ -277,21 +330,10 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             title: Some(title),
             road_width: params.d_sep(),
             layer: args.layer,
-            layer_height: params.d_sep() * (std::f64::consts::PI / 3.0).sin(),
+            layer_height,
             ..Default::default()
         };
         write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
-            .code(EXIT_OUTPUT)?;
-    }
-    if let Some(path) = &args.gcode {
-        let mut ordered = result.paths.clone();
-        order_by_z(&mut ordered);
-        let opts = vdpg::gcode::BasicGcodeOptions {
-            road_width: params.d_sep(),
-            layer_height: params.d_sep() * (std::f64::consts::PI / 3.0).sin(),
-            ..Default::default()
-        };
-        write_atomic(path, vdpg::gcode::write_basic(&ordered, &opts).as_bytes())
             .code(EXIT_OUTPUT)?;
     }
     if let Some(path) = &args.summary {
@@ -318,15 +360,84 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         if let Some((before, after, secs)) = &figures {
             print_metrics(after, Some(before), *secs);
         }
+        match &emitted {
+            Ok(e) => print_gcode_report(&e.report, &printer.name),
+            Err(e) => println!("  no G-code: {e}"),
+        }
+    }
+    // The G-code last: when it is refused, every other output is written.
+    if let Some(path) = &args.output {
+        let e = emitted
+            .map_err(|e: EmitError| anyhow::Error::new(e))
+            .with_context(|| format!("not writing {}", path.display()))
+            .code(EXIT_INPUT)?;
+        write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)?;
     }
     Ok(())
 }
 
-/// Orders paths by ascending mean Z (the paper's layer order for planar
-/// plans); ties keep their order.
-fn order_by_z(paths: &mut [Vec<Vec3>]) {
-    let mean_z = |p: &Vec<Vec3>| p.iter().map(|q| q.z).sum::<f64>() / p.len().max(1) as f64;
-    paths.sort_by(|a, b| mean_z(a).total_cmp(&mean_z(b)));
+fn report_json(r: &EmitReport) -> serde_json::Value {
+    let travel = |t: &vdpg::order::Travel| json!({ "length": t.length, "count": t.count });
+    json!({
+        "layers": r.layers,
+        "paths": r.paths,
+        "offset": r.offset.to_array(),
+        "travel": travel(&r.travel),
+        "travel_input_order": travel(&r.input_travel),
+        "travel_greedy": travel(&r.greedy_travel),
+        "order_budget_exhausted": r.order_budget_exhausted,
+        "retractions": r.retractions,
+        "print_length": r.print_length,
+        "print_feed": r.print_feed,
+        "first_layer_feed": r.first_layer_feed,
+        "filament_length": r.filament_length,
+        "filament_volume": r.filament_volume,
+        "filament_mass": r.filament_mass,
+        "print_time_seconds": r.print_time,
+        "bead_area": r.bead_area,
+        "e_per_mm": r.e_per_mm,
+        "merged": {
+            "min_segment_first_layer": r.merged.min_segment_first_layer,
+            "min_segment": r.merged.min_segment,
+            "points_removed": r.merged.points_removed,
+            "paths_changed": r.merged.paths_changed,
+            "short_paths": r.merged.short_paths,
+            "max_deviation": r.merged.max_deviation,
+        },
+    })
+}
+
+fn print_gcode_report(r: &EmitReport, printer: &str) {
+    println!(
+        "  G-code ({printer}): {} layers, {} paths; travel {:.1} mm in {} moves \
+         (input order {:.1} mm, greedy {:.1} mm), {} retractions",
+        r.layers,
+        r.paths,
+        r.travel.length,
+        r.travel.count,
+        r.input_travel.length,
+        r.greedy_travel.length,
+        r.retractions
+    );
+    let t = r.print_time;
+    println!(
+        "  print time {}h{:02}m (acceleration-free estimate, a lower bound)  filament {:.2} m, {:.1} g",
+        (t / 3600.0).floor(),
+        ((t % 3600.0) / 60.0).round(),
+        r.filament_length / 1000.0,
+        r.filament_mass
+    );
+    let m = &r.merged;
+    println!(
+        "  segment floor {:.3} mm ({:.3} first layer): {} points merged in {} paths \
+         (max deviation {:.4} mm), {} paths shorter than the floor",
+        m.min_segment,
+        m.min_segment_first_layer,
+        m.points_removed,
+        m.paths_changed,
+        m.max_deviation,
+        m.short_paths
+    );
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -382,10 +493,27 @@ fn cmd_metrics(args: MetricsArgs) -> std::result::Result<(), Failure> {
         let text = std::fs::read_to_string(g)
             .with_context(|| format!("cannot read {}", g.display()))
             .code(EXIT_INPUT)?;
-        vdpg::gcode::read_toolpath(&text)
+        let paths = vdpg::gcode::read_toolpath(&text)
             .with_context(|| format!("invalid G-code file {}", g.display()))
             .code(EXIT_INPUT)?
-            .paths
+            .paths;
+        // Files vdpg wrote say where they placed the plan: undo it, so the
+        // paths meet the field again.
+        match emit::read_offset(&text) {
+            Some(off) => {
+                if !args.json {
+                    println!(
+                        "(undoing vdpg's bed placement: offset {:.3} {:.3} {:.3} mm)",
+                        off.x, off.y, off.z
+                    );
+                }
+                paths
+                    .into_iter()
+                    .map(|p| p.into_iter().map(|q| q - off).collect())
+                    .collect()
+            }
+            None => paths,
+        }
     } else {
         unreachable!("clap requires --paths or --gcode")
     };
