@@ -1,6 +1,7 @@
 //! Integration tests: one binary, a module per concern.
 
 mod cli;
+mod gcode_output;
 mod golden;
 mod invariance;
 mod properties;
