@@ -30,10 +30,14 @@
 //! 5. **Short-segment floor** — the shortest segment written is
 //!    `feed / max_segment_rate`: interior points closer than that to the
 //!    last kept point are dropped (a final piece shorter than the floor is
-//!    merged into the one before it), so the firmware's planner is never
-//!    asked for more segments per second than it sustains. A path shorter
-//!    than the floor keeps its two end points. [`MergeReport`] says how many
-//!    points went and how far the new chords lie from them at most.
+//!    merged into the one before it), so the firmware's planner is not
+//!    asked for more segments per second than it sustains — but only where
+//!    the new chord stays within [`EmitOptions::max_merge_deviation`] of
+//!    the dropped points, so the plan's spacing guarantee survives to
+//!    within that distance (plus the 0.001 mm coordinate rounding). A path
+//!    shorter than the floor keeps its two end points. [`MergeReport`] says
+//!    how many points went, how far the new chords lie from them at most,
+//!    and how many short segments were kept to hold the road in place.
 //! 6. **Travel** — between paths a travel of more than
 //!    `retraction.min_travel` (and every layer change) retracts, lifts by
 //!    `z_hop`, moves, lowers and unretracts; shorter travels move straight.
@@ -68,7 +72,15 @@ pub struct EmitOptions<'a> {
     pub layer_height: Real,
     /// Ordering settings (tolerances, 2-opt budget).
     pub order: OrderOptions,
+    /// Largest distance (mm) the short-segment floor may move a road by
+    /// dropping points; merges that would move it more are not made, so
+    /// the plan's spacing survives to within this. [`DEFAULT_MAX_MERGE_DEVIATION`].
+    pub max_merge_deviation: Real,
 }
+
+/// Default of [`EmitOptions::max_merge_deviation`]: 0.002 mm, twice the
+/// 0.001 mm resolution coordinates are written at.
+pub const DEFAULT_MAX_MERGE_DEVIATION: Real = 0.002;
 
 /// What the short-segment floor merged.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -86,8 +98,11 @@ pub struct MergeReport {
     /// shorter than it end to end).
     pub short_paths: usize,
     /// Largest distance from a removed point to the chord that replaced it
-    /// (mm).
+    /// (mm); at most [`EmitOptions::max_merge_deviation`].
     pub max_deviation: Real,
+    /// Segments left shorter than the floor because merging them would
+    /// have moved the road by more than the allowed deviation.
+    pub short_segments_kept: usize,
 }
 
 /// Figures of an emitted file.
@@ -171,6 +186,14 @@ pub enum EmitError {
         /// Extent available.
         available: Real,
     },
+    /// An option is out of range.
+    #[error("G-code option {name} must be a finite number >= 0, got {value}")]
+    BadOption {
+        /// Option name.
+        name: &'static str,
+        /// The value given.
+        value: Real,
+    },
     /// There is nothing to print.
     #[error("the plan has no path with two or more points: nothing to print")]
     Empty,
@@ -201,6 +224,13 @@ pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, Emit
         printer: p.name.clone(),
         why,
     };
+    let tol = opts.max_merge_deviation;
+    if !(tol.is_finite() && tol >= 0.0) {
+        return Err(EmitError::BadOption {
+            name: "max_merge_deviation",
+            value: tol,
+        });
+    }
     if !(w.is_finite() && h.is_finite() && w > 0.0 && h > 0.0) {
         return Err(road("width and height must be positive finite numbers"));
     }
@@ -281,7 +311,7 @@ pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, Emit
                 // Write at the layer's Z exactly (within planar tolerance).
                 let z = layer.z + offset.z;
                 pts.iter_mut().for_each(|q| q.z = z);
-                floor_segments(&pts, floor, &mut merged)
+                floor_segments(&pts, floor, opts.max_merge_deviation, &mut merged)
             })
             .collect();
         layers.push((layer.z + offset.z, roads));
@@ -343,20 +373,57 @@ pub fn read_offset(text: &str) -> Option<Vec3> {
     Some(Vec3::new(v[0]?, v[1]?, v[2]?))
 }
 
+/// Largest distance from the original points between `pts[a]` and
+/// `pts[b]` to the chord `pts[a]`–`pts[b]`.
+fn chord_deviation(pts: &[Vec3], a: usize, b: usize) -> Real {
+    pts[a + 1..b]
+        .iter()
+        .map(|&q| crate::geometry::point_segment_distance_sq(q, pts[a], pts[b]).sqrt())
+        .fold(0.0, Real::max)
+}
+
 /// `pts` with interior points dropped so that no segment is shorter than
-/// `floor` where avoidable; updates `report`.
-fn floor_segments(pts: &[Vec3], floor: Real, report: &mut MergeReport) -> Vec<Vec3> {
+/// `floor`, unless dropping would move the road by more than `tol`;
+/// updates `report`.
+fn floor_segments(pts: &[Vec3], floor: Real, tol: Real, report: &mut MergeReport) -> Vec<Vec3> {
     let n = pts.len();
-    if n < 2 {
+    if n < 3 {
+        if n == 2 && pts[0].distance(pts[1]) < floor {
+            report.short_paths += 1;
+        }
         return pts.to_vec();
     }
     let mut kept: Vec<usize> = vec![0];
-    for i in 1..n - 1 {
-        if pts[kept[kept.len() - 1]].distance(pts[i]) >= floor {
+    let mut i = 1;
+    while i < n - 1 {
+        let a = kept[kept.len() - 1];
+        if pts[a].distance(pts[i]) >= floor {
             kept.push(i);
+            i += 1;
+            continue;
+        }
+        // Drop the run after `a` up to the first point far enough away
+        // (or the last point), if the chord stays within `tol`.
+        let j = (i + 1..n - 1)
+            .find(|&j| pts[a].distance(pts[j]) >= floor)
+            .unwrap_or(n - 1);
+        if chord_deviation(pts, a, j) <= tol {
+            if j < n - 1 {
+                kept.push(j);
+            }
+            i = j + 1;
+        } else {
+            kept.push(i);
+            report.short_segments_kept += 1;
+            i += 1;
         }
     }
-    if kept.len() >= 2 && pts[kept[kept.len() - 1]].distance(pts[n - 1]) < floor {
+    // A final piece shorter than the floor joins the one before it.
+    let last = kept[kept.len() - 1];
+    if kept.len() >= 2
+        && pts[last].distance(pts[n - 1]) < floor
+        && chord_deviation(pts, kept[kept.len() - 2], n - 1) <= tol
+    {
         kept.pop();
     }
     kept.push(n - 1);
@@ -365,11 +432,9 @@ fn floor_segments(pts: &[Vec3], floor: Real, report: &mut MergeReport) -> Vec<Ve
         report.points_removed += removed;
         report.paths_changed += 1;
         for pair in kept.windows(2) {
-            let (a, b) = (pts[pair[0]], pts[pair[1]]);
-            for q in &pts[pair[0] + 1..pair[1]] {
-                let d = crate::geometry::point_segment_distance_sq(*q, a, b).sqrt();
-                report.max_deviation = report.max_deviation.max(d);
-            }
+            report.max_deviation = report
+                .max_deviation
+                .max(chord_deviation(pts, pair[0], pair[1]));
         }
     }
     if kept.len() == 2 && pts[0].distance(pts[n - 1]) < floor {

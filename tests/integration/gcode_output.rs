@@ -165,7 +165,7 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
         ("coverage", 0.002),
         ("overlap", 0.002),
         ("total_length", 1.0),
-        ("min_spacing", 0.01),
+        ("min_spacing", 0.003),
     ] {
         let (a, b) = (
             from_plan[key].as_f64().unwrap(),

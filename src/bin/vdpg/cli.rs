@@ -8,8 +8,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vdpg::config::Config;
-use vdpg::metrics::{self, MetricsConfig, PlanMetrics};
 use vdpg::gcode::emit::{self, EmitError, EmitOptions, EmitReport};
+use vdpg::metrics::{self, MetricsConfig, PlanMetrics};
 use vdpg::printer::PrinterProfile;
 use vdpg::{cases, io, plan, preview, OrientationField, PlanParams};
 
@@ -289,6 +289,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             road_width: params.d_sep(),
             layer_height,
             order: Default::default(),
+            max_merge_deviation: emit::DEFAULT_MAX_MERGE_DEVIATION,
         },
     );
     let summary = json!({
@@ -403,6 +404,7 @@ fn report_json(r: &EmitReport) -> serde_json::Value {
             "paths_changed": r.merged.paths_changed,
             "short_paths": r.merged.short_paths,
             "max_deviation": r.merged.max_deviation,
+            "short_segments_kept": r.merged.short_segments_kept,
         },
     })
 }
@@ -430,12 +432,13 @@ fn print_gcode_report(r: &EmitReport, printer: &str) {
     let m = &r.merged;
     println!(
         "  segment floor {:.3} mm ({:.3} first layer): {} points merged in {} paths \
-         (max deviation {:.4} mm), {} paths shorter than the floor",
+         (max deviation {:.4} mm), {} short segments kept in place, {} paths shorter than the floor",
         m.min_segment,
         m.min_segment_first_layer,
         m.points_removed,
         m.paths_changed,
         m.max_deviation,
+        m.short_segments_kept,
         m.short_paths
     );
 }

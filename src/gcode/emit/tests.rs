@@ -16,6 +16,7 @@ fn opts(p: &PrinterProfile) -> EmitOptions<'_> {
         road_width: 0.7,
         layer_height: 0.6,
         order: OrderOptions::default(),
+        max_merge_deviation: DEFAULT_MAX_MERGE_DEVIATION,
     }
 }
 
@@ -214,12 +215,23 @@ fn short_segments_are_merged_and_reported() {
     for w in back.paths[0].windows(2) {
         assert!(w[0].distance(w[1]) >= 0.06 - 2e-3);
     }
-    // A zig-zag: the deviation is reported.
+    // A zig-zag of 0.01 mm: merging would move the road by 0.01 mm, more
+    // than the 0.002 mm allowed, so nothing merges; with 0.02 allowed it
+    // merges and reports the deviation.
     let zig: Vec<Vec3> = (0..=40)
         .map(|i| v(i as Real * 0.05, if i % 2 == 0 { 0.0 } else { 0.01 }, 0.0))
         .collect();
-    let out = emit(&[zig], &opts(&p)).unwrap();
-    assert!(out.report.merged.max_deviation > 0.004);
+    let out = emit(std::slice::from_ref(&zig), &opts(&p)).unwrap();
+    assert_eq!(out.report.merged.points_removed, 0);
+    assert_eq!(out.report.merged.short_segments_kept, 39);
+    let mut loose = opts(&p);
+    loose.max_merge_deviation = 0.02;
+    let out = emit(&[zig], &loose).unwrap();
+    let m = out.report.merged;
+    assert!(
+        m.points_removed > 0 && m.max_deviation > 0.004 && m.max_deviation <= 0.02,
+        "{m:?}"
+    );
     // A path shorter than the floor stays as one segment.
     let tiny = vec![v(0.0, 0.0, 0.0), v(0.01, 0.0, 0.0), v(0.03, 0.0, 0.0)];
     let out = emit(&[tiny], &opts(&p)).unwrap();
