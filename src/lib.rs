@@ -19,7 +19,9 @@
 //!    `L_min`;
 //! 6. [`linearize`] — chord-length linearisation within `d_lin` that keeps
 //!    the spacing;
-//! 7. [`metrics`] — spacing, volumetric coverage, overlap, alignment.
+//! 7. [`metrics`] — spacing, volumetric coverage, overlap, alignment;
+//! 8. [`order`] — layers by Z and a short-travel order per layer;
+//! 9. [`gcode::emit`] with a [`printer`] profile — printable G-code.
 //!
 //! The library is pure: no files, processes or IPC. The `vdpg` binary and the
 //! `vdpg-ipc` crate sit on top of it.
