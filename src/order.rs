@@ -125,6 +125,20 @@ pub struct Ordering {
 }
 
 impl Ordering {
+    /// Layer index (0-based, ascending Z) of each of `n` input paths; −1
+    /// for a path in no layer (skipped, or `n` larger than the input).
+    pub fn layer_indices(&self, n: usize) -> Vec<i64> {
+        let mut out = vec![-1; n];
+        for (k, l) in self.layers.iter().enumerate() {
+            for p in &l.paths {
+                if let Some(slot) = out.get_mut(p.index) {
+                    *slot = k as i64;
+                }
+            }
+        }
+        out
+    }
+
     /// The paths in print order, layer after layer.
     pub fn sequence(&self) -> impl Iterator<Item = OrderedPath> + '_ {
         self.layers.iter().flat_map(|l| l.paths.iter().copied())
@@ -676,6 +690,10 @@ mod tests {
         let mut seen: Vec<usize> = o.sequence().map(|p| p.index).collect();
         seen.sort_unstable();
         assert_eq!(seen, (0..200).collect::<Vec<_>>());
+        let idx = o.layer_indices(200);
+        for (i, p) in paths.iter().enumerate() {
+            assert!((o.layers[idx[i] as usize].z - p[0].z).abs() < 1e-12);
+        }
         for l in &o.layers {
             for p in &l.paths {
                 assert!((paths[p.index][0].z - l.z).abs() < 1e-12);

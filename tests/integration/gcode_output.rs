@@ -79,11 +79,14 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
             "out/paths.json",
             "--summary",
             "out/summary.json",
+            "--vtk",
+            "out/mbb.vtk",
             "--no-metrics",
             "--quiet",
         ],
     );
     assert!(out.status.success(), "{}", text(&out));
+    vtk_has_layers_and_ids(&std::fs::read_to_string(dir.join("out/mbb.vtk")).unwrap());
     let gcode = std::fs::read_to_string(dir.join("out/mbb.gcode")).unwrap();
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap())
@@ -175,6 +178,50 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
     }
 
     printrun_agrees(&dir.join("out/mbb.gcode"), report);
+}
+
+/// The VTK file: point and cell counts agree, `layer` takes the values
+/// 0..7 (the MBB case's 7 layers), `path_id` 0..1536.
+fn vtk_has_layers_and_ids(vtk: &str) {
+    let lines: Vec<&str> = vtk.lines().collect();
+    let header = |key: &str| -> (usize, Vec<usize>) {
+        let i = lines.iter().position(|l| l.starts_with(key)).unwrap();
+        let nums = lines[i]
+            .split_whitespace()
+            .skip(1)
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        (i, nums)
+    };
+    let (_, pts) = header("POINTS ");
+    let (li, cells) = header("LINES ");
+    assert_eq!(cells[0], 1536);
+    let mut total = 0;
+    for l in &lines[li + 1..li + 1 + cells[0]] {
+        let n: usize = l.split_whitespace().next().unwrap().parse().unwrap();
+        assert_eq!(l.split_whitespace().count(), n + 1);
+        total += n;
+    }
+    assert_eq!(total, pts[0]);
+    assert_eq!(cells[1], total + cells[0]);
+    let scalars = |name: &str| -> Vec<i64> {
+        let i = lines
+            .iter()
+            .position(|l| *l == format!("SCALARS {name} int 1"))
+            .unwrap();
+        lines[i + 2..i + 2 + total]
+            .iter()
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let mut layers = scalars("layer");
+    layers.dedup();
+    let mut distinct = layers.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert_eq!(distinct, (0..7).collect::<Vec<i64>>());
+    let ids = scalars("path_id");
+    assert_eq!((ids[0], ids[total - 1]), (0, 1535));
 }
 
 /// Printrun's `gcoder` (PyPI `printrun`, `pip install --no-deps printrun`)

@@ -94,6 +94,10 @@ struct PlanArgs {
     /// file (docs/gcode.md).
     #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
     printer: String,
+    /// Write the paths as VTK PolyData (legacy ASCII `.vtk`, for ParaView)
+    /// with per-point `layer` and `path_id`.
+    #[arg(long, value_name = "FILE")]
+    vtk: Option<PathBuf>,
     /// Write the summary (parameters, counters, metrics) as JSON.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -336,6 +340,25 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         };
         write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
             .code(EXIT_OUTPUT)?;
+    }
+    if let Some(path) = &args.vtk {
+        // Layers from the Z grouping alone (no tour needed); −1 everywhere
+        // for a non-planar plan.
+        let layers = vdpg::order::order(
+            &result.paths,
+            &vdpg::order::OrderOptions {
+                improve: false,
+                ..Default::default()
+            },
+        )
+        .map_or_else(
+            |_| vec![-1; result.paths.len()],
+            |o| o.layer_indices(result.paths.len()),
+        );
+        let text = vdpg::vtk::polydata(&result.paths, &layers)
+            .context("writing VTK")
+            .code(EXIT_FAILURE)?;
+        write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)?;
     }
     if let Some(path) = &args.summary {
         let text = serde_json::to_string_pretty(&summary)
