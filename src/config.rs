@@ -30,6 +30,9 @@ pub struct MetricsSettings {
     pub road_width: Option<Real>,
     /// Largest lattice spacing of the coverage estimator (mm).
     pub coverage_cell: Real,
+    /// Refinement levels of the coverage estimator's uncertain cells
+    /// ([`MetricsConfig::coverage_refine`]).
+    pub coverage_refine: u32,
     /// Neighbours farther than this (mm) do not count for spacing figures;
     /// `plan.d_sep` if unset.
     pub spacing_radius: Option<Real>,
@@ -40,6 +43,7 @@ impl Default for MetricsSettings {
         Self {
             road_width: None,
             coverage_cell: MetricsConfig::default().coverage_cell,
+            coverage_refine: MetricsConfig::default().coverage_refine,
             spacing_radius: None,
         }
     }
@@ -53,7 +57,8 @@ impl MetricsSettings {
             self.road_width.unwrap_or(d_sep),
             self.coverage_cell,
             self.spacing_radius.unwrap_or(d_sep),
-        )
+        )?
+        .with_coverage_refine(self.coverage_refine)
     }
 }
 
@@ -170,6 +175,13 @@ mod tests {
         let c = Config::from_toml("", &["metrics.road_width=0.5".into()]).unwrap();
         assert_eq!(c.metrics.resolve(0.7).unwrap().road_width, 0.5);
         assert_eq!(c.metrics.resolve(0.7).unwrap().spacing_radius, 0.7);
+        let c = Config::from_toml("", &["coverage_refine=1".into()]).unwrap();
+        assert_eq!(c.metrics.resolve(0.7).unwrap().coverage_refine, 1);
+        let c = Config::from_toml("[metrics]\ncoverage_refine = 99\n", &[]).unwrap();
+        assert!(matches!(
+            c.metrics.resolve(0.7),
+            Err(MetricsError::RefineTooDeep { value: 99, .. })
+        ));
     }
 
     #[test]

@@ -73,8 +73,10 @@
 //! `c = e / n ≤ coverage_cell`, the lattice starts at the grid origin and
 //! tiles every element exactly; it extends beyond the grid (and through void
 //! elements) wherever the tubes go, so that `union_volume_total` includes the
-//! tube parts outside the solid. A cell counts as covered, with its whole
-//! volume `c³`, when its *sample point* is in some piece.
+//! tube parts outside the solid. A cell is decided by certificates where
+//! possible, else refined into sub-cells, and the sub-cells that remain
+//! undecided count as covered, with their whole volume, when their *sample
+//! point* is in some piece.
 //!
 //! Every cylinder and every joint (a *piece*) is convex, and for each a
 //! function `o` is defined with the piece equal to `{o ≤ 0}`:
@@ -103,28 +105,67 @@
 //!   cylinders, each of depth at most `L/2`, would leave most covered cells
 //!   undecided.)
 //!
-//! Every other cell is *uncertain*: the tubes' surface may cut it. It is
-//! classified by its sample point, a fixed pseudo-random point inside the
-//! cell (a hash of the cell's lattice index, so results are deterministic
-//! and translation-invariant). Jittering matters: with the sample at the
-//! cell centre, roads laid out on a pitch commensurate with the lattice
-//! (layers 0.6 mm apart on a 0.1 mm lattice) are biased by several percent
-//! (a test shows 6 %); jittered, the error averages out.
+//! Every other cell is *uncertain*: the tubes' surface may cut it.
 //!
-//! Certified cells are classified exactly, and an uncertain cell errs by at
-//! most its volume, so, rigorously (up to floating-point rounding in
-//! evaluating the certificates),
+//! ## Refinement
 //!
-//! `|estimated − true union volume| ≤ (number of uncertain cells) · c³`,
+//! An uncertain cell is split into 8 sub-cells of edge `c/2` and
+//! half-diagonal `h/2`, and each is certified again with the same two
+//! certificates at its own centre against its own half-diagonal; the
+//! sub-cells still uncertain are split again, down to
+//! `coverage_refine` levels (0: no refinement). Since every `o` is
+//! 1-Lipschitz and a child's centre is half its parent's half-diagonal away
+//! from the parent's centre, a piece with `o > h_k` at a level-`k` centre
+//! cannot matter for any descendant: each uncertain cell carries the list
+//! of the pieces near it (those with `o ≤ h_k`, the segments within `r`,
+//! the path ends within `r + h_k`), which only shrinks going down, so
+//! refinement evaluates only the few pieces near the cell. A sub-cell at
+//! level `k` of lattice cell `g` is exactly cell `2ᵏ·g + offset` of the
+//! lattice of spacing `c/2ᵏ`, so refining `k` levels gives essentially the
+//! figures of that finer lattice (a test finds them within two finest
+//! cells; rounding at a certificate's threshold, and the unrefined lattice
+//! feeding the capsule test only the segments whose rows it scans, may
+//! differ) while certifying the bulk at the coarse spacing.
+//!
+//! A sub-cell still uncertain at the last level is classified by its sample
+//! point, a fixed pseudo-random point inside it (a hash of its index on the
+//! finest lattice, so results are deterministic and translation-invariant).
+//! Jittering matters: with the sample at the cell centre, roads laid out on
+//! a pitch commensurate with the lattice (layers 0.6 mm apart on a 0.1 mm
+//! lattice) are biased by several percent (a test shows 6 %); jittered, the
+//! error averages out.
+//!
+//! ## Error bound and standard error
+//!
+//! Certified (sub-)cells are classified exactly, and a sampled sub-cell
+//! errs by at most its volume `v = (c/2^D)³` (`D = coverage_refine`), so,
+//! rigorously (up to floating-point rounding in evaluating the
+//! certificates),
+//!
+//! `|estimated − true union volume| ≤ (number of sampled sub-cells) · v`,
 //!
 //! separately for the part in the solid and for the total.
 //! `coverage_error_bound` is the in-solid bound divided by the solid
-//! volume: an absolute bound on the error of the `coverage` fraction. It
-//! shrinks linearly with `c` (the undecided shell has thickness about
-//! `2h`). It is a worst case: where roads overlap, the surface of one tube
-//! inside another keeps cells undecided although the union is solid there,
-//! so for densely packed roads the bound is far larger than the actual
-//! error (see `docs/metrics.md` for measurements).
+//! volume: an absolute bound on the error of the `coverage` fraction. The
+//! undecided shell around the tubes' surface has thickness about `2h/2^D`,
+//! so the bound shrinks linearly with `c` and halves with every level,
+//! while the work of refinement grows about fourfold per level (the shell's
+//! area divided by the sub-cells' face area). Thin roads have much surface
+//! for their volume: unrefined, at `c = 0.1`, the shell of a road of
+//! radius 0.35 holds about as much as the road itself, so the bound is
+//! large where the actual error is tiny (see `docs/metrics.md`).
+//!
+//! `coverage_std_error` is a statistical estimate beside the bound. Taking
+//! the sample hash as random, a sampled sub-cell whose covered fraction is
+//! `p` contributes `v` with probability `p`: a Bernoulli trial of variance
+//! `v² p (1 − p) ≤ v²/4`, independent between sub-cells. The standard
+//! error of the in-solid union volume is therefore at most `√(Σ v²)/2 =
+//! √n · v / 2` over the `n` sampled sub-cells in the solid;
+//! `coverage_std_error` is that divided by the solid volume. It is a
+//! typical error, not a bound (errors of a few standard errors occur), and
+//! an upper estimate of it: where the surface cuts a cell at a uniformly
+//! distributed offset the actual spread is about 0.6 of it (a test
+//! measures this).
 //!
 //! The lattice is processed in blocks of 32³ cells, in parallel (rayon);
 //! only blocks within `r + h` of a segment are visited. The candidate
@@ -185,6 +226,10 @@ pub const MAX_ALIGNMENT_SAMPLES: u64 = 1 << 30;
 /// lattice cells.
 pub const MAX_LATTICE_INDEX: Real = (1u64 << 40) as Real;
 
+/// Deepest accepted [`MetricsConfig::coverage_refine`]. Each level halves
+/// the error bound and multiplies the refinement work by about 4.
+pub const MAX_COVERAGE_REFINE: u32 = 6;
+
 /// Lattice cells per block edge.
 const BLOCK: usize = 32;
 /// Cells per block.
@@ -204,7 +249,17 @@ pub struct MetricsConfig {
     pub coverage_cell: Real,
     /// Only neighbours at most this far (mm) count for spacing.
     pub spacing_radius: Real,
+    /// Levels of adaptive refinement of the coverage estimator's uncertain
+    /// cells, `0..=`[`MAX_COVERAGE_REFINE`]: an uncertain cell is split into
+    /// 8 sub-cells, each certified again, down to this depth; cells still
+    /// uncertain at the last level are sampled. Each level halves the error
+    /// bound (see the module docs).
+    pub coverage_refine: u32,
 }
+
+/// Default of [`MetricsConfig::coverage_refine`] (chosen from the
+/// measurements in `docs/metrics.md`).
+pub const DEFAULT_COVERAGE_REFINE: u32 = 1;
 
 impl Default for MetricsConfig {
     fn default() -> Self {
@@ -212,13 +267,16 @@ impl Default for MetricsConfig {
             road_width: 0.7,
             coverage_cell: 0.1,
             spacing_radius: 0.7,
+            coverage_refine: DEFAULT_COVERAGE_REFINE,
         }
     }
 }
 
 impl MetricsConfig {
     /// Validated settings: all three values positive and finite, and
-    /// `road_width / coverage_cell ≤` [`MAX_CELL_RATIO`].
+    /// `road_width / coverage_cell ≤` [`MAX_CELL_RATIO`]; the refinement
+    /// depth is [`DEFAULT_COVERAGE_REFINE`] (change it with
+    /// [`MetricsConfig::with_coverage_refine`]).
     pub fn new(
         road_width: Real,
         coverage_cell: Real,
@@ -228,13 +286,32 @@ impl MetricsConfig {
             road_width,
             coverage_cell,
             spacing_radius,
+            coverage_refine: DEFAULT_COVERAGE_REFINE,
         };
         cfg.validate()?;
         Ok(cfg)
     }
 
-    /// Checks the settings (see [`MetricsConfig::new`]).
+    /// The same settings with refinement depth `coverage_refine`, which
+    /// must be at most [`MAX_COVERAGE_REFINE`].
+    pub fn with_coverage_refine(self, coverage_refine: u32) -> Result<Self, MetricsError> {
+        let cfg = Self {
+            coverage_refine,
+            ..self
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks the settings (see [`MetricsConfig::new`] and
+    /// [`MetricsConfig::with_coverage_refine`]).
     pub fn validate(&self) -> Result<(), MetricsError> {
+        if self.coverage_refine > MAX_COVERAGE_REFINE {
+            return Err(MetricsError::RefineTooDeep {
+                value: self.coverage_refine,
+                max: MAX_COVERAGE_REFINE,
+            });
+        }
         for (name, value) in [
             ("road_width", self.road_width),
             ("coverage_cell", self.coverage_cell),
@@ -264,6 +341,14 @@ pub enum MetricsError {
         name: &'static str,
         /// The value given.
         value: Real,
+    },
+    /// The refinement depth is beyond [`MAX_COVERAGE_REFINE`].
+    #[error("metrics setting coverage_refine must be at most {max}, got {value}")]
+    RefineTooDeep {
+        /// The depth given.
+        value: u32,
+        /// The largest accepted depth.
+        max: u32,
     },
     /// The lattice is too fine for the road width.
     #[error(
@@ -355,8 +440,19 @@ pub struct PlanMetrics {
     pub solid_volume: Real,
     /// `union_volume_total − union_volume_in_solid`.
     pub outside_solid_volume: Real,
-    /// Rigorous absolute bound on the error of `coverage` (a fraction).
+    /// Rigorous absolute bound on the error of `coverage` (a fraction of
+    /// the solid volume): the volume of the cells (after refinement) that
+    /// no certificate decided and that lie in the solid, divided by the
+    /// solid volume. It shrinks linearly with the lattice spacing and
+    /// halves with every refinement level (see the module docs).
     pub coverage_error_bound: Real,
+    /// Statistical standard error of `coverage` (a fraction of the solid
+    /// volume), an upper estimate: every sampled cell of volume `v` is a
+    /// Bernoulli trial of its covered fraction `p` (variance
+    /// `v² p (1 − p) ≤ v²/4`), so the standard error of the in-solid union
+    /// volume is at most `√(Σ v²) / 2` over the sampled cells in the solid.
+    /// Treats the sample hash as random; a typical error, not a bound.
+    pub coverage_std_error: Real,
     /// Rigorous absolute bound on the error of `union_volume_in_solid`.
     pub union_in_solid_error_bound: Real,
     /// Rigorous absolute bound on the error of `union_volume_total`.
@@ -467,6 +563,7 @@ pub fn compute(
         r,
         cell,
         n_per_element: n_cells as i64,
+        refine: cfg.coverage_refine,
     }
     .run()?;
     let spacing = spacing_of(&prep.segs, &index, cfg.spacing_radius);
@@ -478,11 +575,15 @@ pub fn compute(
         .map(|s| std::f64::consts::PI * r * r * s.len)
         .sum();
     let solid_volume = field.solid_volume();
-    let cell_volume = cell * cell * cell;
-    let union_in_solid = cov.union_solid as Real * cell_volume;
-    let union_total = cov.union_total as Real * cell_volume;
+    // Counts are in units of the smallest (deepest) sub-cells.
+    let leaf = cell / (1u64 << cfg.coverage_refine) as Real;
+    let leaf_volume = leaf * leaf * leaf;
+    let union_in_solid = cov.union_solid as Real * leaf_volume;
+    let union_total = cov.union_total as Real * leaf_volume;
     let ratios = volume_ratios(union_in_solid, union_total, tube_volume, solid_volume);
-    let in_solid_bound = cov.uncertain_solid as Real * cell_volume;
+    let in_solid_bound = cov.uncertain_solid as Real * leaf_volume;
+    // Every sampled cell is a leaf, so √(Σ v²)/2 = √n · v / 2.
+    let in_solid_std_error = (cov.uncertain_solid as Real).sqrt() * leaf_volume / 2.0;
 
     let path_count = local.len();
     let total_length: Real = prep.path_lengths.iter().sum();
@@ -517,8 +618,9 @@ pub fn compute(
         solid_volume,
         outside_solid_volume: union_total - union_in_solid,
         coverage_error_bound: in_solid_bound / solid_volume,
+        coverage_std_error: in_solid_std_error / solid_volume,
         union_in_solid_error_bound: in_solid_bound,
-        union_total_error_bound: cov.uncertain_total as Real * cell_volume,
+        union_total_error_bound: cov.uncertain_total as Real * leaf_volume,
         lattice_cell: cell,
         alignment_error_deg: alignment.mean_deg,
         alignment_inside_length: alignment.inside,
@@ -562,6 +664,8 @@ struct Seg {
     b: Vec3,
     /// `b − a`.
     ab: Vec3,
+    /// `(b − a) / len`.
+    u: Vec3,
     len: Real,
     inv_len_sq: Real,
     path: u32,
@@ -601,6 +705,7 @@ impl Prepared {
                             a: last,
                             b: q,
                             ab,
+                            u: ab / len,
                             len,
                             inv_len_sq: 1.0 / (len * len),
                             // Path indices beyond u32 cannot occur: the
@@ -617,7 +722,7 @@ impl Prepared {
                 s.start = true;
             }
             for i in first + 1..segs.len() {
-                segs[i - 1].next = Some(segs[i].ab / segs[i].len);
+                segs[i - 1].next = Some(segs[i].u);
             }
             path_lengths.push(length);
         }
@@ -779,7 +884,8 @@ fn alignment_of(field: &OrientationField, segs: &[Seg], piece: Real) -> Alignmen
     }
 }
 
-/// Cell counts of the coverage lattice.
+/// Volumes counted by the coverage estimator, in units of the deepest
+/// sub-cells (`(c / 2^refine)³`).
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
 struct CoverageCounts {
     union_solid: u64,
@@ -811,6 +917,8 @@ struct Coverage<'a> {
     cell: Real,
     /// Cells per element edge.
     n_per_element: i64,
+    /// Refinement depth of uncertain cells.
+    refine: u32,
 }
 
 impl Coverage<'_> {
@@ -875,7 +983,11 @@ impl Coverage<'_> {
             capsule,
             near_end,
             state,
-            sample,
+            pairs,
+            offsets,
+            cursor,
+            pieces,
+            levels,
         } = scratch;
         cands.clear();
         self.index
@@ -938,41 +1050,80 @@ impl Coverage<'_> {
                         CellState::In
                     } else {
                         n_uncertain += 1;
-                        let g = [base[0] + x as i64, base[1] + y as i64, base[2] + z as i64];
-                        sample[i] = jittered(g, c);
                         CellState::Uncertain
                     };
                 }
             }
         }
-        // Pass 2: `min o` at the sample points of the uncertain cells.
+        // Pass 2: the pieces that matter for each uncertain cell (see
+        // `Refiner`), gathered as (cell, piece) pairs and then bucketed by
+        // cell. Sample points and sub-cells lie within `h` of their
+        // centres, so the rows of pass 1 contain every piece that can
+        // matter.
+        pairs.clear();
         if n_uncertain > 0 {
-            let g = &mut *capsule;
-            g.fill(Real::INFINITY);
+            let refining = self.refine > 0;
+            let r_sq = r * r;
             for &j in cands.iter() {
                 let s = &self.segs[j];
+                let id = (j as u32) << 2;
                 if let Some(range) = cell_range(s.a.min(s.b) - reach, s.a.max(s.b) + reach, base, c)
                 {
-                    // Sample points lie within `h` of their centres, so the
-                    // rows of pass 1 contain every cell that can matter.
-                    scan(range, base, c, cylinder_rows(s, reach, h), |i, _| {
+                    scan(range, base, c, cylinder_rows(s, reach, h), |i, p| {
                         if state[i] == CellState::Uncertain {
-                            g[i] = g[i].min(cylinder(s, sample[i], r).0);
+                            let (o, dist_sq) = cylinder(s, p, r);
+                            if o <= h || (refining && dist_sq < r_sq) {
+                                pairs.push((i as u32, id | PIECE_CYLINDER));
+                            }
                         }
                     });
                 }
-                if let Some(u2) = s.next {
-                    let u1 = s.ab / s.len;
-                    if let Some(range) = cell_range(s.b - reach, s.b + reach, base, c) {
-                        scan(range, base, c, joint_rows(s, u2, reach, h), |i, _| {
-                            if state[i] == CellState::Uncertain {
-                                g[i] = g[i].min(joint(s, u1, u2, sample[i], r));
-                            }
-                        });
+                match s.next {
+                    Some(u2) => {
+                        if let Some(range) = cell_range(s.b - reach, s.b + reach, base, c) {
+                            scan(range, base, c, joint_rows(s, u2, reach, h), |i, p| {
+                                if state[i] == CellState::Uncertain && joint(s, s.u, u2, p, r) <= h
+                                {
+                                    pairs.push((i as u32, id | PIECE_JOINT));
+                                }
+                            });
+                        }
                     }
+                    None if refining => {
+                        near_pairs(s.b, reach, base, c, state, id | PIECE_END_B, pairs);
+                    }
+                    None => {}
+                }
+                if s.start && refining {
+                    near_pairs(s.a, reach, base, c, state, id | PIECE_END_A, pairs);
                 }
             }
+            // Bucket by cell (counting sort; the order within a cell does
+            // not matter, every use is a minimum or an `any`).
+            offsets.fill(0);
+            for &(i, _) in pairs.iter() {
+                offsets[i as usize + 1] += 1;
+            }
+            for i in 0..BLOCK_CELLS {
+                offsets[i + 1] += offsets[i];
+            }
+            pieces.clear();
+            pieces.resize(pairs.len(), 0);
+            cursor.copy_from_slice(&offsets[..BLOCK_CELLS]);
+            for &(i, piece) in pairs.iter() {
+                let k = &mut cursor[i as usize];
+                pieces[*k as usize] = piece;
+                *k += 1;
+            }
         }
+        let refiner = Refiner {
+            segs: self.segs,
+            r,
+            h,
+            cell: c,
+            depth: self.refine,
+        };
+        let whole = 1u64 << (3 * self.refine);
         let n = self.n_per_element;
         let elem = |a: usize, i: usize| (base[a] + i as i64).div_euclid(n) as isize;
         let mut out = CoverageCounts::default();
@@ -983,22 +1134,205 @@ impl Coverage<'_> {
                 let row = (z * BLOCK + y) * BLOCK;
                 for x in 0..BLOCK {
                     let i = row + x;
-                    let (inside, uncertain) = match state[i] {
+                    let tally = match state[i] {
                         CellState::Out => continue,
-                        CellState::In => (true, false),
-                        CellState::Uncertain => (capsule[i] <= 0.0, true),
+                        CellState::In => Tally {
+                            covered: whole,
+                            uncertain: 0,
+                        },
+                        CellState::Uncertain => {
+                            let g = [base[0] + x as i64, base[1] + y as i64, base[2] + z as i64];
+                            let list = &pieces[offsets[i] as usize..offsets[i + 1] as usize];
+                            refiner.cell(g, list, levels)
+                        }
                     };
                     let solid = self.field.is_solid_at(elem(0, x), ey, ez);
-                    out.union_total += inside as u64;
-                    out.uncertain_total += uncertain as u64;
+                    out.union_total += tally.covered;
+                    out.uncertain_total += tally.uncertain;
                     if solid {
-                        out.union_solid += inside as u64;
-                        out.uncertain_solid += uncertain as u64;
+                        out.union_solid += tally.covered;
+                        out.uncertain_solid += tally.uncertain;
                     }
                 }
             }
         }
         out
+    }
+}
+
+/// Piece kinds, in the low two bits of a piece id (the segment index in
+/// the others): the cylinder of a segment, the joint at its end `b`, and
+/// its end points `a` and `b` when they are path ends.
+const PIECE_CYLINDER: u32 = 0;
+/// See [`PIECE_CYLINDER`].
+const PIECE_JOINT: u32 = 1;
+/// See [`PIECE_CYLINDER`].
+const PIECE_END_A: u32 = 2;
+/// See [`PIECE_CYLINDER`].
+const PIECE_END_B: u32 = 3;
+
+/// Covered and uncertain volume of one lattice cell, in units of the
+/// deepest sub-cells.
+#[derive(Debug, Default, Clone, Copy)]
+struct Tally {
+    covered: u64,
+    uncertain: u64,
+}
+
+/// Decides an uncertain lattice cell by adaptive refinement.
+///
+/// A node (the cell, or a sub-cell at level `k`, edge `c/2ᵏ`, half-diagonal
+/// `h_k = h/2ᵏ`) comes with the list of pieces that can matter for it:
+/// every cylinder and joint with `o ≤ h_k` at its centre, every path end
+/// within `r + h_k` of its centre, and the cylinders whose segment is
+/// within `r` of its centre. Each `o` is 1-Lipschitz (a maximum of
+/// distances to convex sets and of signed distances to planes), and a
+/// child's centre is `h_{k+1} = h_k/2` from its parent's, so a piece that
+/// fails these tests at a node fails them at every descendant: the lists
+/// only shrink going down and every certificate below sees all the pieces
+/// it needs (the capsule test may see fewer segments, which only weakens
+/// it). A node still uncertain at the last level is sampled at a jittered
+/// point, hashed from its index on the finest lattice.
+struct Refiner<'a> {
+    segs: &'a [Seg],
+    r: Real,
+    /// Half-diagonal of a lattice cell.
+    h: Real,
+    /// Lattice spacing.
+    cell: Real,
+    depth: u32,
+}
+
+impl Refiner<'_> {
+    /// The tally of the uncertain lattice cell `g` whose pieces are `list`,
+    /// using `levels` (one buffer per level) for the sub-cells' lists.
+    fn cell(&self, g: [i64; 3], list: &[u32], levels: &mut [Vec<u32>]) -> Tally {
+        let mut t = Tally::default();
+        if self.depth == 0 {
+            let q = jittered(g, self.cell);
+            t.uncertain = 1;
+            t.covered = list.iter().any(|&piece| self.o(piece, q) <= 0.0) as u64;
+        } else {
+            self.children(g, 0, list, levels, &mut t);
+        }
+        t
+    }
+
+    /// `o` of a cylinder or joint piece at `p` (+∞ for path ends).
+    #[inline]
+    fn o(&self, piece: u32, p: Vec3) -> Real {
+        let s = &self.segs[(piece >> 2) as usize];
+        match (piece & 3, s.next) {
+            (PIECE_CYLINDER, _) => cylinder(s, p, self.r).0,
+            (PIECE_JOINT, Some(u2)) => joint(s, s.u, u2, p, self.r),
+            _ => Real::INFINITY,
+        }
+    }
+
+    /// Certifies the 8 children of node `g` at level `k` (lattice index at
+    /// that level), refining or sampling the uncertain ones, into `t`.
+    fn children(&self, g: [i64; 3], k: u32, list: &[u32], levels: &mut [Vec<u32>], t: &mut Tally) {
+        let level = k + 1;
+        let scale = (1u64 << level) as Real;
+        let ck = self.cell / scale;
+        let hk = self.h / scale;
+        let leaf = level == self.depth;
+        let r = self.r;
+        let r_sq = r * r;
+        let deep_sq = if r > hk { (r - hk) * (r - hk) } else { -1.0 };
+        let near_sq = (r + hk) * (r + hk);
+        let unit = 1u64 << (3 * (self.depth - level));
+        let Some((buf, rest)) = levels.split_first_mut() else {
+            return;
+        };
+        'child: for child in 0..8i64 {
+            let gc = [
+                2 * g[0] + (child & 1),
+                2 * g[1] + ((child >> 1) & 1),
+                2 * g[2] + (child >> 2),
+            ];
+            let p = Vec3::new(
+                (gc[0] as Real + 0.5) * ck,
+                (gc[1] as Real + 0.5) * ck,
+                (gc[2] as Real + 0.5) * ck,
+            );
+            buf.clear();
+            let mut f = Real::INFINITY;
+            let mut capsule = Real::INFINITY;
+            let mut near_end = false;
+            for &piece in list {
+                let s = &self.segs[(piece >> 2) as usize];
+                match (piece & 3, s.next) {
+                    (PIECE_CYLINDER, _) => {
+                        let (o, dist_sq) = cylinder(s, p, r);
+                        if o < -hk {
+                            // Deep in this piece: certainly in.
+                            t.covered += unit;
+                            continue 'child;
+                        }
+                        f = f.min(o);
+                        capsule = capsule.min(dist_sq);
+                        if o <= hk || (!leaf && dist_sq < r_sq) {
+                            buf.push(piece);
+                        }
+                    }
+                    (PIECE_JOINT, Some(u2)) => {
+                        let o = joint(s, s.u, u2, p, r);
+                        if o < -hk {
+                            t.covered += unit;
+                            continue 'child;
+                        }
+                        f = f.min(o);
+                        if o <= hk {
+                            buf.push(piece);
+                        }
+                    }
+                    (kind, _) => {
+                        let e = if kind == PIECE_END_A { s.a } else { s.b };
+                        if (p - e).length_squared() <= near_sq {
+                            near_end = true;
+                            if !leaf {
+                                buf.push(piece);
+                            }
+                        }
+                    }
+                }
+            }
+            if f > hk {
+                continue;
+            }
+            if capsule < deep_sq && !near_end {
+                t.covered += unit;
+                continue;
+            }
+            if leaf {
+                let q = jittered(gc, ck);
+                t.uncertain += 1;
+                t.covered += buf.iter().any(|&piece| self.o(piece, q) <= 0.0) as u64;
+            } else {
+                self.children(gc, level, buf, rest, t);
+            }
+        }
+    }
+}
+
+/// Pushes `(cell, piece)` for every uncertain cell of the block at `base`
+/// whose centre lies within `reach` of `v`.
+fn near_pairs(
+    v: Vec3,
+    reach: Real,
+    base: [i64; 3],
+    c: Real,
+    state: &[CellState],
+    piece: u32,
+    pairs: &mut Vec<(u32, u32)>,
+) {
+    if let Some(range) = cell_range(v - reach, v + reach, base, c) {
+        scan(range, base, c, ball_rows(v, reach), |i, p| {
+            if state[i] == CellState::Uncertain && (p - v).length_squared() <= reach * reach {
+                pairs.push((i as u32, piece));
+            }
+        });
     }
 }
 
@@ -1066,8 +1400,16 @@ struct Scratch {
     near_end: Vec<bool>,
     /// Certificate per cell.
     state: Vec<CellState>,
-    /// Sample point per uncertain cell.
-    sample: Vec<Vec3>,
+    /// (cell, piece id) pairs of the uncertain cells.
+    pairs: Vec<(u32, u32)>,
+    /// Start of each cell's pieces in `pieces` (`BLOCK_CELLS + 1` entries).
+    offsets: Vec<u32>,
+    /// Fill positions while bucketing.
+    cursor: Vec<u32>,
+    /// Piece ids of the uncertain cells, bucketed by cell.
+    pieces: Vec<u32>,
+    /// Piece lists of the sub-cells, one per refinement level.
+    levels: Vec<Vec<u32>>,
 }
 
 impl Scratch {
@@ -1078,7 +1420,11 @@ impl Scratch {
             capsule: vec![Real::INFINITY; BLOCK_CELLS],
             near_end: vec![false; BLOCK_CELLS],
             state: vec![CellState::Out; BLOCK_CELLS],
-            sample: vec![Vec3::ZERO; BLOCK_CELLS],
+            pairs: Vec::new(),
+            offsets: vec![0; BLOCK_CELLS + 1],
+            cursor: vec![0; BLOCK_CELLS],
+            pieces: Vec::new(),
+            levels: (0..MAX_COVERAGE_REFINE).map(|_| Vec::new()).collect(),
         }
     }
 }

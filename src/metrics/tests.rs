@@ -25,6 +25,11 @@ fn cfg(cell: Real) -> MetricsConfig {
     MetricsConfig::new(0.7, cell, 0.7).unwrap()
 }
 
+/// [`cfg`] with refinement depth `depth`.
+fn cfg_refined(cell: Real, depth: u32) -> MetricsConfig {
+    cfg(cell).with_coverage_refine(depth).unwrap()
+}
+
 #[test]
 fn paper_ratios_reproduce_section_4_2() {
     // 10300 covered of 13312 solid, 14979 swept (the paper gives one union
@@ -81,6 +86,33 @@ fn config_validation() {
         ..MetricsConfig::default()
     };
     assert!(compute(&cube(), &[], &bad).is_err());
+    // Refinement depth: 0..=MAX_COVERAGE_REFINE.
+    for depth in 0..=MAX_COVERAGE_REFINE {
+        assert_eq!(
+            cfg(0.1)
+                .with_coverage_refine(depth)
+                .unwrap()
+                .coverage_refine,
+            depth
+        );
+    }
+    assert_eq!(
+        cfg(0.1).with_coverage_refine(MAX_COVERAGE_REFINE + 1),
+        Err(MetricsError::RefineTooDeep {
+            value: MAX_COVERAGE_REFINE + 1,
+            max: MAX_COVERAGE_REFINE
+        })
+    );
+    let deep = MetricsConfig {
+        coverage_refine: 40,
+        ..MetricsConfig::default()
+    };
+    assert!(matches!(
+        compute(&cube(), &[], &deep),
+        Err(MetricsError::RefineTooDeep { value: 40, .. })
+    ));
+    // `with_coverage_refine` checks the other settings too.
+    assert!(bad.with_coverage_refine(1).is_err());
 }
 
 #[test]
@@ -88,6 +120,10 @@ fn config_reads_from_toml_and_refuses_unknown_keys() {
     let c: MetricsConfig = toml::from_str("road_width = 0.5").unwrap();
     assert_eq!(c.road_width, 0.5);
     assert_eq!(c.coverage_cell, MetricsConfig::default().coverage_cell);
+    assert_eq!(c.coverage_refine, DEFAULT_COVERAGE_REFINE);
+    let c: MetricsConfig = toml::from_str("coverage_refine = 1").unwrap();
+    assert_eq!(c.coverage_refine, 1);
+    assert!(toml::from_str::<MetricsConfig>("coverage_refine = -1").is_err());
     assert!(toml::from_str::<MetricsConfig>("road_widht = 0.5").is_err());
     let text = toml::to_string(&MetricsConfig::default()).unwrap();
     assert_eq!(
@@ -327,6 +363,117 @@ fn error_bound_shrinks_with_the_cell() {
 }
 
 #[test]
+fn refinement_halves_the_bound_and_keeps_the_exact_value_inside() {
+    let r: Real = 0.35;
+    let (a, b) = (Vec3::new(2.0, 2.0, 2.0), Vec3::new(8.0, 7.0, 8.5));
+    let exact = PI * r * r * (b - a).length() / 1000.0;
+    let p = [line(a, b, 37)];
+    let mut previous: Option<PlanMetrics> = None;
+    for depth in 0..=4 {
+        let m = compute(&cube(), &p, &cfg_refined(0.1, depth)).unwrap();
+        within_bound(m.coverage, exact, m.coverage_error_bound);
+        assert!(m.coverage_std_error > 0.0 && m.coverage_std_error <= m.coverage_error_bound);
+        // The estimate is far better than the bound, and within a few
+        // standard errors of the exact value.
+        assert!(
+            (m.coverage - exact).abs() <= 4.0 * m.coverage_std_error,
+            "depth {depth}: {} vs {exact} (s.e. {})",
+            m.coverage,
+            m.coverage_std_error
+        );
+        if let Some(prev) = previous {
+            let ratio = m.coverage_error_bound / prev.coverage_error_bound;
+            assert!((0.4..0.6).contains(&ratio), "depth {depth}: {ratio}");
+        }
+        previous = Some(m);
+    }
+    // Unrefined, the bound is about the road's own volume (the uncertain
+    // shell is 2h = 0.17 thick around a road of radius 0.35); four levels
+    // cut it to about 1/16 of that.
+    let m = previous.unwrap();
+    assert!(m.coverage_error_bound < 0.1 * exact, "{m:?}");
+}
+
+#[test]
+fn refinement_equals_the_finer_lattice() {
+    // The sub-cells of a 0.2 lattice are the cells of the 0.1 lattice, and
+    // the deepest ones are sampled at the same hashed points: refining one
+    // level more on a lattice twice as coarse gives the same figures (up
+    // to rounding of points on a certificate's threshold), through a
+    // different code path (block certificates versus the refiner's lists).
+    let paths = sample_paths();
+    let field = cube();
+    for depth in 0..2 {
+        let fine = compute(&field, &paths, &cfg_refined(0.1, depth)).unwrap();
+        let coarse = compute(&field, &paths, &cfg_refined(0.2, depth + 1)).unwrap();
+        let leaf3 = (0.1 / (1u64 << depth) as Real).powi(3);
+        for (what, x, y) in [
+            ("total", fine.union_volume_total, coarse.union_volume_total),
+            (
+                "in solid",
+                fine.union_volume_in_solid,
+                coarse.union_volume_in_solid,
+            ),
+            (
+                "total bound",
+                fine.union_total_error_bound,
+                coarse.union_total_error_bound,
+            ),
+            (
+                "in-solid bound",
+                fine.union_in_solid_error_bound,
+                coarse.union_in_solid_error_bound,
+            ),
+        ] {
+            assert!(
+                (x - y).abs() <= 2.0 * leaf3,
+                "depth {depth}, {what}: {x} vs {y}"
+            );
+        }
+        assert!(fine.union_total_error_bound > 0.0);
+    }
+}
+
+#[test]
+fn std_error_describes_the_scatter_of_shifted_estimates() {
+    // One oblique road moved to 48 positions relative to the lattice: the
+    // exact volume stays π r² L, the estimates scatter about it. Each
+    // sampled cell's variance is v² p (1 − p) ≤ v²/4, so the actual spread
+    // is below the reported standard error: for a plane at a uniform
+    // offset within the uncertain shell, about 0.6 of it (96 positions
+    // gave 0.53–0.68 at depths 0–3 and cells 0.1 and 0.05). With 48
+    // positions the measured ratio itself varies by about 10 %.
+    let r: Real = 0.35;
+    let (a, b) = (Vec3::new(2.0, 2.0, 2.0), Vec3::new(7.0, 6.0, 7.5));
+    let exact = PI * r * r * (b - a).length() / 1000.0;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for depth in [0, 2] {
+        let (mut sq, mut se) = (0.0, 0.0);
+        let n = 48;
+        for _ in 0..n {
+            let shift = Vec3::new(
+                rng.random_range(0.0..1.0),
+                rng.random_range(0.0..1.0),
+                rng.random_range(0.0..1.0),
+            );
+            let p = [line(a + shift, b + shift, 29)];
+            let m = compute(&cube(), &p, &cfg_refined(0.1, depth)).unwrap();
+            within_bound(m.coverage, exact, m.coverage_error_bound);
+            sq += (m.coverage - exact).powi(2);
+            se += m.coverage_std_error;
+        }
+        let rms = (sq / n as Real).sqrt();
+        let se = se / n as Real;
+        let ratio = rms / se;
+        eprintln!("depth {depth}: rms error {rms:.3e}, mean s.e. {se:.3e}, ratio {ratio:.3}");
+        assert!(
+            (0.4..1.1).contains(&ratio),
+            "depth {depth}: rms error {rms}, mean s.e. {se}"
+        );
+    }
+}
+
+#[test]
 fn path_leaving_the_solid() {
     let field = cube();
     let r: Real = 0.35;
@@ -525,6 +672,7 @@ fn translation_changes_nothing() {
         assert!((m.union_volume_total - base.union_volume_total).abs() <= 2.0 * cell3);
         assert!((m.union_volume_in_solid - base.union_volume_in_solid).abs() <= 2.0 * cell3);
         assert!((m.coverage_error_bound - base.coverage_error_bound).abs() <= 2.0 * cell3 / 1000.0);
+        assert!((m.coverage_std_error - base.coverage_std_error).abs() <= 1e-6);
         assert!((m.total_length - base.total_length).abs() < 1e-6);
         assert!((m.min_spacing.unwrap() - base.min_spacing.unwrap()).abs() < 1e-6);
         assert!((m.p1_spacing.unwrap() - base.p1_spacing.unwrap()).abs() < 1e-6);
@@ -552,6 +700,8 @@ fn results_do_not_depend_on_path_order() {
     let b = compute(&field, &paths, &cfg(0.1)).unwrap();
     assert_eq!(a.union_volume_total, b.union_volume_total);
     assert_eq!(a.union_volume_in_solid, b.union_volume_in_solid);
+    assert_eq!(a.coverage_error_bound, b.coverage_error_bound);
+    assert_eq!(a.coverage_std_error, b.coverage_std_error);
     assert_eq!(a.min_spacing, b.min_spacing);
     assert_eq!(a.p1_spacing, b.p1_spacing);
 }
@@ -579,6 +729,7 @@ fn empty_input_gives_zeros() {
         );
         assert_eq!(m.over_deposition, -1.0);
         assert_eq!(m.coverage_error_bound, 0.0);
+        assert_eq!(m.coverage_std_error, 0.0);
     }
     assert_eq!(spacing(&[], 1.0).unwrap().measured, 0);
 }
@@ -707,14 +858,20 @@ fn coverage_speed_on_an_mbb_sized_case() {
 #[ignore = "timing; run with --release -- --ignored --nocapture"]
 fn coverage_convergence_on_an_mbb_sized_case() {
     let (field, paths) = mbb_sized();
-    // Convergence of the estimate against its rigorous bound.
-    for cell in [0.2, 0.1, 0.07, 0.05] {
+    // Convergence of the estimate against its rigorous bound and its
+    // standard error, unrefined at several cells, then refined at 0.1.
+    let cases = [0.2, 0.1, 0.07, 0.05]
+        .map(|c| (c, 0))
+        .into_iter()
+        .chain((1..=2).map(|d| (0.1, d)));
+    for (cell, depth) in cases {
         let t = std::time::Instant::now();
-        let m = compute(&field, &paths, &cfg(cell)).unwrap();
+        let m = compute(&field, &paths, &cfg_refined(cell, depth)).unwrap();
         eprintln!(
-            "cell {cell}: coverage {:.5} ± {:.5}, overlap {:.5}, {:?}",
+            "cell {cell}, depth {depth}: coverage {:.5} ± {:.5} (s.e. {:.6}), overlap {:.5}, {:?}",
             m.coverage,
             m.coverage_error_bound,
+            m.coverage_std_error,
             m.overlap,
             t.elapsed()
         );
@@ -723,9 +880,10 @@ fn coverage_convergence_on_an_mbb_sized_case() {
 
 #[test]
 fn mbb_sized_case_is_consistent() {
-    // Cheap sanity on the timing case at a coarse lattice (debug builds).
+    // Cheap sanity on the timing case at a coarse lattice, unrefined
+    // (debug builds).
     let (field, paths) = mbb_sized();
-    let m = compute(&field, &paths, &cfg(0.25)).unwrap();
+    let m = compute(&field, &paths, &cfg_refined(0.25, 0)).unwrap();
     assert_eq!(m.path_count, 156);
     assert_eq!(m.segment_count, 156 * 960);
     // Neighbouring roads are 0.6 apart in y and z, wavy in phase.
@@ -754,7 +912,7 @@ fn layered_roads_commensurate_with_the_lattice_are_not_aliased() {
             paths.push(line(Vec3::new(0.0, y, z), Vec3::new(20.0, y, z), 80));
         }
     }
-    let m = compute(&field, &paths, &cfg(0.1)).unwrap();
+    let m = compute(&field, &paths, &cfg_refined(0.1, 1)).unwrap();
     // Discs of radius r at distance 0.6 overlap in lenses; diagonal
     // neighbours (0.85 apart) do not touch.
     let d: Real = 0.6;
@@ -800,14 +958,33 @@ mod fuzz {
             paths in proptest::collection::vec(proptest::collection::vec(point(), 0..8), 0..6),
             road in 0.2..1.5f64,
             cell in 0.1..0.5f64,
+            depth in 0..=2u32,
         ) {
             let field = cube();
-            let cfg = MetricsConfig::new(road, cell, road).unwrap();
+            let cfg = MetricsConfig::new(road, cell, road)
+                .unwrap()
+                .with_coverage_refine(depth)
+                .unwrap();
             let m = match compute(&field, &paths, &cfg) {
                 Ok(m) => m,
                 Err(MetricsError::TooManySamples { .. }) => return Ok(()),
                 Err(e) => panic!("{e}"),
             };
+            // Unrefined, the bounds are wider, and both estimates lie within
+            // their bounds of the same true volumes.
+            let m0 = compute(&field, &paths, &cfg.with_coverage_refine(0).unwrap()).unwrap();
+            let slack = 1e-9;
+            prop_assert!(m.union_total_error_bound <= m0.union_total_error_bound + slack);
+            prop_assert!(
+                (m.union_volume_total - m0.union_volume_total).abs()
+                    <= m.union_total_error_bound + m0.union_total_error_bound + slack
+            );
+            prop_assert!(
+                (m.union_volume_in_solid - m0.union_volume_in_solid).abs()
+                    <= m.union_in_solid_error_bound + m0.union_in_solid_error_bound + slack
+            );
+            prop_assert!(m.coverage_std_error >= 0.0);
+            prop_assert!(m.coverage_std_error <= m.coverage_error_bound + 1e-15);
             prop_assert!((0.0..=1.0).contains(&m.coverage));
             prop_assert!(m.union_volume_in_solid <= m.union_volume_total + 1e-9);
             prop_assert!(m.union_volume_in_solid <= m.solid_volume + 1e-9);
