@@ -176,7 +176,7 @@ fn compare(
     } else {
         tally.hits += 1;
     }
-    if qi % 16 == 0 {
+    if qi.is_multiple_of(16) {
         assert_eq!(
             oracle.any_within(a, b, r, &|_| true),
             !unfiltered.is_empty(),
