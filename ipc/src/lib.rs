@@ -1,12 +1,29 @@
-//! The shared-memory contract of the vdpg pipeline.
+//! The shared-memory contract of the vdpg pipeline: topology-optimisation
+//! producer → planner daemon (`vdpg serve`) → G-code streamer
+//! (`vdpg stream`), over iceoryx2.
 //!
-//! This crate will hold the `#[repr(C)]` wire types, service names and the
-//! protocol version that the topology-optimisation producer, the planner
-//! daemon (`vdpg serve`) and the G-code streamer share. It depends on no
-//! planner code, so a producer or streamer written elsewhere can link it
-//! alone. The transport itself (iceoryx2) arrives with the pipeline issue;
-//! until then only the version constant is defined.
+//! - [`wire`]: the `#[repr(C)]` message types, their versioned type names
+//!   and the [`PROTOCOL_VERSION`]; `docs/ipc.md` gives every byte, so a
+//!   peer in Python or C++ can speak the protocol without this crate.
+//! - [`validate`]: checks of untrusted messages (every length, index and
+//!   dimension, no overflow, nothing allocated from an unchecked header).
+//! - [`transport`]: the iceoryx2 node, services and ports with the no-loss
+//!   settings every peer must share.
+//!
+//! The crate depends on no planner code.
+//!
+//! ```no_run
+//! use vdpg_ipc::transport::{Endpoint, send_copy};
+//! use vdpg_ipc::wire::{ControlMessage, CONTROL_HELLO, PROTOCOL_VERSION};
+//! let ep = Endpoint::open("demo", "example").unwrap();
+//! let control = ep.control_publisher().unwrap();
+//! let hello = ControlMessage { protocol_version: PROTOCOL_VERSION, kind: CONTROL_HELLO, nonce: 1 };
+//! let receivers = send_copy(&control, "control", hello).unwrap();
+//! println!("delivered to {receivers} daemon(s)");
+//! ```
 
-/// Version of the wire protocol; every message header will carry it and a
-/// peer with a different version is refused.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub mod transport;
+pub mod validate;
+pub mod wire;
+
+pub use wire::PROTOCOL_VERSION;

@@ -1,0 +1,514 @@
+//! The iceoryx2 transport: a node under the pipeline's prefix and its ports,
+//! every service configured in one place so that all peers agree.
+//!
+//! No-loss settings (see `docs/ipc.md`, "Delivery"): safe overflow is off,
+//! publishers retry a full subscriber buffer for at most
+//! [`BACKPRESSURE_TIMEOUT`] and then fail, and senders treat a delivery to
+//! zero subscribers as the caller decides ([`send_slice`] returns the count).
+//! Blocking waits use event services (a notifier after every send, a
+//! listener with a timeout on the other side).
+
+use crate::wire::{Cell, ControlMessage, FieldBlockHeader, Point, SegmentHeader, StatusMessage};
+use core::fmt::Debug;
+use core::time::Duration;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use thiserror::Error;
+
+pub use iceoryx2::port::update_connections::UpdateConnections;
+
+/// The iceoryx2 service flavour: inter-process, ports not `Send`.
+pub type Svc = ipc::Service;
+/// A node of the pipeline.
+pub type IpcNode = Node<Svc>;
+/// Field block publisher (producer side).
+pub type BlockPublisher = iceoryx2::port::publisher::Publisher<Svc, [Cell], FieldBlockHeader>;
+/// Field block subscriber (daemon side).
+pub type BlockSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, [Cell], FieldBlockHeader>;
+/// Segment publisher (daemon side).
+pub type SegmentPublisher = iceoryx2::port::publisher::Publisher<Svc, [Point], SegmentHeader>;
+/// Segment subscriber (streamer side).
+pub type SegmentSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, [Point], SegmentHeader>;
+/// Control publisher (clients).
+pub type ControlPublisher = iceoryx2::port::publisher::Publisher<Svc, ControlMessage, ()>;
+/// Control subscriber (daemon).
+pub type ControlSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, ControlMessage, ()>;
+/// Status publisher (daemon).
+pub type StatusPublisher = iceoryx2::port::publisher::Publisher<Svc, StatusMessage, ()>;
+/// Status subscriber (clients).
+pub type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, StatusMessage, ()>;
+/// Wakes a waiting peer.
+pub type Notifier = iceoryx2::port::notifier::Notifier<Svc>;
+/// Waits for a peer's notification.
+pub type Listener = iceoryx2::port::listener::Listener<Svc>;
+
+/// How long a send retries a subscriber whose buffer is full before it
+/// fails with `UnableToDeliver` (a stuck or SIGKILLed peer).
+pub const BACKPRESSURE_TIMEOUT: Duration = Duration::from_secs(5);
+/// Subscribers per data service (daemon, streamers, tools).
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Publishers per service (several producers or clients may come and go).
+pub const MAX_PUBLISHERS: usize = 8;
+/// Nodes per service.
+pub const MAX_NODES: usize = 32;
+/// Subscriber buffer (samples) of the field-block service.
+pub const BLOCK_BUFFER: usize = 8;
+/// Subscriber buffer (samples) of the segment service.
+pub const SEGMENT_BUFFER: usize = 64;
+/// Subscriber buffer (samples) of the control and status services.
+pub const SMALL_BUFFER: usize = 32;
+/// Longest accepted prefix (iceoryx2 file names and the 108-byte socket
+/// path leave room for about this much).
+pub const MAX_PREFIX_LEN: usize = 24;
+
+/// Why a prefix was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("service prefix {0:?} must be 1 to {MAX_PREFIX_LEN} characters of [A-Za-z0-9_-]")]
+pub struct PrefixError(pub String);
+
+/// The service names of one pipeline. Every service name is
+/// `"<prefix>/<role>"`, and the iceoryx2 file prefix is `vdpg_<prefix>_`,
+/// so two pipelines with different prefixes never see each other.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    prefix: String,
+}
+
+impl ServiceNames {
+    /// Validates `prefix`.
+    pub fn new(prefix: &str) -> Result<Self, PrefixError> {
+        let ok = !prefix.is_empty()
+            && prefix.len() <= MAX_PREFIX_LEN
+            && prefix
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        if ok {
+            Ok(Self {
+                prefix: prefix.to_owned(),
+            })
+        } else {
+            Err(PrefixError(prefix.to_owned()))
+        }
+    }
+    /// The prefix.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+    /// Prefix of every shared-memory and socket file iceoryx2 creates for
+    /// this pipeline.
+    pub fn file_prefix(&self) -> String {
+        format!("vdpg_{}_", self.prefix)
+    }
+    /// Field blocks, producer → daemon.
+    pub fn field(&self) -> String {
+        format!("{}/field", self.prefix)
+    }
+    /// Path segments, daemon → streamers.
+    pub fn segments(&self) -> String {
+        format!("{}/segments", self.prefix)
+    }
+    /// Requests, clients → daemon.
+    pub fn control(&self) -> String {
+        format!("{}/control", self.prefix)
+    }
+    /// Status, daemon → anyone.
+    pub fn status(&self) -> String {
+        format!("{}/status", self.prefix)
+    }
+    /// Event: "the daemon has input" (after a block or control message).
+    pub fn daemon_event(&self) -> String {
+        format!("{}/to-daemon", self.prefix)
+    }
+    /// Event: "the daemon has published" (after segments or status).
+    pub fn client_event(&self) -> String {
+        format!("{}/from-daemon", self.prefix)
+    }
+}
+
+/// Why a transport operation failed. The source is iceoryx2's error, kept
+/// as text because its error types differ per call.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TransportError {
+    /// The prefix is invalid.
+    #[error(transparent)]
+    Prefix(#[from] PrefixError),
+    /// Creating the node, a service or a port failed.
+    #[error("cannot set up {what}: {detail}")]
+    Setup {
+        /// Which service or port.
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// Loaning or sending failed (for example the backpressure timeout).
+    #[error("cannot send on {what}: {detail}")]
+    Send {
+        /// Which service.
+        what: &'static str,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// Receiving failed.
+    #[error("cannot receive on {what}: {detail}")]
+    Receive {
+        /// Which service.
+        what: &'static str,
+        /// iceoryx2's error.
+        detail: String,
+    },
+}
+
+fn setup(what: impl Into<String>) -> impl FnOnce(&dyn Debug) -> TransportError {
+    let what = what.into();
+    move |e| TransportError::Setup {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// A node of the pipeline with the service settings every peer shares.
+pub struct Endpoint {
+    node: IpcNode,
+    names: ServiceNames,
+}
+
+fn backpressure(info: &BackpressureInfo) -> BackpressureAction {
+    if info.elapsed_time < BACKPRESSURE_TIMEOUT {
+        std::thread::yield_now();
+        BackpressureAction::Retry
+    } else {
+        BackpressureAction::DiscardDataAndFail
+    }
+}
+
+impl Endpoint {
+    /// Creates a node called `node_name` under `prefix` and removes what
+    /// dead nodes of this prefix left behind. The node handles SIGINT and
+    /// SIGTERM; poll [`Endpoint::termination_requested`].
+    pub fn open(prefix: &str, node_name: &str) -> Result<Self, TransportError> {
+        let names = ServiceNames::new(prefix)?;
+        let mut config = Config::default();
+        config.global.prefix =
+            FileName::new(names.file_prefix().as_bytes()).map_err(|e| setup("prefix")(&e))?;
+        let name = NodeName::new(node_name).map_err(|e| setup("node name")(&e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .create::<Svc>()
+            .map_err(|e| setup("node")(&e))?;
+        let ep = Self { node, names };
+        ep.cleanup_dead_nodes();
+        Ok(ep)
+    }
+
+    /// The service names.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// The iceoryx2 node.
+    pub fn node(&self) -> &IpcNode {
+        &self.node
+    }
+
+    /// Removes the resources of dead nodes of this prefix (a peer killed
+    /// with SIGKILL still counts as connected until then); returns how many
+    /// were cleaned.
+    pub fn cleanup_dead_nodes(&self) -> u64 {
+        self.node.try_cleanup_dead_nodes().cleanups
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    pub fn termination_requested(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    fn service_name(&self, name: &str) -> Result<ServiceName, TransportError> {
+        ServiceName::new(name).map_err(|e| setup(name)(&e))
+    }
+
+    /// Publisher of field blocks; `initial_cells` sizes the first segment
+    /// (it grows by powers of two as needed).
+    pub fn block_publisher(&self, initial_cells: usize) -> Result<BlockPublisher, TransportError> {
+        let n = self.names.field();
+        self.block_service()?
+            .publisher_builder()
+            .initial_max_slice_len(initial_cells.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(backpressure)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| setup(format!("publisher {n}"))(&e))
+    }
+
+    /// Subscriber of field blocks.
+    pub fn block_subscriber(&self) -> Result<BlockSubscriber, TransportError> {
+        let n = self.names.field();
+        self.block_service()?
+            .subscriber_builder()
+            .buffer_size(BLOCK_BUFFER)
+            .create()
+            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+    }
+
+    fn block_service(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            Svc,
+            [Cell],
+            FieldBlockHeader,
+        >,
+        TransportError,
+    > {
+        let n = self.names.field();
+        self.node
+            .service_builder(&self.service_name(&n)?)
+            .publish_subscribe::<[Cell]>()
+            .user_header::<FieldBlockHeader>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(BLOCK_BUFFER)
+            .history_size(0)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| setup(n)(&e))
+    }
+
+    fn segment_service(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            Svc,
+            [Point],
+            SegmentHeader,
+        >,
+        TransportError,
+    > {
+        let n = self.names.segments();
+        self.node
+            .service_builder(&self.service_name(&n)?)
+            .publish_subscribe::<[Point]>()
+            .user_header::<SegmentHeader>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(SEGMENT_BUFFER)
+            .history_size(0)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_publishers(2)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| setup(n)(&e))
+    }
+
+    /// Publisher of path segments.
+    pub fn segment_publisher(&self) -> Result<SegmentPublisher, TransportError> {
+        let n = self.names.segments();
+        self.segment_service()?
+            .publisher_builder()
+            .initial_max_slice_len(1024)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(backpressure)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| setup(format!("publisher {n}"))(&e))
+    }
+
+    /// Subscriber of path segments.
+    pub fn segment_subscriber(&self) -> Result<SegmentSubscriber, TransportError> {
+        let n = self.names.segments();
+        self.segment_service()?
+            .subscriber_builder()
+            .buffer_size(SEGMENT_BUFFER)
+            .create()
+            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+    }
+
+    fn small_service<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        n: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
+        TransportError,
+    > {
+        self.node
+            .service_builder(&self.service_name(n)?)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(SMALL_BUFFER)
+            .history_size(0)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| setup(n)(&e))
+    }
+
+    /// Publisher of control messages.
+    pub fn control_publisher(&self) -> Result<ControlPublisher, TransportError> {
+        let n = self.names.control();
+        self.small_service::<ControlMessage>(&n)?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(backpressure)
+            .create()
+            .map_err(|e| setup(format!("publisher {n}"))(&e))
+    }
+
+    /// Subscriber of control messages.
+    pub fn control_subscriber(&self) -> Result<ControlSubscriber, TransportError> {
+        let n = self.names.control();
+        self.small_service::<ControlMessage>(&n)?
+            .subscriber_builder()
+            .buffer_size(SMALL_BUFFER)
+            .create()
+            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+    }
+
+    /// Publisher of status messages.
+    pub fn status_publisher(&self) -> Result<StatusPublisher, TransportError> {
+        let n = self.names.status();
+        self.small_service::<StatusMessage>(&n)?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(backpressure)
+            .create()
+            .map_err(|e| setup(format!("publisher {n}"))(&e))
+    }
+
+    /// Subscriber of status messages.
+    pub fn status_subscriber(&self) -> Result<StatusSubscriber, TransportError> {
+        let n = self.names.status();
+        self.small_service::<StatusMessage>(&n)?
+            .subscriber_builder()
+            .buffer_size(SMALL_BUFFER)
+            .create()
+            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+    }
+
+    fn event_service(
+        &self,
+        n: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
+        self.node
+            .service_builder(&self.service_name(n)?)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS * 2)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| setup(n)(&e))
+    }
+
+    /// Notifier that wakes the daemon.
+    pub fn daemon_notifier(&self) -> Result<Notifier, TransportError> {
+        let n = self.names.daemon_event();
+        self.event_service(&n)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| setup(format!("notifier {n}"))(&e))
+    }
+
+    /// Listener the daemon waits on. Create it before the subscribers: a
+    /// notification sent before a listener exists is lost.
+    pub fn daemon_listener(&self) -> Result<Listener, TransportError> {
+        let n = self.names.daemon_event();
+        self.event_service(&n)?
+            .listener_builder()
+            .create()
+            .map_err(|e| setup(format!("listener {n}"))(&e))
+    }
+
+    /// Notifier that wakes the clients.
+    pub fn client_notifier(&self) -> Result<Notifier, TransportError> {
+        let n = self.names.client_event();
+        self.event_service(&n)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| setup(format!("notifier {n}"))(&e))
+    }
+
+    /// Listener a client waits on (create it before the subscribers).
+    pub fn client_listener(&self) -> Result<Listener, TransportError> {
+        let n = self.names.client_event();
+        self.event_service(&n)?
+            .listener_builder()
+            .create()
+            .map_err(|e| setup(format!("listener {n}"))(&e))
+    }
+}
+
+/// Loans a slice sample, fills header and payload, sends it; returns the
+/// number of subscribers that received it (0: nobody — the caller decides
+/// whether that is an error).
+pub fn send_slice<T, H>(
+    publisher: &iceoryx2::port::publisher::Publisher<Svc, [T], H>,
+    what: &'static str,
+    header: H,
+    items: &[T],
+) -> Result<usize, TransportError>
+where
+    T: Debug + ZeroCopySend + Copy + 'static,
+    H: Debug + ZeroCopySend + Default + 'static,
+{
+    let err = |e: &dyn Debug| TransportError::Send {
+        what,
+        detail: format!("{e:?}"),
+    };
+    let mut sample = publisher
+        .loan_slice_uninit(items.len())
+        .map_err(|e| err(&e))?;
+    *sample.user_header_mut() = header;
+    let sample = sample.write_from_slice(items);
+    sample.send().map_err(|e| err(&e))
+}
+
+/// Sends one fixed-size message; returns the number of receivers.
+pub fn send_copy<T>(
+    publisher: &iceoryx2::port::publisher::Publisher<Svc, T, ()>,
+    what: &'static str,
+    value: T,
+) -> Result<usize, TransportError>
+where
+    T: Debug + ZeroCopySend + Copy + 'static,
+{
+    publisher
+        .send_copy(value)
+        .map_err(|e| TransportError::Send {
+            what,
+            detail: format!("{e:?}"),
+        })
+}
+
+/// Waits up to `timeout` for a notification and consumes every pending
+/// one; returns whether any arrived. An interrupted wait (a signal) counts
+/// as none.
+pub fn wait(listener: &Listener, timeout: Duration) -> bool {
+    let mut any = false;
+    let _ = listener.timed_wait(|_| any = true, timeout);
+    any
+}
+
+/// Wakes every listener; errors are ignored (a missing listener only
+/// means nobody is waiting, and every waiter also wakes on its timeout).
+pub fn notify(notifier: &Notifier) {
+    let _ = notifier.notify();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn prefixes_are_checked() {
+        assert!(ServiceNames::new("test_1-a").is_ok());
+        for bad in ["", "a/b", "a b", "ü", &"x".repeat(MAX_PREFIX_LEN + 1)] {
+            assert!(ServiceNames::new(bad).is_err(), "{bad:?}");
+        }
+        let n = ServiceNames::new("p").unwrap();
+        assert_eq!(n.field(), "p/field");
+        assert_eq!(n.file_prefix(), "vdpg_p_");
+    }
+}

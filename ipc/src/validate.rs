@@ -1,0 +1,503 @@
+//! Checks of received messages. Everything a peer sends is untrusted: every
+//! length, index and dimension is checked with overflow-free arithmetic
+//! before anything is indexed or allocated from it.
+
+use crate::wire::{
+    Cell, ControlMessage, FieldBlockHeader, Point, SegmentHeader, CONTROL_HELLO, CONTROL_RESYNC,
+    FLAGS_KNOWN, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET,
+    PROTOCOL_VERSION,
+};
+use thiserror::Error;
+
+/// Largest grid accepted, in elements (2²⁴ ≈ 16.8 M). The daemon allocates
+/// the assembled field from the grid dimensions, so they are capped.
+pub const MAX_ELEMENTS: u64 = 1 << 24;
+
+/// Largest path accepted, in points.
+pub const MAX_PATH_POINTS: usize = 1 << 22;
+
+/// Why a field block was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum BlockError {
+    /// The header's protocol version is not ours.
+    #[error("protocol version {got}, expected {expected}")]
+    Version {
+        /// Version in the header.
+        got: u32,
+        /// [`PROTOCOL_VERSION`].
+        expected: u32,
+    },
+    /// Unknown flag bits or a non-zero reserved field.
+    #[error("unknown flag bits {flags:#x} or reserved field {reserved} set")]
+    Reserved {
+        /// The flags.
+        flags: u32,
+        /// The reserved word.
+        reserved: u32,
+    },
+    /// A grid dimension is zero or the grid exceeds [`MAX_ELEMENTS`].
+    #[error("grid {dims:?} is empty or larger than {max} elements")]
+    GridSize {
+        /// `[nx, ny, nz]`.
+        dims: [u32; 3],
+        /// [`MAX_ELEMENTS`].
+        max: u64,
+    },
+    /// The element size is not positive and finite, or the origin is not
+    /// finite.
+    #[error("element size {element_size} or origin {origin:?} is not finite and positive")]
+    Geometry {
+        /// The element size.
+        element_size: f64,
+        /// The origin.
+        origin: [f64; 3],
+    },
+    /// `block_count` is zero or more than the element count, or
+    /// `block_index ≥ block_count`.
+    #[error("block index {index} of {count} blocks is out of range")]
+    BlockIndex {
+        /// The index.
+        index: u32,
+        /// The count.
+        count: u32,
+    },
+    /// The block is empty or does not lie inside the grid.
+    #[error("block at {origin:?} of size {dims:?} is empty or leaves the grid {grid:?}")]
+    OutOfGrid {
+        /// Block origin.
+        origin: [u32; 3],
+        /// Block size.
+        dims: [u32; 3],
+        /// Grid size.
+        grid: [u32; 3],
+    },
+    /// The payload does not hold one cell per block element.
+    #[error("payload has {got} cells, block needs {expected}")]
+    Length {
+        /// Cells received.
+        got: usize,
+        /// Cells the block dimensions imply.
+        expected: u64,
+    },
+    /// A cell holds NaN or infinity, or a density outside `[0, 1]`.
+    #[error(
+        "cell {index} of the block is invalid (density {density}, orientation {orientation:?})"
+    )]
+    BadCell {
+        /// Index within the block payload.
+        index: usize,
+        /// Its density.
+        density: f32,
+        /// Its orientation.
+        orientation: [f32; 3],
+    },
+}
+
+/// Checks a field block: header fields, block placement and every cell.
+pub fn validate_block(h: &FieldBlockHeader, cells: &[Cell]) -> Result<(), BlockError> {
+    if h.protocol_version != PROTOCOL_VERSION {
+        return Err(BlockError::Version {
+            got: h.protocol_version,
+            expected: PROTOCOL_VERSION,
+        });
+    }
+    if h.flags & !FLAGS_KNOWN != 0 || h.reserved != 0 {
+        return Err(BlockError::Reserved {
+            flags: h.flags,
+            reserved: h.reserved,
+        });
+    }
+    let elements = element_count(h.grid_dims).ok_or(BlockError::GridSize {
+        dims: h.grid_dims,
+        max: MAX_ELEMENTS,
+    })?;
+    if !(h.element_size.is_finite()
+        && h.element_size > 0.0
+        && h.origin.iter().all(|v| v.is_finite()))
+    {
+        return Err(BlockError::Geometry {
+            element_size: h.element_size,
+            origin: h.origin,
+        });
+    }
+    if h.block_count == 0 || u64::from(h.block_count) > elements || h.block_index >= h.block_count {
+        return Err(BlockError::BlockIndex {
+            index: h.block_index,
+            count: h.block_count,
+        });
+    }
+    let inside = (0..3).all(|k| {
+        h.block_dims[k] > 0
+            && u64::from(h.block_origin[k]) + u64::from(h.block_dims[k])
+                <= u64::from(h.grid_dims[k])
+    });
+    if !inside {
+        return Err(BlockError::OutOfGrid {
+            origin: h.block_origin,
+            dims: h.block_dims,
+            grid: h.grid_dims,
+        });
+    }
+    // Inside a grid of at most MAX_ELEMENTS, so this cannot overflow.
+    let expected: u64 = h.block_dims.iter().map(|&d| u64::from(d)).product();
+    if cells.len() as u64 != expected {
+        return Err(BlockError::Length {
+            got: cells.len(),
+            expected,
+        });
+    }
+    for (index, c) in cells.iter().enumerate() {
+        let finite = c.density.is_finite() && c.orientation.iter().all(|v| v.is_finite());
+        if !finite || !(0.0..=1.0).contains(&c.density) {
+            return Err(BlockError::BadCell {
+                index,
+                density: c.density,
+                orientation: c.orientation,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// `nx·ny·nz` when every dimension is non-zero and the product is at most
+/// [`MAX_ELEMENTS`].
+pub fn element_count(dims: [u32; 3]) -> Option<u64> {
+    let n = dims
+        .iter()
+        .try_fold(1u64, |acc, &d| acc.checked_mul(u64::from(d)))?;
+    (dims.iter().all(|&d| d > 0) && n <= MAX_ELEMENTS).then_some(n)
+}
+
+/// Why a segment message was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SegmentError {
+    /// The header's protocol version is not ours.
+    #[error("protocol version {got}, expected {expected}")]
+    Version {
+        /// Version in the header.
+        got: u32,
+        /// [`PROTOCOL_VERSION`].
+        expected: u32,
+    },
+    /// Unknown operation code.
+    #[error("unknown operation {0}")]
+    Op(u32),
+    /// A sequence number of 0 (they start at 1).
+    #[error("sequence number 0")]
+    Sequence,
+    /// Payload length wrong for the operation: an added path needs 2 to
+    /// [`MAX_PATH_POINTS`] points, the other operations none.
+    #[error("operation {op} with {points} points")]
+    Length {
+        /// The operation.
+        op: u32,
+        /// Points received.
+        points: usize,
+    },
+    /// A point with NaN or infinity.
+    #[error("point {index} is not finite")]
+    NonFinite {
+        /// Index in the payload.
+        index: usize,
+    },
+}
+
+/// Checks a segment message.
+pub fn validate_segment(h: &SegmentHeader, points: &[Point]) -> Result<(), SegmentError> {
+    if h.protocol_version != PROTOCOL_VERSION {
+        return Err(SegmentError::Version {
+            got: h.protocol_version,
+            expected: PROTOCOL_VERSION,
+        });
+    }
+    if h.sequence == 0 {
+        return Err(SegmentError::Sequence);
+    }
+    let len_ok = match h.op {
+        OP_PATH_ADDED => (2..=MAX_PATH_POINTS).contains(&points.len()),
+        OP_PATH_REMOVED | OP_GENERATION_COMPLETE | OP_RESET => points.is_empty(),
+        op => return Err(SegmentError::Op(op)),
+    };
+    if !len_ok {
+        return Err(SegmentError::Length {
+            op: h.op,
+            points: points.len(),
+        });
+    }
+    if let Some(index) = points
+        .iter()
+        .position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
+    {
+        return Err(SegmentError::NonFinite { index });
+    }
+    Ok(())
+}
+
+/// Why a control message was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ControlError {
+    /// The protocol version is not ours.
+    #[error("protocol version {got}, expected {expected}")]
+    Version {
+        /// Version in the message.
+        got: u32,
+        /// [`PROTOCOL_VERSION`].
+        expected: u32,
+    },
+    /// Unknown kind.
+    #[error("unknown control kind {0}")]
+    Kind(u32),
+}
+
+/// Checks a control message.
+pub fn validate_control(m: &ControlMessage) -> Result<(), ControlError> {
+    if m.protocol_version != PROTOCOL_VERSION {
+        return Err(ControlError::Version {
+            got: m.protocol_version,
+            expected: PROTOCOL_VERSION,
+        });
+    }
+    match m.kind {
+        CONTROL_HELLO | CONTROL_RESYNC => Ok(()),
+        k => Err(ControlError::Kind(k)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> FieldBlockHeader {
+        FieldBlockHeader {
+            protocol_version: PROTOCOL_VERSION,
+            flags: 0,
+            field_id: 1,
+            generation: 1,
+            grid_dims: [4, 3, 2],
+            block_index: 1,
+            element_size: 4.0,
+            origin: [0.0; 3],
+            block_origin: [2, 0, 1],
+            block_dims: [2, 3, 1],
+            block_count: 4,
+            reserved: 0,
+        }
+    }
+
+    fn cells(n: usize) -> Vec<Cell> {
+        vec![
+            Cell {
+                density: 1.0,
+                orientation: [1.0, 0.0, 0.0]
+            };
+            n
+        ]
+    }
+
+    #[test]
+    fn a_good_block_passes() {
+        assert_eq!(validate_block(&header(), &cells(6)), Ok(()));
+    }
+
+    #[test]
+    fn every_header_fault_is_named() {
+        let c = cells(6);
+        let mut h = header();
+        h.protocol_version = 2;
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::Version { got: 2, .. })
+        ));
+        let mut h = header();
+        h.flags = 4;
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::Reserved { .. })
+        ));
+        let mut h = header();
+        h.grid_dims = [0, 3, 2];
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::GridSize { .. })
+        ));
+        let mut h = header();
+        h.grid_dims = [u32::MAX; 3]; // product overflows u64
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::GridSize { .. })
+        ));
+        let mut h = header();
+        h.grid_dims = [1 << 12, 1 << 12, 2]; // 2^25 > MAX_ELEMENTS
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::GridSize { .. })
+        ));
+        let mut h = header();
+        h.element_size = f64::NAN;
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::Geometry { .. })
+        ));
+        let mut h = header();
+        h.origin[2] = f64::INFINITY;
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::Geometry { .. })
+        ));
+        let mut h = header();
+        h.block_index = 4;
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::BlockIndex { .. })
+        ));
+        let mut h = header();
+        h.block_count = 25; // more blocks than elements
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::BlockIndex { .. })
+        ));
+        let mut h = header();
+        h.block_origin = [3, 0, 1]; // 3 + 2 > 4
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::OutOfGrid { .. })
+        ));
+        let mut h = header();
+        h.block_origin = [u32::MAX, 0, 0]; // would overflow u32
+        assert!(matches!(
+            validate_block(&h, &c),
+            Err(BlockError::OutOfGrid { .. })
+        ));
+        let mut h = header();
+        h.block_dims = [0, 3, 1];
+        assert!(matches!(
+            validate_block(&h, &[]),
+            Err(BlockError::OutOfGrid { .. })
+        ));
+    }
+
+    #[test]
+    fn payload_length_and_cells_are_checked() {
+        let h = header();
+        assert_eq!(
+            validate_block(&h, &cells(5)),
+            Err(BlockError::Length {
+                got: 5,
+                expected: 6
+            })
+        );
+        assert!(matches!(
+            validate_block(&h, &cells(7)),
+            Err(BlockError::Length { .. })
+        ));
+        for bad in [
+            Cell {
+                density: f32::NAN,
+                orientation: [1.0, 0.0, 0.0],
+            },
+            Cell {
+                density: 1.5,
+                orientation: [1.0, 0.0, 0.0],
+            },
+            Cell {
+                density: -0.1,
+                orientation: [1.0, 0.0, 0.0],
+            },
+            Cell {
+                density: 1.0,
+                orientation: [1.0, f32::INFINITY, 0.0],
+            },
+        ] {
+            let mut c = cells(6);
+            c[4] = bad;
+            assert!(
+                matches!(
+                    validate_block(&h, &c),
+                    Err(BlockError::BadCell { index: 4, .. })
+                ),
+                "{bad:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn segments_are_checked() {
+        let h = SegmentHeader {
+            protocol_version: PROTOCOL_VERSION,
+            op: OP_PATH_ADDED,
+            sequence: 1,
+            ..Default::default()
+        };
+        let pts = [
+            Point::default(),
+            Point {
+                x: 1.0,
+                y: 0.0,
+                z: 0.0,
+            },
+        ];
+        assert_eq!(validate_segment(&h, &pts), Ok(()));
+        assert!(matches!(
+            validate_segment(&h, &pts[..1]),
+            Err(SegmentError::Length { .. })
+        ));
+        let bad = [
+            Point::default(),
+            Point {
+                x: f64::NAN,
+                y: 0.0,
+                z: 0.0,
+            },
+        ];
+        assert_eq!(
+            validate_segment(&h, &bad),
+            Err(SegmentError::NonFinite { index: 1 })
+        );
+        let done = SegmentHeader {
+            op: OP_GENERATION_COMPLETE,
+            ..h
+        };
+        assert_eq!(validate_segment(&done, &[]), Ok(()));
+        assert!(matches!(
+            validate_segment(&done, &pts),
+            Err(SegmentError::Length { .. })
+        ));
+        assert_eq!(
+            validate_segment(&SegmentHeader { op: 9, ..h }, &[]),
+            Err(SegmentError::Op(9))
+        );
+        assert_eq!(
+            validate_segment(&SegmentHeader { sequence: 0, ..h }, &pts),
+            Err(SegmentError::Sequence)
+        );
+        assert!(matches!(
+            validate_segment(
+                &SegmentHeader {
+                    protocol_version: 0,
+                    ..h
+                },
+                &pts
+            ),
+            Err(SegmentError::Version { .. })
+        ));
+    }
+
+    #[test]
+    fn control_is_checked() {
+        let m = ControlMessage {
+            protocol_version: PROTOCOL_VERSION,
+            kind: CONTROL_HELLO,
+            nonce: 7,
+        };
+        assert_eq!(validate_control(&m), Ok(()));
+        assert_eq!(
+            validate_control(&ControlMessage { kind: 0, ..m }),
+            Err(ControlError::Kind(0))
+        );
+        assert!(validate_control(&ControlMessage {
+            protocol_version: 3,
+            ..m
+        })
+        .is_err());
+    }
+}
