@@ -16,7 +16,11 @@ fn main() -> ExitCode {
     let mut failures = 0;
     println!("| seed order | inset | end ref. | seed clear. | paths | coverage % | overlap % | over-dep. % | outside mm³ | min spacing raw / lin | alignment ° | plan s |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for order in [SeedOrder::OpenList, SeedOrder::NewestFirst, SeedOrder::PathQueue] {
+    for order in [
+        SeedOrder::OpenList,
+        SeedOrder::NewestFirst,
+        SeedOrder::PathQueue,
+    ] {
         for inset in [0.0, 0.175, 0.35] {
             for end_refinements in [0, 3] {
                 for seed_clearance in [0.4, 0.7] {
@@ -34,7 +38,10 @@ fn main() -> ExitCode {
                     let m = metrics::compute(&field, &result.paths, &mcfg).expect("metrics");
                     let raw = metrics::spacing(&result.streamlines, mcfg.spacing_radius)
                         .expect("spacing");
-                    let (r, l) = (raw.min.unwrap_or(f64::NAN), m.min_spacing.unwrap_or(f64::NAN));
+                    let (r, l) = (
+                        raw.min.unwrap_or(f64::NAN),
+                        m.min_spacing.unwrap_or(f64::NAN),
+                    );
                     if r < params.d_term() - 1e-9 || l < params.d_term() - 1e-9 {
                         eprintln!("FAIL: {order:?} inset {inset}: spacing {r} / {l}");
                         failures += 1;

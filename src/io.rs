@@ -281,6 +281,28 @@ pub fn field_from_json(
     text: &str,
     solid_threshold: Real,
 ) -> Result<OrientationField, FieldJsonError> {
+    let raw = raw_field_from_json(text)?;
+    OrientationField::new(raw.grid, raw.densities, raw.orientations, solid_threshold)
+        .map_err(FieldJsonError::Invalid)
+}
+
+/// A field file's values as written: the grid is validated and both arrays
+/// hold only finite numbers, but orientations are not yet normalised and
+/// nothing else is checked (see [`field_from_json`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawField {
+    /// The validated grid.
+    pub grid: Grid,
+    /// The densities as written.
+    pub densities: Vec<Real>,
+    /// The orientations as written.
+    pub orientations: Vec<Vec3>,
+}
+
+/// Parses a field file without building an [`OrientationField`]: for a
+/// producer that forwards the values exactly as written (the planner daemon
+/// builds the field).
+pub fn raw_field_from_json(text: &str) -> Result<RawField, FieldJsonError> {
     let map = parse_object(text)?;
     let (nx, ny, nz) = (count(&map, "nx")?, count(&map, "ny")?, count(&map, "nz")?);
     let element_size = number(key(&map, "element_size")?, || "element_size".into())?;
@@ -300,8 +322,24 @@ pub fn field_from_json(
         .enumerate()
         .map(|(i, v)| point(v, || format!("orientations[{i}]")))
         .collect::<Result<Vec<_>, _>>()?;
-    OrientationField::new(grid, densities, orientations, solid_threshold)
-        .map_err(FieldJsonError::Invalid)
+    let expected = grid.element_count();
+    for (what, got) in [
+        ("densities", densities.len()),
+        ("orientations", orientations.len()),
+    ] {
+        if got != expected {
+            return Err(FieldJsonError::Invalid(FieldError::LengthMismatch {
+                what,
+                got,
+                expected,
+            }));
+        }
+    }
+    Ok(RawField {
+        grid,
+        densities,
+        orientations,
+    })
 }
 
 /// Appends `x` in serde_json's shortest round-trip form (`null` if it is not

@@ -497,6 +497,106 @@ pub fn notify(notifier: &Notifier) {
     let _ = notifier.notify();
 }
 
+/// Why [`request_ready`] gave up.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum HandshakeError {
+    /// No [`STATUS_READY`](crate::wire::STATUS_READY) with our nonce came
+    /// within the timeout: no daemon runs under this prefix, or it is stuck.
+    #[error("no daemon answered within {0:?}")]
+    Timeout(Duration),
+    /// SIGINT or SIGTERM arrived while waiting.
+    #[error("interrupted")]
+    Interrupted,
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+}
+
+/// The client ports of the ready handshake.
+pub struct ClientPorts<'a> {
+    /// The client's endpoint (for the termination check).
+    pub endpoint: &'a Endpoint,
+    /// Control publisher.
+    pub control: &'a ControlPublisher,
+    /// Wakes the daemon.
+    pub daemon: &'a Notifier,
+    /// Status subscriber (created after `listener`).
+    pub status: &'a StatusSubscriber,
+    /// Listener on the client event.
+    pub listener: &'a Listener,
+}
+
+/// The ready handshake: attaches the client's subscribers, then sends a
+/// control message of `kind` (`CONTROL_HELLO` or `CONTROL_RESYNC`) every
+/// 200 ms until the daemon answers with a `STATUS_READY` carrying `nonce`,
+/// or `timeout` passes. On success the daemon has attached every port it
+/// had when it answered, so sends in either direction are delivered. The
+/// statuses read on the way are passed to `seen`.
+pub fn request_ready(
+    ports: &ClientPorts<'_>,
+    kind: u32,
+    nonce: u64,
+    timeout: Duration,
+    seen: &mut dyn FnMut(&StatusMessage),
+) -> Result<StatusMessage, HandshakeError> {
+    use crate::wire::{PROTOCOL_VERSION, STATUS_READY};
+    let started = std::time::Instant::now();
+    let mut last_sent: Option<std::time::Instant> = None;
+    loop {
+        if ports.endpoint.termination_requested() {
+            return Err(HandshakeError::Interrupted);
+        }
+        if started.elapsed() > timeout {
+            return Err(HandshakeError::Timeout(timeout));
+        }
+        if last_sent.is_none_or(|t| t.elapsed() >= Duration::from_millis(200)) {
+            let _ = ports.status.update_connections();
+            let msg = ControlMessage {
+                protocol_version: PROTOCOL_VERSION,
+                kind,
+                nonce,
+            };
+            // Ok(0): the daemon has not attached us yet (or is not there);
+            // the retry covers it.
+            send_copy(ports.control, "control", msg)?;
+            notify(ports.daemon);
+            last_sent = Some(std::time::Instant::now());
+        }
+        wait(ports.listener, Duration::from_millis(50));
+        loop {
+            match ports.status.receive() {
+                Ok(Some(s)) => {
+                    let m = *s.payload();
+                    seen(&m);
+                    if m.protocol_version == PROTOCOL_VERSION
+                        && m.kind == STATUS_READY
+                        && m.nonce == nonce
+                    {
+                        return Ok(m);
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    return Err(TransportError::Receive {
+                        what: "status",
+                        detail: format!("{e:?}"),
+                    }
+                    .into())
+                }
+            }
+        }
+    }
+}
+
+/// A nonce unlikely to repeat across processes: the process id and the
+/// clock's nanoseconds.
+pub fn fresh_nonce() -> u64 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    (u64::from(std::process::id()) << 32) | u64::from(nanos) | 1
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

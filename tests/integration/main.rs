@@ -3,5 +3,6 @@
 mod cli;
 mod golden;
 mod invariance;
+mod pipeline;
 mod properties;
 mod util;

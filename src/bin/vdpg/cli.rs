@@ -12,16 +12,16 @@ use vdpg::metrics::{self, MetricsConfig, PlanMetrics};
 use vdpg::{cases, io, plan, preview, OrientationField, PlanParams, Vec3};
 
 /// An error with the exit code it maps to.
-pub struct Failure {
+pub(crate) struct Failure {
     pub error: anyhow::Error,
     pub code: u8,
 }
 
-const EXIT_FAILURE: u8 = 1;
-const EXIT_INPUT: u8 = 3;
-const EXIT_OUTPUT: u8 = 4;
+pub(crate) const EXIT_FAILURE: u8 = 1;
+pub(crate) const EXIT_INPUT: u8 = 3;
+pub(crate) const EXIT_OUTPUT: u8 = 4;
 
-trait Code<T> {
+pub(crate) trait Code<T> {
     fn code(self, code: u8) -> std::result::Result<T, Failure>;
 }
 
@@ -50,6 +50,32 @@ enum Command {
     Metrics(MetricsArgs),
     /// List the built-in cases.
     Cases,
+    /// Run the planner daemon: receive field blocks, plan, publish paths.
+    Serve(crate::serve::ServeArgs),
+    /// Publish a field file to the daemon in blocks.
+    Publish(crate::publish::PublishArgs),
+    /// Mirror the daemon's plan and write G-code per committed generation.
+    Stream(crate::stream::StreamArgs),
+    /// Print the daemon's status.
+    Status(crate::status::StatusArgs),
+}
+
+/// Flags every pipeline process takes.
+#[derive(Args)]
+pub(crate) struct PipelineArgs {
+    /// Service prefix: processes with the same prefix form one pipeline
+    /// (1-24 characters of [A-Za-z0-9_-]).
+    #[arg(long, default_value = "vdpg")]
+    pub prefix: String,
+    /// A configuration file (TOML, see config/default.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a setting, e.g. `--set plan.d_term=0.35` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Args)]
@@ -116,6 +142,10 @@ pub fn run() -> std::result::Result<(), Failure> {
     match cli.command {
         Command::Plan(a) => cmd_plan(a),
         Command::Metrics(a) => cmd_metrics(a),
+        Command::Serve(a) => crate::serve::run(a),
+        Command::Publish(a) => crate::publish::run(a),
+        Command::Stream(a) => crate::stream::run(a),
+        Command::Status(a) => crate::status::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");
@@ -134,17 +164,24 @@ struct Loaded {
     source: String,
 }
 
-fn load(args: &FieldArgs) -> Result<Loaded> {
-    let text = match &args.config {
+/// Reads the configuration (file and `--set` overrides) and validates the
+/// planner parameters.
+pub(crate) fn load_config(path: Option<&Path>, set: &[String]) -> Result<(Config, PlanParams)> {
+    let text = match path {
         Some(p) => std::fs::read_to_string(p)
             .with_context(|| format!("cannot read config file {}", p.display()))?,
         None => String::new(),
     };
-    let config = Config::from_toml(&text, &args.set).with_context(|| match &args.config {
+    let config = Config::from_toml(&text, set).with_context(|| match path {
         Some(p) => format!("in config file {}", p.display()),
         None => "in --set".to_owned(),
     })?;
     let params = PlanParams::new(config.plan.clone()).context("invalid [plan] parameters")?;
+    Ok((config, params))
+}
+
+fn load(args: &FieldArgs) -> Result<Loaded> {
+    let (config, params) = load_config(args.config.as_deref(), &args.set)?;
     let metrics = config
         .metrics
         .resolve(params.d_sep())
@@ -179,7 +216,7 @@ fn load(args: &FieldArgs) -> Result<Loaded> {
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed
 /// and synced, then renamed over the target.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -284,15 +321,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             .code(EXIT_OUTPUT)?;
     }
     if let Some(path) = &args.gcode {
-        let mut ordered = result.paths.clone();
-        order_by_z(&mut ordered);
-        let opts = vdpg::gcode::BasicGcodeOptions {
-            road_width: params.d_sep(),
-            layer_height: params.d_sep() * (std::f64::consts::PI / 3.0).sin(),
-            ..Default::default()
-        };
-        write_atomic(path, vdpg::gcode::write_basic(&ordered, &opts).as_bytes())
-            .code(EXIT_OUTPUT)?;
+        write_atomic(path, gcode_text(&result.paths, params).as_bytes()).code(EXIT_OUTPUT)?;
     }
     if let Some(path) = &args.summary {
         let text = serde_json::to_string_pretty(&summary)
@@ -320,6 +349,25 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+/// The G-code of a plan, as `vdpg plan --gcode` and `vdpg stream` write it:
+/// paths ordered by ascending mean Z, beads `d_sep` wide and
+/// `d_sep·sin 60°` high (the layer spacing of planar plans).
+pub(crate) fn gcode_text(paths: &[Vec<Vec3>], params: &PlanParams) -> String {
+    let mut ordered = paths.to_vec();
+    order_by_z(&mut ordered);
+    let opts = vdpg::gcode::BasicGcodeOptions {
+        road_width: params.d_sep(),
+        layer_height: layer_height(params),
+        ..Default::default()
+    };
+    vdpg::gcode::write_basic(&ordered, &opts)
+}
+
+/// Layer spacing of planar plans, `d_sep·sin 60°`.
+pub(crate) fn layer_height(params: &PlanParams) -> f64 {
+    params.d_sep() * (std::f64::consts::PI / 3.0).sin()
 }
 
 /// Orders paths by ascending mean Z (the paper's layer order for planar

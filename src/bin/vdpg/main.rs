@@ -5,6 +5,10 @@
 //! output file could not be written.
 
 mod cli;
+mod publish;
+mod serve;
+mod status;
+mod stream;
 
 use std::process::ExitCode;
 

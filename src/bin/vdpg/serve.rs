@@ -1,0 +1,432 @@
+//! `vdpg serve`: the planner daemon.
+//!
+//! Receives field blocks, assembles them into the next generation of the
+//! field, validates every block (a bad one is rejected on the status
+//! service and in the log; the previous field and plan stay), plans when a
+//! generation is complete, and publishes the plan as a delta (paths removed,
+//! paths added, generation complete). Answers hello and resync requests.
+//! Runs until SIGINT or SIGTERM.
+
+use crate::cli::{load_config, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
+use anyhow::{Context, Result};
+use clap::Args;
+use std::time::{Duration, Instant};
+use vdpg::{plan, Grid, OrientationField, PlanParams, Vec3};
+use vdpg_ipc::transport::{
+    self, send_copy, send_slice, Endpoint, Notifier, SegmentPublisher, StatusPublisher,
+    UpdateConnections,
+};
+use vdpg_ipc::validate::{validate_block, validate_control};
+use vdpg_ipc::wire::{
+    Cell, FieldBlockHeader, Point, SegmentHeader, StatusMessage, CONTROL_RESYNC, FLAG_FINAL,
+    OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET, PROTOCOL_VERSION,
+    STATUS_ACCEPTED, STATUS_PLANNED, STATUS_READY, STATUS_REJECTED, STATUS_SHUTDOWN,
+};
+
+/// Flags of `vdpg serve`.
+#[derive(Args)]
+pub(crate) struct ServeArgs {
+    #[command(flatten)]
+    pipeline: PipelineArgs,
+}
+
+/// The grid part of a block header; blocks of one generation must agree.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GridKey {
+    dims: [u32; 3],
+    element_size: f64,
+    origin: [f64; 3],
+}
+
+impl GridKey {
+    fn of(h: &FieldBlockHeader) -> Self {
+        Self {
+            dims: h.grid_dims,
+            element_size: h.element_size,
+            origin: h.origin,
+        }
+    }
+    fn elements(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+}
+
+/// A generation being assembled.
+struct Assembly {
+    field_id: u64,
+    generation: u64,
+    grid: GridKey,
+    block_count: u32,
+    received: Vec<bool>,
+    remaining: u32,
+    cells: Vec<Cell>,
+    final_flag: bool,
+}
+
+/// The accepted field.
+struct Current {
+    field_id: u64,
+    generation: u64,
+    grid: GridKey,
+    cells: Vec<Cell>,
+}
+
+/// One published path.
+struct PlannedPath {
+    id: u64,
+    layer: u32,
+    points: Vec<Point>,
+}
+
+struct Daemon {
+    params: PlanParams,
+    quiet: bool,
+    assembly: Option<Assembly>,
+    current: Option<Current>,
+    plan: Vec<PlannedPath>,
+    next_path_id: u64,
+    sequence: u64,
+    status: StatusMessage,
+}
+
+/// A field generation was complete and valid.
+struct Completed {
+    field_id: u64,
+    generation: u64,
+    field: OrientationField,
+    final_flag: bool,
+}
+
+impl Daemon {
+    fn log(&self, text: &str) {
+        if !self.quiet {
+            eprintln!("vdpg serve: {text}");
+        }
+    }
+
+    /// Takes one block; `Ok(Some)` when it completed a valid generation.
+    fn take_block(
+        &mut self,
+        h: &FieldBlockHeader,
+        cells: &[Cell],
+    ) -> std::result::Result<Option<Completed>, String> {
+        validate_block(h, cells).map_err(|e| format!("block rejected: {e}"))?;
+        let key = GridKey::of(h);
+        if let Some(c) = &self.current {
+            if c.field_id == h.field_id && h.generation <= c.generation {
+                return Err(format!(
+                    "block rejected: generation {} of field {} is not newer than the accepted {}",
+                    h.generation, h.field_id, c.generation
+                ));
+            }
+        }
+        let same = |a: &Assembly| a.field_id == h.field_id && a.generation == h.generation;
+        match &self.assembly {
+            Some(a) if same(a) => {
+                if a.grid != key || a.block_count != h.block_count {
+                    return Err(format!(
+                        "block rejected: grid or block count differs from earlier blocks of generation {}",
+                        h.generation
+                    ));
+                }
+                if a.received[h.block_index as usize] {
+                    return Err(format!(
+                        "block rejected: block {} of generation {} arrived twice",
+                        h.block_index, h.generation
+                    ));
+                }
+            }
+            Some(a) if a.field_id == h.field_id && h.generation < a.generation => {
+                return Err(format!(
+                    "block rejected: generation {} is older than the one being assembled ({})",
+                    h.generation, a.generation
+                ));
+            }
+            other => {
+                if let Some(a) = other {
+                    self.log(&format!(
+                        "generation {} of field {} abandoned with {} of {} blocks missing",
+                        a.generation, a.field_id, a.remaining, a.block_count
+                    ));
+                }
+                // Unsent blocks keep the accepted field's values when the
+                // grid is the same (a delta), else they are void.
+                let cells = match &self.current {
+                    Some(c) if c.grid == key => c.cells.clone(),
+                    _ => vec![Cell::default(); key.elements()],
+                };
+                self.assembly = Some(Assembly {
+                    field_id: h.field_id,
+                    generation: h.generation,
+                    grid: key,
+                    block_count: h.block_count,
+                    received: vec![false; h.block_count as usize],
+                    remaining: h.block_count,
+                    cells,
+                    final_flag: false,
+                });
+            }
+        }
+        let Some(a) = self.assembly.as_mut() else {
+            return Err("internal: no assembly".into());
+        };
+        let [nx, ny, _] = a.grid.dims.map(|d| d as usize);
+        let [ox, oy, oz] = h.block_origin.map(|d| d as usize);
+        let [bx, by, _] = h.block_dims.map(|d| d as usize);
+        for (k, cell) in cells.iter().enumerate() {
+            let (ix, iy, iz) = (k % bx, (k / bx) % by, k / (bx * by));
+            a.cells[(ox + ix) + nx * ((oy + iy) + ny * (oz + iz))] = *cell;
+        }
+        a.received[h.block_index as usize] = true;
+        a.remaining -= 1;
+        a.final_flag |= h.flags & FLAG_FINAL != 0;
+        if a.remaining > 0 {
+            return Ok(None);
+        }
+        let Some(a) = self.assembly.take() else {
+            return Err("internal: no assembly".into());
+        };
+        let field = build_field(&a.grid, &a.cells, self.params.solid_threshold()).map_err(|e| {
+            format!(
+                "generation {} of field {} rejected: {e:#}",
+                a.generation, a.field_id
+            )
+        })?;
+        let done = Completed {
+            field_id: a.field_id,
+            generation: a.generation,
+            field,
+            final_flag: a.final_flag,
+        };
+        self.current = Some(Current {
+            field_id: a.field_id,
+            generation: a.generation,
+            grid: a.grid,
+            cells: a.cells,
+        });
+        Ok(Some(done))
+    }
+}
+
+fn build_field(grid: &GridKey, cells: &[Cell], threshold: f64) -> Result<OrientationField> {
+    let [nx, ny, nz] = grid.dims.map(|d| d as usize);
+    let g = Grid::new(nx, ny, nz, grid.element_size, Vec3::from_array(grid.origin))?;
+    let densities = cells.iter().map(|c| f64::from(c.density)).collect();
+    let orientations = cells
+        .iter()
+        .map(|c| Vec3::from_array(c.orientation.map(f64::from)))
+        .collect();
+    Ok(OrientationField::new(
+        g,
+        densities,
+        orientations,
+        threshold,
+    )?)
+}
+
+/// The ports the daemon sends on.
+struct Out<'a> {
+    segments: &'a SegmentPublisher,
+    status: &'a StatusPublisher,
+    clients: &'a Notifier,
+}
+
+impl Daemon {
+    fn send_status(&mut self, out: &Out<'_>, kind: u32, nonce: u64) {
+        self.status.kind = kind;
+        self.status.nonce = nonce;
+        self.status.last_sequence = self.sequence;
+        if let Err(e) = send_copy(out.status, "status", self.status) {
+            self.log(&format!("{e}"));
+        }
+        transport::notify(out.clients);
+    }
+
+    fn reject(&mut self, out: &Out<'_>, h: &FieldBlockHeader, text: &str) {
+        eprintln!("vdpg serve: {text}");
+        self.status.rejected_field_id = h.field_id;
+        self.status.rejected_generation = h.generation;
+        self.status.rejected_count += 1;
+        self.status.set_message(text);
+        self.send_status(out, STATUS_REJECTED, 0);
+    }
+
+    /// Sends one segment message; a failed send (backpressure timeout) is
+    /// logged: the sequence number still advances, so a streamer sees the
+    /// gap and resyncs.
+    fn send_segment(&mut self, out: &Out<'_>, op: u32, path_id: u64, layer: u32, points: &[Point]) {
+        self.sequence += 1;
+        let (field_id, field_generation) = self
+            .current
+            .as_ref()
+            .map_or((0, 0), |c| (c.field_id, c.generation));
+        let header = SegmentHeader {
+            protocol_version: PROTOCOL_VERSION,
+            op,
+            sequence: self.sequence,
+            plan_generation: self.status.plan_generation,
+            field_id,
+            field_generation,
+            path_id,
+            layer,
+            reserved: 0,
+        };
+        if let Err(e) = send_slice(out.segments, "segments", header, points) {
+            eprintln!("vdpg serve: segment {} lost: {e}", self.sequence);
+        }
+        transport::notify(out.clients);
+    }
+
+    /// Sends the whole current plan: reset, every path, generation
+    /// complete (if there is a plan).
+    fn send_snapshot(&mut self, out: &Out<'_>) {
+        let _ = out.segments.update_connections();
+        self.send_segment(out, OP_RESET, 0, 0, &[]);
+        let plan = std::mem::take(&mut self.plan);
+        for p in &plan {
+            self.send_segment(out, OP_PATH_ADDED, p.id, p.layer, &p.points);
+        }
+        self.plan = plan;
+        if self.status.plan_generation > 0 {
+            let n = self.plan.len() as u64;
+            self.send_segment(out, OP_GENERATION_COMPLETE, n, 0, &[]);
+        }
+    }
+
+    /// Plans the completed generation and publishes the delta.
+    fn plan_and_publish(&mut self, out: &Out<'_>, done: Completed) {
+        self.status.accepted_field_id = done.field_id;
+        self.status.accepted_generation = done.generation;
+        self.send_status(out, STATUS_ACCEPTED, 0);
+        let started = Instant::now();
+        let result = plan::plan(&done.field, &self.params);
+        let micros = started.elapsed().as_micros() as u64;
+        self.status.plan_generation += 1;
+        let old = std::mem::take(&mut self.plan);
+        for p in &old {
+            self.send_segment(out, OP_PATH_REMOVED, p.id, 0, &[]);
+        }
+        let layer_height = crate::cli::layer_height(&self.params);
+        let z0 = done.field.grid().origin().z;
+        for path in &result.paths {
+            let mean_z = path.iter().map(|q| q.z).sum::<f64>() / path.len().max(1) as f64;
+            let layer = ((mean_z - z0) / layer_height)
+                .floor()
+                .clamp(0.0, u32::MAX as f64) as u32;
+            let points: Vec<Point> = path
+                .iter()
+                .map(|q| Point {
+                    x: q.x,
+                    y: q.y,
+                    z: q.z,
+                })
+                .collect();
+            self.next_path_id += 1;
+            let id = self.next_path_id;
+            self.send_segment(out, OP_PATH_ADDED, id, layer, &points);
+            self.plan.push(PlannedPath { id, layer, points });
+        }
+        let n = self.plan.len() as u64;
+        self.send_segment(out, OP_GENERATION_COMPLETE, n, 0, &[]);
+        self.status.path_count = n;
+        self.status.plan_micros = micros;
+        self.status.set_message("");
+        self.send_status(out, STATUS_PLANNED, 0);
+        self.log(&format!(
+            "field {} generation {}: {} paths planned in {:.3} s{}",
+            done.field_id,
+            done.generation,
+            n,
+            micros as f64 / 1e6,
+            if done.final_flag { " (final)" } else { "" }
+        ));
+    }
+}
+
+pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
+    let p = &args.pipeline;
+    let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
+    serve(p, params).code(EXIT_FAILURE)
+}
+
+fn serve(p: &PipelineArgs, params: PlanParams) -> Result<()> {
+    let ep = Endpoint::open(&p.prefix, "vdpg-serve").context("opening the pipeline")?;
+    // Listener first: a notification sent before it exists is lost.
+    let listener = ep.daemon_listener()?;
+    let clients = ep.client_notifier()?;
+    let blocks = ep.block_subscriber()?;
+    let control = ep.control_subscriber()?;
+    let segments = ep.segment_publisher()?;
+    let status = ep.status_publisher()?;
+    let out = Out {
+        segments: &segments,
+        status: &status,
+        clients: &clients,
+    };
+    let mut d = Daemon {
+        params,
+        quiet: p.quiet,
+        assembly: None,
+        current: None,
+        plan: Vec::new(),
+        next_path_id: 0,
+        sequence: 0,
+        status: StatusMessage::default(),
+    };
+    d.log(&format!("serving under prefix {:?}", p.prefix));
+    let mut last_cleanup = Instant::now();
+    while !ep.termination_requested() {
+        transport::wait(&listener, Duration::from_millis(100));
+        loop {
+            let msg = match control.receive() {
+                Ok(Some(s)) => *s.payload(),
+                Ok(None) => break,
+                Err(e) => {
+                    d.log(&format!("control receive failed: {e:?}"));
+                    break;
+                }
+            };
+            if let Err(e) = validate_control(&msg) {
+                d.log(&format!("control message ignored: {e}"));
+                continue;
+            }
+            // Attach every peer that appeared, then answer.
+            let _ = blocks.update_connections();
+            let _ = status.update_connections();
+            let _ = segments.update_connections();
+            if msg.kind == CONTROL_RESYNC {
+                d.send_snapshot(&out);
+            }
+            d.send_status(&out, STATUS_READY, msg.nonce);
+        }
+        loop {
+            let taken = match blocks.receive() {
+                Ok(Some(s)) => {
+                    d.status.blocks_received += 1;
+                    let h = *s.user_header();
+                    (h, d.take_block(&h, s.payload()))
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    d.log(&format!("block receive failed: {e:?}"));
+                    break;
+                }
+            };
+            match taken {
+                (_, Ok(None)) => {}
+                (_, Ok(Some(done))) => d.plan_and_publish(&out, done),
+                (h, Err(text)) => d.reject(&out, &h, &text),
+            }
+        }
+        if last_cleanup.elapsed() > Duration::from_secs(1) {
+            let n = ep.cleanup_dead_nodes();
+            if n > 0 {
+                d.log(&format!("removed {n} dead node(s)"));
+            }
+            last_cleanup = Instant::now();
+        }
+    }
+    d.send_status(&out, STATUS_SHUTDOWN, 0);
+    d.log("shutting down");
+    Ok(())
+}

@@ -1,0 +1,179 @@
+//! `vdpg stream`: mirror the daemon's plan from the segment stream and
+//! write the G-code of every committed generation.
+//!
+//! The mirror is only trusted after a reset (the daemon's answer to a
+//! resync request): on start, on a sequence gap or on an inconsistent
+//! commit the streamer clears it and asks again, so a streamer that starts
+//! late, or misses a message, still ends up with the whole plan.
+
+use crate::cli::{gcode_text, load_config, write_atomic, Code, Failure, PipelineArgs};
+use crate::cli::{EXIT_FAILURE, EXIT_INPUT};
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use vdpg::{PlanParams, Vec3};
+use vdpg_ipc::transport::{self, fresh_nonce, send_copy, Endpoint, UpdateConnections};
+use vdpg_ipc::validate::validate_segment;
+use vdpg_ipc::wire::{
+    ControlMessage, CONTROL_RESYNC, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED,
+    OP_RESET, PROTOCOL_VERSION,
+};
+
+/// Flags of `vdpg stream`.
+#[derive(Args)]
+pub(crate) struct StreamArgs {
+    #[command(flatten)]
+    pipeline: PipelineArgs,
+    /// Where to write the G-code (`-` for standard output); rewritten
+    /// atomically on every committed generation.
+    #[arg(long, short)]
+    output: PathBuf,
+    /// Exit after writing the first committed generation.
+    #[arg(long)]
+    once: bool,
+    /// With `--once`: give up after this many seconds without a commit.
+    #[arg(long, default_value_t = 600.0)]
+    timeout: f64,
+}
+
+pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
+    let p = &args.pipeline;
+    let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
+    stream(&args, &params).code(EXIT_FAILURE)
+}
+
+/// The mirrored plan.
+#[derive(Default)]
+struct Mirror {
+    /// Trusted: a reset was seen and no gap since.
+    synced: bool,
+    last_sequence: u64,
+    /// Paths by id; ids grow in plan order, so this is the plan's order.
+    paths: BTreeMap<u64, Vec<Vec3>>,
+}
+
+fn stream(args: &StreamArgs, params: &PlanParams) -> Result<()> {
+    let quiet = args.pipeline.quiet;
+    let log = |t: &str| {
+        if !quiet {
+            eprintln!("vdpg stream: {t}");
+        }
+    };
+    let ep = Endpoint::open(&args.pipeline.prefix, "vdpg-stream")?;
+    let listener = ep.client_listener()?;
+    let segments = ep.segment_subscriber()?;
+    let control = ep.control_publisher()?;
+    let daemon = ep.daemon_notifier()?;
+    let timeout = Duration::from_secs_f64(args.timeout.clamp(0.0, 1e6));
+    let started = Instant::now();
+    let mut mirror = Mirror::default();
+    let mut last_request: Option<Instant> = None;
+    let mut written = 0u64;
+    while !ep.termination_requested() {
+        if args.once && started.elapsed() > timeout {
+            bail!("no committed generation within {timeout:?}");
+        }
+        // Not trusted: ask for a snapshot, again every 500 ms until the
+        // reset arrives (the daemon may not be up yet).
+        if !mirror.synced && last_request.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
+            let _ = segments.update_connections();
+            let msg = ControlMessage {
+                protocol_version: PROTOCOL_VERSION,
+                kind: CONTROL_RESYNC,
+                nonce: fresh_nonce(),
+            };
+            send_copy(&control, "control", msg)?;
+            transport::notify(&daemon);
+            last_request = Some(Instant::now());
+        }
+        transport::wait(&listener, Duration::from_millis(100));
+        loop {
+            let sample = segments
+                .receive()
+                .map_err(|e| anyhow!("segment receive failed: {e:?}"))?;
+            let Some(sample) = sample else { break };
+            let h = *sample.user_header();
+            if let Err(e) = validate_segment(&h, sample.payload()) {
+                log(&format!("bad segment message ({e}); resyncing"));
+                mirror = Mirror::default();
+                continue;
+            }
+            if h.op == OP_RESET {
+                mirror = Mirror {
+                    synced: true,
+                    last_sequence: h.sequence,
+                    paths: BTreeMap::new(),
+                };
+                continue;
+            }
+            if !mirror.synced {
+                continue;
+            }
+            if h.sequence != mirror.last_sequence.wrapping_add(1) {
+                log(&format!(
+                    "sequence gap: expected {}, got {}; resyncing",
+                    mirror.last_sequence.wrapping_add(1),
+                    h.sequence
+                ));
+                mirror = Mirror::default();
+                last_request = None;
+                continue;
+            }
+            mirror.last_sequence = h.sequence;
+            match h.op {
+                OP_PATH_ADDED => {
+                    let pts = sample
+                        .payload()
+                        .iter()
+                        .map(|p| Vec3::new(p.x, p.y, p.z))
+                        .collect();
+                    mirror.paths.insert(h.path_id, pts);
+                }
+                OP_PATH_REMOVED => {
+                    mirror.paths.remove(&h.path_id);
+                }
+                OP_GENERATION_COMPLETE => {
+                    if mirror.paths.len() as u64 != h.path_id {
+                        log(&format!(
+                            "plan generation {} has {} paths, mirror holds {}; resyncing",
+                            h.plan_generation,
+                            h.path_id,
+                            mirror.paths.len()
+                        ));
+                        mirror = Mirror::default();
+                        last_request = None;
+                        continue;
+                    }
+                    let paths: Vec<Vec<Vec3>> = mirror.paths.values().cloned().collect();
+                    let text = gcode_text(&paths, params);
+                    if args.output.as_os_str() == "-" {
+                        let mut out = std::io::stdout().lock();
+                        out.write_all(text.as_bytes())
+                            .and_then(|()| out.flush())
+                            .context("writing G-code to standard output")?;
+                    } else {
+                        write_atomic(&args.output, text.as_bytes())?;
+                    }
+                    written += 1;
+                    log(&format!(
+                        "plan generation {} (field {} generation {}): {} paths written to {}",
+                        h.plan_generation,
+                        h.field_id,
+                        h.field_generation,
+                        paths.len(),
+                        args.output.display()
+                    ));
+                    if args.once {
+                        return Ok(());
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    log(&format!("shutting down after {written} generation(s)"));
+    Ok(())
+}

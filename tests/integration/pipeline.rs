@@ -1,0 +1,269 @@
+//! Multi-process tests of the shared-memory pipeline: the real `vdpg serve`,
+//! `vdpg publish`, `vdpg stream` and `vdpg status` as separate processes.
+//!
+//! Every test has its own service prefix (so tests in parallel never see
+//! each other), a watchdog that SIGKILLs its children after
+//! [`WATCHDOG`] (a deadlock fails the test instead of hanging CI; no test
+//! asserts a run time), and a guard that kills the children and removes
+//! the prefix's shared-memory files however the test ends.
+
+use crate::util::{scratch_dir, text, vdpg};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Children still running after this are killed.
+const WATCHDOG: Duration = Duration::from_secs(60);
+
+/// The children of one test, killed (and the prefix's files removed) on
+/// drop, and by the watchdog if the test hangs.
+struct Pipeline {
+    prefix: String,
+    dir: PathBuf,
+    children: Vec<(String, Child)>,
+    pids: Arc<Mutex<Vec<u32>>>,
+    done: Arc<AtomicBool>,
+}
+
+impl Pipeline {
+    fn new(test: &str) -> Self {
+        let prefix = format!("t{}{}", std::process::id() % 100_000, test);
+        let dir = scratch_dir(&format!("pipeline_{test}"));
+        remove_ipc_files(&prefix);
+        let pids: Arc<Mutex<Vec<u32>>> = Arc::default();
+        let done: Arc<AtomicBool> = Arc::default();
+        let (p, d) = (pids.clone(), done.clone());
+        std::thread::spawn(move || {
+            let start = Instant::now();
+            while start.elapsed() < WATCHDOG {
+                if d.load(Ordering::Relaxed) {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            eprintln!("watchdog: killing the pipeline after {WATCHDOG:?}");
+            for pid in p.lock().map(|v| v.clone()).unwrap_or_default() {
+                signal(pid, "KILL");
+            }
+        });
+        Self {
+            prefix,
+            dir,
+            children: Vec::new(),
+            pids,
+            done,
+        }
+    }
+
+    /// Starts `vdpg ARGS --prefix P`, output to `NAME.out` / `NAME.err`.
+    fn spawn(&mut self, name: &str, args: &[&str]) {
+        let out = std::fs::File::create(self.dir.join(format!("{name}.out"))).unwrap();
+        let err = std::fs::File::create(self.dir.join(format!("{name}.err"))).unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_vdpg"))
+            .args(args)
+            .args(["--prefix", &self.prefix])
+            .current_dir(&self.dir)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .expect("spawn vdpg");
+        self.pids.lock().unwrap().push(child.id());
+        self.children.push((name.to_owned(), child));
+    }
+
+    /// Runs `vdpg ARGS --prefix P` to completion (under the watchdog).
+    fn run(&mut self, name: &str, args: &[&str]) -> ExitStatus {
+        self.spawn(name, args);
+        self.wait(name)
+    }
+
+    /// Waits for the child `name` to exit.
+    fn wait(&mut self, name: &str) -> ExitStatus {
+        let (_, child) = self
+            .children
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .expect("no such child");
+        child.wait().expect("wait")
+    }
+
+    fn pid(&self, name: &str) -> u32 {
+        self.children
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap()
+            .1
+            .id()
+    }
+
+    /// A child's stderr, for assertion messages.
+    fn log(&self, name: &str) -> String {
+        let read = |ext| std::fs::read_to_string(self.dir.join(format!("{name}.{ext}")));
+        format!(
+            "--- {name} stdout\n{}\n--- {name} stderr\n{}",
+            read("out").unwrap_or_default(),
+            read("err").unwrap_or_default()
+        )
+    }
+
+    fn logs(&self) -> String {
+        self.children
+            .iter()
+            .map(|(n, _)| self.log(n))
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
+
+impl Drop for Pipeline {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Relaxed);
+        for (_, c) in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        remove_ipc_files(&self.prefix);
+    }
+}
+
+fn signal(pid: u32, sig: &str) {
+    let _ = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .status();
+}
+
+/// Where iceoryx2 keeps the files of a prefix: shared memory and the
+/// root folder in the temporary directory.
+fn ipc_dirs() -> Vec<PathBuf> {
+    vec![
+        PathBuf::from("/dev/shm"),
+        std::env::temp_dir().join("iceoryx2"),
+    ]
+}
+
+/// Files (recursively) whose name contains the prefix's file prefix.
+fn ipc_files(prefix: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, needle: &str, out: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, needle, out);
+            } else if e.file_name().to_string_lossy().contains(needle) {
+                out.push(p);
+            }
+        }
+    }
+    let needle = format!("vdpg_{prefix}_");
+    let mut out = Vec::new();
+    for d in ipc_dirs() {
+        walk(&d, &needle, &mut out);
+    }
+    out
+}
+
+fn remove_ipc_files(prefix: &str) {
+    for f in ipc_files(prefix) {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+/// The MBB field with every value rounded to `f32` (what the wire carries),
+/// written with exact decimal forms, so that `vdpg plan --field` and the
+/// daemon plan bit-identical fields.
+fn write_wire_exact_mbb(path: &Path) {
+    let f = vdpg::cases::mbb(0.5).expect("mbb");
+    let g = f.grid();
+    let [nx, ny, nz] = g.dims();
+    let q = |v: f64| f64::from(v as f32);
+    let dens: Vec<String> = f
+        .densities()
+        .iter()
+        .map(|&d| format!("{:?}", q(d)))
+        .collect();
+    let ors: Vec<String> = f
+        .orientations()
+        .iter()
+        .map(|o| format!("[{:?},{:?},{:?}]", q(o.x), q(o.y), q(o.z)))
+        .collect();
+    let o = g.origin();
+    let text = format!(
+        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":{:?},"origin":[{:?},{:?},{:?}],"densities":[{}],"orientations":[{}]}}"#,
+        g.element_size(),
+        o.x,
+        o.y,
+        o.z,
+        dens.join(","),
+        ors.join(",")
+    );
+    std::fs::write(path, text).expect("write field");
+}
+
+/// The whole loop: a daemon, a streamer that waits for the first commit,
+/// a producer that exits once the daemon acknowledged. The streamer's
+/// G-code equals `vdpg plan --gcode` of the same field byte for byte; then
+/// SIGTERM stops the daemon cleanly and leaves none of the prefix's files.
+#[test]
+fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
+    let mut p = Pipeline::new("gc");
+    let field = p.dir.join("field.json");
+    write_wire_exact_mbb(&field);
+    let reference = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+
+    p.spawn("serve", &["serve"]);
+    p.spawn("stream", &["stream", "-o", "out.gcode", "--once"]);
+    let published = p.run(
+        "publish",
+        &["publish", "--field", "field.json", "--block-elements", "64"],
+    );
+    assert!(published.success(), "{}", p.logs());
+    let streamed = p.wait("stream");
+    assert!(streamed.success(), "{}", p.logs());
+    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    let got = std::fs::read_to_string(p.dir.join("out.gcode")).unwrap();
+    assert!(want.lines().count() > 100, "reference G-code is too short");
+    assert!(
+        got == want,
+        "streamed G-code differs from plan's\n{}",
+        p.logs()
+    );
+
+    // A status query sees the plan.
+    let status = p.run("status", &["status", "--json"]);
+    assert!(status.success(), "{}", p.logs());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p.dir.join("status.out")).unwrap())
+            .expect("status JSON");
+    assert_eq!(s["accepted_generation"], 1, "{s}");
+    assert_eq!(s["plan_generation"], 1, "{s}");
+    assert_eq!(s["rejected_count"], 0, "{s}");
+
+    signal(p.pid("serve"), "TERM");
+    let served = p.wait("serve");
+    assert!(served.success(), "daemon exit after SIGTERM\n{}", p.logs());
+    // iceoryx2 keeps one persistent node counter per prefix
+    // (`…node.<version>.global_mgmt`, never owned by a node); everything
+    // else must be gone.
+    let left: Vec<_> = ipc_files(&p.prefix)
+        .into_iter()
+        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+}
