@@ -267,3 +267,216 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
         .collect();
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
+
+/// A producer inside the test process, speaking the wire protocol directly
+/// so it can send malformed blocks.
+struct RawProducer {
+    // Kept alive with the ports.
+    _ep: vdpg_ipc::transport::Endpoint,
+    listener: vdpg_ipc::transport::Listener,
+    status: vdpg_ipc::transport::StatusSubscriber,
+    _control: vdpg_ipc::transport::ControlPublisher,
+    daemon: vdpg_ipc::transport::Notifier,
+    blocks: vdpg_ipc::transport::BlockPublisher,
+}
+
+impl RawProducer {
+    fn connect(prefix: &str) -> (Self, vdpg_ipc::wire::StatusMessage) {
+        use vdpg_ipc::transport::*;
+        let ep = Endpoint::open(prefix, "test-producer").expect("endpoint");
+        let listener = ep.client_listener().unwrap();
+        let status = ep.status_subscriber().unwrap();
+        let control = ep.control_publisher().unwrap();
+        let daemon = ep.daemon_notifier().unwrap();
+        let blocks = ep.block_publisher(64).unwrap();
+        let ready = {
+            let ports = ClientPorts {
+                endpoint: &ep,
+                control: &control,
+                daemon: &daemon,
+                status: &status,
+                listener: &listener,
+            };
+            request_ready(
+                &ports,
+                vdpg_ipc::wire::CONTROL_HELLO,
+                fresh_nonce(),
+                Duration::from_secs(30),
+                &mut |_| {},
+            )
+            .expect("daemon ready")
+        };
+        let _ = blocks.update_connections();
+        let me = Self {
+            _ep: ep,
+            listener,
+            status,
+            _control: control,
+            daemon,
+            blocks,
+        };
+        (me, ready)
+    }
+
+    fn send(&self, h: vdpg_ipc::wire::FieldBlockHeader, cells: &[vdpg_ipc::wire::Cell]) {
+        let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells).expect("send");
+        assert_eq!(n, 1, "block not delivered to the daemon");
+        vdpg_ipc::transport::notify(&self.daemon);
+    }
+
+    /// The next status message satisfying `want` (panics after 30 s: the
+    /// watchdog of an in-process wait).
+    fn status_until(
+        &self,
+        want: impl Fn(&vdpg_ipc::wire::StatusMessage) -> bool,
+    ) -> vdpg_ipc::wire::StatusMessage {
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(30) {
+            vdpg_ipc::transport::wait(&self.listener, Duration::from_millis(100));
+            while let Ok(Some(s)) = self.status.receive() {
+                if want(s.payload()) {
+                    return *s.payload();
+                }
+            }
+        }
+        panic!("no matching status message");
+    }
+}
+
+/// Malformed blocks (wrong length, outside the grid, NaN, wrong version,
+/// zero orientation in a solid element) are each rejected with a reason
+/// while the daemon keeps running; the following good generation is
+/// planned; a streamer started after the plan still gets all of it, equal
+/// to `vdpg plan --gcode`.
+#[test]
+fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
+    use vdpg_ipc::wire::*;
+    let mut p = Pipeline::new("bad");
+    let (nx, ny, nz) = (10u32, 4u32, 2u32);
+    std::fs::write(
+        p.dir.join("field.json"),
+        crate::util::block_json(nx as usize, ny as usize, nz as usize, 4.0, None),
+    )
+    .unwrap();
+    let reference = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+
+    p.spawn("serve", &["serve"]);
+    let (producer, ready) = RawProducer::connect(&p.prefix);
+    assert_eq!(ready.rejected_count, 0);
+
+    // Two blocks: z = 0 and z = 1 planes.
+    let good = |index: u32| FieldBlockHeader {
+        protocol_version: PROTOCOL_VERSION,
+        flags: if index == 1 {
+            FLAG_END_OF_GENERATION
+        } else {
+            0
+        },
+        field_id: 7,
+        generation: 1,
+        grid_dims: [nx, ny, nz],
+        block_index: index,
+        element_size: 4.0,
+        origin: [0.0; 3],
+        block_origin: [0, 0, index],
+        block_dims: [nx, ny, 1],
+        block_count: 2,
+        reserved: 0,
+    };
+    let plane = (nx * ny) as usize;
+    let cell = Cell {
+        density: 1.0,
+        orientation: [1.0, 0.0, 0.0],
+    };
+    let cells = vec![cell; plane];
+
+    let mut nan = cells.clone();
+    nan[3].orientation[1] = f32::NAN;
+    let mut zero = cells.clone();
+    zero[5].orientation = [0.0; 3];
+    let cases: Vec<(&str, FieldBlockHeader, Vec<Cell>, &str)> = vec![
+        ("wrong length", good(0), cells[1..].to_vec(), "payload has"),
+        (
+            "outside the grid",
+            FieldBlockHeader {
+                block_origin: [1, 0, 0],
+                ..good(0)
+            },
+            cells.clone(),
+            "leaves the grid",
+        ),
+        ("NaN", good(0), nan, "cell 3"),
+        (
+            "wrong version",
+            FieldBlockHeader {
+                protocol_version: 2,
+                ..good(0)
+            },
+            cells.clone(),
+            "protocol version 2",
+        ),
+    ];
+    for (k, (what, h, c, reason)) in cases.iter().enumerate() {
+        producer.send(*h, c);
+        let s = producer.status_until(|s| s.rejected_count == k as u64 + 1);
+        assert_eq!(s.kind, STATUS_REJECTED, "{what}");
+        assert!(
+            s.message_text().contains(reason),
+            "{what}: {:?}",
+            s.message_text()
+        );
+        assert_eq!(s.plan_generation, 0, "{what}");
+    }
+    // A generation that is valid block by block but has a solid element
+    // without a direction is rejected as a whole.
+    producer.send(good(0), &zero);
+    producer.send(good(1), &cells);
+    let s = producer.status_until(|s| s.rejected_count == 5);
+    assert!(s.message_text().contains("zero"), "{:?}", s.message_text());
+    assert_eq!(s.accepted_generation, 0);
+
+    // The good generation (2) is planned.
+    let good2 = |i| FieldBlockHeader {
+        generation: 2,
+        ..good(i)
+    };
+    producer.send(good2(1), &cells);
+    producer.send(good2(0), &cells);
+    let s = producer.status_until(|s| s.kind == STATUS_PLANNED);
+    assert_eq!((s.accepted_field_id, s.accepted_generation), (7, 2));
+    assert_eq!(s.plan_generation, 1);
+    assert!(s.path_count > 0);
+
+    // A streamer started now (after the plan) mirrors the whole of it.
+    assert!(
+        p.run("stream", &["stream", "-o", "late.gcode", "--once"])
+            .success(),
+        "{}",
+        p.logs()
+    );
+    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    let got = std::fs::read_to_string(p.dir.join("late.gcode")).unwrap();
+    assert!(got == want, "late streamer's G-code differs\n{}", p.logs());
+
+    let status = p.run("status", &["status", "--json"]);
+    assert!(status.success(), "{}", p.logs());
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p.dir.join("status.out")).unwrap()).unwrap();
+    assert_eq!(j["rejected_count"], 5, "{j}");
+    assert_eq!(j["accepted_generation"], 2, "{j}");
+    let log = p.log("serve");
+    assert!(log.contains("block rejected"), "{log}");
+    drop(producer);
+}
