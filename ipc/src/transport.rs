@@ -172,12 +172,35 @@ pub struct Endpoint {
     names: ServiceNames,
 }
 
-fn backpressure(info: &BackpressureInfo) -> BackpressureAction {
-    if info.elapsed_time < BACKPRESSURE_TIMEOUT {
-        std::thread::yield_now();
-        BackpressureAction::Retry
-    } else {
-        BackpressureAction::DiscardDataAndFail
+/// How long a subscriber that once hit [`BACKPRESSURE_TIMEOUT`] is treated
+/// as stuck: sends skip it at once (and report the failure) instead of
+/// waiting for it again on every message.
+pub const STUCK_MEMORY: Duration = Duration::from_secs(10);
+
+/// The backpressure handler of every publisher: retry a full subscriber
+/// buffer for up to [`BACKPRESSURE_TIMEOUT`], then skip that subscriber
+/// and fail the send; a subscriber that timed out is skipped without
+/// waiting for [`STUCK_MEMORY`], so one stuck peer costs one timeout, not
+/// one per message. Skipped messages show up as sequence gaps on the
+/// subscriber's side, which resyncs.
+fn backpressure_handler() -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
+    let stuck: std::sync::Arc<std::sync::Mutex<Vec<(u128, std::time::Instant)>>> =
+        std::sync::Arc::default();
+    move |info: &BackpressureInfo| {
+        let now = std::time::Instant::now();
+        let mut stuck = stuck.lock().unwrap_or_else(|e| e.into_inner());
+        stuck.retain(|(_, t)| now.duration_since(*t) < STUCK_MEMORY);
+        if stuck.iter().any(|(id, _)| *id == info.receiver_port_id) {
+            return BackpressureAction::DiscardDataAndFail;
+        }
+        if info.elapsed_time < BACKPRESSURE_TIMEOUT {
+            drop(stuck);
+            std::thread::yield_now();
+            BackpressureAction::Retry
+        } else {
+            stuck.push((info.receiver_port_id, now));
+            BackpressureAction::DiscardDataAndFail
+        }
     }
 }
 
@@ -236,7 +259,7 @@ impl Endpoint {
             .initial_max_slice_len(initial_cells.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure)
+            .set_backpressure_handler(backpressure_handler())
             .max_loaned_samples(2)
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
@@ -310,7 +333,7 @@ impl Endpoint {
             .initial_max_slice_len(1024)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure)
+            .set_backpressure_handler(backpressure_handler())
             .max_loaned_samples(2)
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
@@ -352,7 +375,7 @@ impl Endpoint {
         self.small_service::<ControlMessage>(&n)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure)
+            .set_backpressure_handler(backpressure_handler())
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
     }
@@ -373,7 +396,7 @@ impl Endpoint {
         self.small_service::<StatusMessage>(&n)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure)
+            .set_backpressure_handler(backpressure_handler())
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
     }

@@ -480,3 +480,78 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     assert!(log.contains("block rejected"), "{log}");
     drop(producer);
 }
+
+/// Fault cases of streamers. A streamer stopped (SIGSTOP) while the plan
+/// is published fills its buffer: the daemon waits for it once (the
+/// backpressure timeout), then skips it and finishes the plan. Resumed, the
+/// streamer sees the sequence gap, resyncs and writes the complete G-code.
+/// A streamer killed with SIGKILL and restarted also writes the complete
+/// G-code, and the daemon keeps serving.
+#[test]
+fn stuck_and_killed_streamers_recover_the_complete_gcode() {
+    let mut p = Pipeline::new("kill");
+    write_wire_exact_mbb(&p.dir.join("field.json"));
+    let reference = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    p.spawn("serve", &["serve"]);
+    p.spawn("stuck", &["stream", "-o", "stuck.gcode"]);
+    // Wait until the streamer is attached: its first resync answer is a
+    // reset, after which `vdpg status` shows a sequence number.
+    let status_json = |p: &mut Pipeline, name: &str| -> serde_json::Value {
+        assert!(p.run(name, &["status", "--json"]).success(), "{}", p.logs());
+        let out = std::fs::read_to_string(p.dir.join(format!("{name}.out"))).unwrap();
+        serde_json::from_str(&out).expect("status JSON")
+    };
+    let mut k = 0;
+    while status_json(&mut p, &format!("s{k}"))["last_sequence"] == 0 {
+        k += 1;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    signal(p.pid("stuck"), "STOP");
+    assert!(
+        p.run("publish", &["publish", "--field", "field.json"])
+            .success(),
+        "{}",
+        p.logs()
+    );
+    // The daemon finishes the plan despite the stopped streamer.
+    loop {
+        k += 1;
+        if status_json(&mut p, &format!("s{k}"))["plan_generation"] == 1 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    signal(p.pid("stuck"), "CONT");
+    let stuck = p.dir.join("stuck.gcode");
+    while std::fs::read_to_string(&stuck).ok().as_deref() != Some(want.as_str()) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(p.log("stuck").contains("sequence gap"), "{}", p.logs());
+    assert!(p.log("serve").contains("not delivered"), "{}", p.logs());
+
+    // Killed and restarted.
+    signal(p.pid("stuck"), "KILL");
+    p.wait("stuck");
+    let streamed = p.run("again", &["stream", "-o", "again.gcode", "--once"]);
+    assert!(streamed.success(), "{}", p.logs());
+    let got = std::fs::read_to_string(p.dir.join("again.gcode")).unwrap();
+    assert!(
+        got == want,
+        "restarted streamer's G-code differs\n{}",
+        p.logs()
+    );
+    assert!(p.run("last", &["status"]).success(), "{}", p.logs());
+}

@@ -86,6 +86,8 @@ struct Daemon {
     plan: Vec<PlannedPath>,
     next_path_id: u64,
     sequence: u64,
+    /// Segment sends failed since the last success.
+    lost: u64,
     status: StatusMessage,
 }
 
@@ -226,6 +228,7 @@ fn build_field(grid: &GridKey, cells: &[Cell], threshold: f64) -> Result<Orienta
 
 /// The ports the daemon sends on.
 struct Out<'a> {
+    endpoint: &'a Endpoint,
     segments: &'a SegmentPublisher,
     status: &'a StatusPublisher,
     clients: &'a Notifier,
@@ -271,8 +274,27 @@ impl Daemon {
             layer,
             reserved: 0,
         };
-        if let Err(e) = send_slice(out.segments, "segments", header, points) {
-            eprintln!("vdpg serve: segment {} lost: {e}", self.sequence);
+        match send_slice(out.segments, "segments", header, points) {
+            Ok(_) => {
+                if self.lost > 0 {
+                    eprintln!(
+                        "vdpg serve: {} segment message(s) did not reach every streamer",
+                        self.lost
+                    );
+                    self.lost = 0;
+                }
+            }
+            Err(e) => {
+                // Logged once per run of failures: a stuck streamer fails
+                // every message until it drains or dies.
+                if self.lost == 0 {
+                    eprintln!(
+                        "vdpg serve: segment {} not delivered to every streamer: {e}",
+                        self.sequence
+                    );
+                }
+                self.lost += 1;
+            }
         }
         transport::notify(out.clients);
     }
@@ -280,7 +302,7 @@ impl Daemon {
     /// Sends the whole current plan: reset, every path, generation
     /// complete (if there is a plan).
     fn send_snapshot(&mut self, out: &Out<'_>) {
-        let _ = out.segments.update_connections();
+        self.before_burst(out);
         self.send_segment(out, OP_RESET, 0, 0, &[]);
         let plan = std::mem::take(&mut self.plan);
         for p in &plan {
@@ -293,6 +315,17 @@ impl Daemon {
         }
     }
 
+    /// Before many sends: remove dead peers (a SIGKILLed streamer still
+    /// counts as connected and would stall every send for the backpressure
+    /// timeout once its buffer is full) and attach new ones.
+    fn before_burst(&mut self, out: &Out<'_>) {
+        let n = out.endpoint.cleanup_dead_nodes();
+        if n > 0 {
+            self.log(&format!("removed {n} dead node(s)"));
+        }
+        let _ = out.segments.update_connections();
+    }
+
     /// Plans the completed generation and publishes the delta.
     fn plan_and_publish(&mut self, out: &Out<'_>, done: Completed) {
         self.status.accepted_field_id = done.field_id;
@@ -302,6 +335,7 @@ impl Daemon {
         let result = plan::plan(&done.field, &self.params);
         let micros = started.elapsed().as_micros() as u64;
         self.status.plan_generation += 1;
+        self.before_burst(out);
         let old = std::mem::take(&mut self.plan);
         for p in &old {
             self.send_segment(out, OP_PATH_REMOVED, p.id, 0, &[]);
@@ -359,6 +393,7 @@ fn serve(p: &PipelineArgs, params: PlanParams) -> Result<()> {
     let segments = ep.segment_publisher()?;
     let status = ep.status_publisher()?;
     let out = Out {
+        endpoint: &ep,
         segments: &segments,
         status: &status,
         clients: &clients,
@@ -371,6 +406,7 @@ fn serve(p: &PipelineArgs, params: PlanParams) -> Result<()> {
         plan: Vec::new(),
         next_path_id: 0,
         sequence: 0,
+        lost: 0,
         status: StatusMessage::default(),
     };
     d.log(&format!("serving under prefix {:?}", p.prefix));
