@@ -4,5 +4,6 @@ mod cli;
 mod gcode_output;
 mod golden;
 mod invariance;
+mod pipeline;
 mod properties;
 mod util;

@@ -14,16 +14,16 @@ use vdpg::printer::PrinterProfile;
 use vdpg::{cases, io, plan, preview, OrientationField, PlanParams};
 
 /// An error with the exit code it maps to.
-pub struct Failure {
+pub(crate) struct Failure {
     pub error: anyhow::Error,
     pub code: u8,
 }
 
-const EXIT_FAILURE: u8 = 1;
-const EXIT_INPUT: u8 = 3;
-const EXIT_OUTPUT: u8 = 4;
+pub(crate) const EXIT_FAILURE: u8 = 1;
+pub(crate) const EXIT_INPUT: u8 = 3;
+pub(crate) const EXIT_OUTPUT: u8 = 4;
 
-trait Code<T> {
+pub(crate) trait Code<T> {
     fn code(self, code: u8) -> std::result::Result<T, Failure>;
 }
 
@@ -54,6 +54,32 @@ enum Command {
     Cases,
     /// List the built-in printer profiles.
     Printers,
+    /// Run the planner daemon: receive field blocks, plan, publish paths.
+    Serve(crate::serve::ServeArgs),
+    /// Publish a field file to the daemon in blocks.
+    Publish(crate::publish::PublishArgs),
+    /// Mirror the daemon's plan and write G-code per committed generation.
+    Stream(crate::stream::StreamArgs),
+    /// Print the daemon's status.
+    Status(crate::status::StatusArgs),
+}
+
+/// Flags every pipeline process takes.
+#[derive(Args)]
+pub(crate) struct PipelineArgs {
+    /// Service prefix: processes with the same prefix form one pipeline
+    /// (1-24 characters of [A-Za-z0-9_-]).
+    #[arg(long, default_value = "vdpg")]
+    pub prefix: String,
+    /// A configuration file (TOML, see config/default.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a setting, e.g. `--set plan.d_term=0.35` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[derive(Args)]
@@ -129,6 +155,10 @@ pub fn run() -> std::result::Result<(), Failure> {
     match cli.command {
         Command::Plan(a) => cmd_plan(a),
         Command::Metrics(a) => cmd_metrics(a),
+        Command::Serve(a) => crate::serve::run(a),
+        Command::Publish(a) => crate::publish::run(a),
+        Command::Stream(a) => crate::stream::run(a),
+        Command::Status(a) => crate::status::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");
@@ -161,17 +191,24 @@ struct Loaded {
     source: String,
 }
 
-fn load(args: &FieldArgs) -> Result<Loaded> {
-    let text = match &args.config {
+/// Reads the configuration (file and `--set` overrides) and validates the
+/// planner parameters.
+pub(crate) fn load_config(path: Option<&Path>, set: &[String]) -> Result<(Config, PlanParams)> {
+    let text = match path {
         Some(p) => std::fs::read_to_string(p)
             .with_context(|| format!("cannot read config file {}", p.display()))?,
         None => String::new(),
     };
-    let config = Config::from_toml(&text, &args.set).with_context(|| match &args.config {
+    let config = Config::from_toml(&text, set).with_context(|| match path {
         Some(p) => format!("in config file {}", p.display()),
         None => "in --set".to_owned(),
     })?;
     let params = PlanParams::new(config.plan.clone()).context("invalid [plan] parameters")?;
+    Ok((config, params))
+}
+
+fn load(args: &FieldArgs) -> Result<Loaded> {
+    let (config, params) = load_config(args.config.as_deref(), &args.set)?;
     let metrics = config
         .metrics
         .resolve(params.d_sep())
@@ -206,7 +243,7 @@ fn load(args: &FieldArgs) -> Result<Loaded> {
 
 /// A built-in printer profile by name, or a profile file by path (a value
 /// ending in `.toml` or naming an existing file).
-fn load_printer(spec: &str) -> Result<PrinterProfile> {
+pub(crate) fn load_printer(spec: &str) -> Result<PrinterProfile> {
     let path = Path::new(spec);
     if spec.ends_with(".toml") || path.is_file() {
         let text = std::fs::read_to_string(path)
@@ -220,7 +257,7 @@ fn load_printer(spec: &str) -> Result<PrinterProfile> {
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed
 /// and synced, then renamed over the target.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -285,17 +322,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
     };
 
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
-    let layer_height = params.d_sep() * (std::f64::consts::PI / 3.0).sin();
-    let emitted = emit::emit(
-        &result.paths,
-        &EmitOptions {
-            printer: &printer,
-            road_width: params.d_sep(),
-            layer_height,
-            order: Default::default(),
-            max_merge_deviation: emit::DEFAULT_MAX_MERGE_DEVIATION,
-        },
-    );
+    let emitted = gcode_text(&result.paths, params, &printer);
     let summary = json!({
         "source": loaded.source,
         "plan": loaded.config.plan,
@@ -335,7 +362,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             title: Some(title),
             road_width: params.d_sep(),
             layer: args.layer,
-            layer_height,
+            layer_height: layer_height(params),
             ..Default::default()
         };
         write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
@@ -398,6 +425,31 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)?;
     }
     Ok(())
+}
+
+/// The G-code of a plan, as `vdpg plan -o` and `vdpg stream` write it: the
+/// emitter with beads `d_sep` wide and `d_sep·sin 60°` high (the layer
+/// spacing of planar plans).
+pub(crate) fn gcode_text(
+    paths: &[Vec<vdpg::Vec3>],
+    params: &PlanParams,
+    printer: &PrinterProfile,
+) -> std::result::Result<emit::Emitted, EmitError> {
+    emit::emit(
+        paths,
+        &EmitOptions {
+            printer,
+            road_width: params.d_sep(),
+            layer_height: layer_height(params),
+            order: Default::default(),
+            max_merge_deviation: emit::DEFAULT_MAX_MERGE_DEVIATION,
+        },
+    )
+}
+
+/// Layer spacing of planar plans, `d_sep·sin 60°`.
+pub(crate) fn layer_height(params: &PlanParams) -> f64 {
+    params.d_sep() * (std::f64::consts::PI / 3.0).sin()
 }
 
 fn report_json(r: &EmitReport) -> serde_json::Value {
