@@ -540,7 +540,7 @@ fn print_metrics(m: &PlanMetrics, before: Option<&metrics::Spacing>, secs: f64) 
         fmt_opt(m.p1_spacing)
     );
     println!(
-        "  coverage {:.2} % (±{:.2} bound, ±{:.2} s.e.)  overlap {:.2} %  over-deposition {:+.2} %  outside solid {:.1} mm³",
+        "  coverage {:.2} % (±{:.2} bound, ±{:.4} s.e.)  overlap {:.2} %  over-deposition {:+.2} %  outside solid {:.1} mm³",
         m.coverage * 100.0,
         m.coverage_error_bound * 100.0,
         m.coverage_std_error * 100.0,
