@@ -55,6 +55,42 @@ use thiserror::Error;
 
 pub mod emit;
 
+/// A placement offset (machine = part + offset) for G-code that does not
+/// record one (a slicer's): XY moves the centre of the extruded moves'
+/// bounding box onto the centre of `field`'s solid elements' bounding box;
+/// Z puts the lowest extruded Z, a nozzle height above the bed, at half that
+/// height above the solid's bottom face (a slicer's first layer: the road's
+/// centre at half the layer height). Subtract it from every point to meet
+/// the field. `None` without extruded points or solid elements.
+///
+/// This assumes the slicer only translated the part (no rotation or
+/// scaling) and that every layer has the first layer's height; both hold
+/// for `scripts/slicer-compare.sh`.
+pub fn fit_offset(field: &crate::OrientationField, paths: &[Vec<Vec3>]) -> Option<Vec3> {
+    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for q in paths.iter().flatten().filter(|q| q.is_finite()) {
+        lo = lo.min(*q);
+        hi = hi.max(*q);
+    }
+    if lo.x > hi.x {
+        return None;
+    }
+    let g = field.grid();
+    let e = g.element_size();
+    let (mut slo, mut shi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for i in (0..g.element_count()).filter(|&i| field.is_solid(i)) {
+        let [x, y, z] = g.element_coords(i);
+        let a = g.to_world(Vec3::new(x as Real, y as Real, z as Real) * e);
+        slo = slo.min(a);
+        shi = shi.max(a + e);
+    }
+    if slo.x > shi.x {
+        return None;
+    }
+    let centre = (lo + hi) / 2.0 - (slo + shi) / 2.0;
+    Some(Vec3::new(centre.x, centre.y, lo.z / 2.0 - slo.z))
+}
+
 /// Millimetres per inch.
 const MM_PER_INCH: Real = 25.4;
 

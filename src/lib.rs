@@ -39,6 +39,7 @@ pub type Real = f64;
 /// Vector type of all computation.
 pub type Vec3 = glam::DVec3;
 
+pub mod baseline;
 pub mod cases;
 pub mod config;
 pub mod field;

@@ -1,5 +1,6 @@
 //! Integration tests: one binary, a module per concern.
 
+mod baseline;
 mod cli;
 mod gcode_output;
 mod golden;

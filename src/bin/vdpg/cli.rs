@@ -130,6 +130,15 @@ struct PlanArgs {
     /// Skip the quality figures (coverage and spacing take a moment).
     #[arg(long)]
     no_metrics: bool,
+    /// Also plan the standard-slicer baseline (rectilinear ±45° roads on
+    /// the same layers, ignoring the field) and print "field-aligned vs
+    /// standard" (about doubles the metrics time).
+    #[arg(long, conflicts_with = "no_metrics")]
+    compare: bool,
+    /// Write the standard-slicer baseline's G-code (same printer, layers
+    /// and road) to FILE.
+    #[arg(long, value_name = "FILE")]
+    baseline_gcode: Option<PathBuf>,
     /// Print nothing but errors.
     #[arg(long, short)]
     quiet: bool,
@@ -323,7 +332,17 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
 
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
     let emitted = gcode_text(&result.paths, params, &printer);
-    let summary = json!({
+    let compared = (args.compare || args.baseline_gcode.is_some()).then(|| {
+        crate::baseline::build(
+            field,
+            &result.paths,
+            params,
+            &loaded.metrics,
+            &printer,
+            args.compare,
+        )
+    });
+    let mut summary = json!({
         "source": loaded.source,
         "plan": loaded.config.plan,
         "metrics_settings": loaded.config.metrics,
@@ -340,6 +359,9 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             Err(e) => json!({ "refused": format!("{e:#}") }),
         },
     });
+    if let Some(Ok(c)) = &compared {
+        summary["baseline"] = crate::baseline::summary_json(c);
+    }
     if let Some(path) = &args.paths {
         let text = io::paths_to_json(
             &result.paths,
@@ -415,6 +437,28 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             Ok(e) => print_gcode_report(&e.report, &printer.name),
             Err(e) => println!("  no G-code: {e}"),
         }
+        match (&compared, &figures) {
+            (Some(Ok(c)), Some((_, m, _))) => crate::baseline::print_table(
+                m,
+                emitted.as_ref().ok().map(|e| &e.report),
+                c,
+                c.baseline.layers.len(),
+            ),
+            (Some(Err(e)), _) => println!("  no baseline: {e:#}"),
+            _ => {}
+        }
+    }
+    if let Some(path) = &args.baseline_gcode {
+        let c = compared
+            .expect("built when --baseline-gcode is given")
+            .with_context(|| format!("not writing {}", path.display()))
+            .code(EXIT_INPUT)?;
+        let e = c
+            .emitted
+            .map_err(anyhow::Error::new)
+            .with_context(|| format!("not writing {}", path.display()))
+            .code(EXIT_INPUT)?;
+        write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)?;
     }
     // The G-code last: when it is refused, every other output is written.
     if let Some(path) = &args.output {

@@ -1,0 +1,119 @@
+//! `vdpg plan --compare --baseline-gcode`: the standard-slicer baseline is
+//! laid on the planned layers, printed beside the plan, and written as
+//! G-code with the same layer heights.
+
+use crate::util::{scratch_dir, text, vdpg};
+
+/// Z values of the layer changes (`;Z:` comments) of a vdpg G-code file.
+fn layer_zs(gcode: &str) -> Vec<String> {
+    gcode
+        .lines()
+        .filter_map(|l| l.strip_prefix(";Z:"))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
+    let dir = scratch_dir("baseline_block");
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--compare",
+            "-o",
+            "plan.gcode",
+            "--baseline-gcode",
+            "base.gcode",
+            "--paths",
+            "paths.json",
+            "--summary",
+            "summary.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("field-aligned vs standard"), "{stdout}");
+    for row in [
+        "coverage",
+        "overlap",
+        "alignment error",
+        "travel",
+        "print time",
+    ] {
+        assert!(
+            stdout.lines().any(|l| l.trim_start().starts_with(row)),
+            "{row}: {stdout}"
+        );
+    }
+
+    // The same layer Zs in both files, so the comparison is fair.
+    let plan = std::fs::read_to_string(dir.join("plan.gcode")).unwrap();
+    let base = std::fs::read_to_string(dir.join("base.gcode")).unwrap();
+    let zs = layer_zs(&plan);
+    assert!(zs.len() >= 2, "{zs:?}");
+    assert_eq!(layer_zs(&base), zs);
+
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let b = &summary["baseline"];
+    let layers = b["layers"].as_array().unwrap();
+    assert_eq!(layers.len(), zs.len());
+    // Summary layer Zs are those of the planned paths.
+    let paths: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("paths.json")).unwrap()).unwrap();
+    let mut plan_zs: Vec<f64> = paths["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p[0][2].as_f64().unwrap())
+        .collect();
+    plan_zs.sort_by(f64::total_cmp);
+    plan_zs.dedup_by(|a, b| (*a - *b).abs() < 1e-3);
+    for (l, z) in layers.iter().zip(&plan_zs) {
+        assert!((l["z"].as_f64().unwrap() - z).abs() < 1e-3, "{l} vs {z}");
+    }
+    // The block's field is along +X: ±45° roads are 45° off on average,
+    // the plan's roads follow it.
+    let m = &b["metrics"];
+    let base_err = m["alignment_error_deg"].as_f64().unwrap();
+    assert!((base_err - 45.0).abs() < 0.5, "{base_err}");
+    let plan_err = summary["metrics"]["alignment_error_deg"].as_f64().unwrap();
+    assert!(plan_err < 1.0, "{plan_err}");
+    // Roads in a layer are one road width (0.7) apart, layers 0.606.
+    let spacing = m["min_spacing"].as_f64().unwrap();
+    assert!((spacing - 0.7 * 0.75f64.sqrt()).abs() < 1e-3, "{spacing}");
+
+    // The baseline G-code reads back into its roads, one path each.
+    let back = vdpg::gcode::read_toolpath(&base).unwrap();
+    let roads: u64 = layers.iter().map(|l| l["roads"].as_u64().unwrap()).sum();
+    assert_eq!(back.paths.len() as u64, roads);
+    assert!(back.paths.iter().all(|p| p.len() == 2));
+}
+
+#[test]
+fn baseline_gcode_without_compare_skips_its_metrics() {
+    let dir = scratch_dir("baseline_gcode_only");
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--no-metrics",
+            "--baseline-gcode",
+            "out/base.gcode",
+            "--summary",
+            "summary.json",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(dir.join("out/base.gcode").exists());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["baseline"]["metrics"].is_null());
+    assert!(summary["baseline"]["gcode"]["layers"].as_u64().unwrap() >= 2);
+}
