@@ -113,6 +113,15 @@ pub struct Toolpath {
     pub ignored_commands: usize,
     /// Lines of text read.
     pub lines: usize,
+    /// Total length of the travel moves (mm, `X Y Z` distance).
+    pub travel_length: Real,
+    /// Acceleration-free motion time (s): every `G0`/`G1` move takes its
+    /// length over the modal feed `F` (for a move of `E` alone, the `E`
+    /// distance: a retraction or unretraction); the same model as
+    /// [`emit`]'s estimate, so files from different sources compare.
+    pub motion_time: Real,
+    /// Moves that went somewhere before any `F` was set (not timed).
+    pub untimed_moves: usize,
 }
 
 /// Why G-code could not be read. Every variant carries the 1-based line
@@ -177,6 +186,8 @@ struct State {
     unit: Real,
     relative_xyz: bool,
     relative_e: bool,
+    /// Modal feed (mm/min), 0 before the first `F`.
+    feed: Real,
     /// The extruded run being built.
     open: Vec<Vec3>,
     out: Toolpath,
@@ -191,6 +202,7 @@ impl Default for State {
             unit: 1.0,
             relative_xyz: false,
             relative_e: false,
+            feed: 0.0,
             open: Vec::new(),
             out: Toolpath::default(),
         }
@@ -333,11 +345,24 @@ impl State {
                     de += new - e;
                     e = new;
                 }
+                'F' if v > 0.0 => self.feed = v,
                 _ => {}
             }
         }
         self.e = e;
         let moved = target != self.pos;
+        let distance = if moved {
+            (target - self.pos).length()
+        } else {
+            de.abs()
+        };
+        if distance > 0.0 {
+            if self.feed > 0.0 {
+                self.out.motion_time += distance / (self.feed / 60.0);
+            } else {
+                self.out.untimed_moves += 1;
+            }
+        }
         if moved && de > 0.0 {
             if self.open.is_empty() {
                 self.open.push(self.pos);
@@ -350,6 +375,7 @@ impl State {
             // without extruding, so the extruded run ends.
             self.close_path();
             self.out.travel_moves += 1;
+            self.out.travel_length += (target - self.pos).length();
         }
         self.pos = target;
         Ok(())

@@ -59,6 +59,7 @@ pub mod preview;
 pub mod printer;
 pub mod proximity;
 pub mod seed;
+pub mod stl;
 pub mod vtk;
 
 pub use field::{FieldError, OrientationField};

@@ -478,3 +478,87 @@ fn the_valid_proptest_seed_reads() {
     assert_eq!(t.travel_moves, 2);
     assert_eq!(t.ignored_commands, 1);
 }
+
+/// A PrusaSlicer-style file (absolute E with `G92 E0` at layer changes,
+/// retractions and unretractions of `E` alone, a wipe that moves while
+/// retracting, `G1 F…` lines, `;TYPE:` comments): paths, travel, filament
+/// and the motion time come out as a hand count gives them.
+#[test]
+fn a_slicers_gcode_reads_with_travel_and_time() {
+    let text = "\
+G21
+G90
+M82 ; use absolute distances for extrusion
+G28 ; home all axes
+G1 Z5 F6000
+G92 E0
+;LAYER_CHANGE
+;Z:0.6
+G1 Z.6 F6000
+G1 E-2 F2400
+G92 E0
+G1 X10 Y10 F6000
+G1 E2 F2400
+;TYPE:External perimeter
+;WIDTH:0.7
+G1 F1800
+G1 X20 Y10 E3.0
+G1 X20 Y20 E4.0
+G1 X19 Y20 E3.9 ; wipe while retracting
+G1 E2 F2400
+;TYPE:Solid infill
+G1 X30 Y30 F6000
+G1 E3.9 F2400
+G1 X40 Y30 E4.9 F1800
+;LAYER_CHANGE
+G1 Z1.2 F6000
+";
+    let tp = read_toolpath(text).unwrap();
+    assert_paths(
+        &tp.paths,
+        &[
+            vec![v(10.0, 10.0, 0.6), v(20.0, 10.0, 0.6), v(20.0, 20.0, 0.6)],
+            vec![v(30.0, 30.0, 0.6), v(40.0, 30.0, 0.6)],
+        ],
+        1e-12,
+    );
+    assert_eq!(tp.extrusion_moves, 3);
+    // Z5, Z.6, to (10,10), the wipe, to (30,30), Z1.2.
+    assert_eq!(tp.travel_moves, 6);
+    let to_first = (10.0f64.hypot(10.0)).hypot(0.0);
+    let travel = 5.0 + 4.4 + to_first + 1.0 + 11.0f64.hypot(10.0) + 0.6;
+    assert!(
+        (tp.travel_length - travel).abs() < 1e-9,
+        "{}",
+        tp.travel_length
+    );
+    assert!((tp.filament_length - 3.0).abs() < 1e-12);
+    // Every move at its F (mm/min): G28 is not a move.
+    let time = (5.0 + 4.4 + to_first + 11.0f64.hypot(10.0) + 0.6) / 100.0
+        + (2.0 + 2.0 + 1.9 + 1.9) / 40.0
+        + (10.0 + 10.0 + 1.0 + 10.0) / 30.0;
+    assert!(
+        (tp.motion_time - time).abs() < 1e-9,
+        "{} vs {time}",
+        tp.motion_time
+    );
+    assert_eq!(tp.untimed_moves, 0);
+    // A move before any F is counted, not timed.
+    let tp = read_toolpath("G1 X1\nG1 X2 F60\n").unwrap();
+    assert_eq!(tp.untimed_moves, 1);
+    assert!((tp.motion_time - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn fit_offset_centres_the_extrusions_on_the_solid() {
+    let field = crate::cases::mbb(0.5).unwrap();
+    // The MBB solid spans x 0..240, y 0..32, z 0..4 (world).
+    let shift = Vec3::new(30.0, 134.0, 0.0);
+    let paths = vec![
+        vec![v(0.35, 0.35, 0.6) + shift, v(239.65, 0.35, 0.6) + shift],
+        vec![v(0.35, 31.65, 4.2) + shift, v(100.0, 31.65, 4.2) + shift],
+    ];
+    let off = fit_offset(&field, &paths).unwrap();
+    assert!((off - v(30.0, 134.0, 0.3)).length() < 1e-9, "{off}");
+    assert_eq!(fit_offset(&field, &[]), None);
+}

@@ -117,3 +117,67 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
     assert!(summary["baseline"]["metrics"].is_null());
     assert!(summary["baseline"]["gcode"]["layers"].as_u64().unwrap() >= 2);
 }
+
+#[test]
+fn export_stl_writes_the_closed_solid() {
+    let dir = scratch_dir("export_stl");
+    let out = vdpg(&dir, &["export-stl", "--case", "mbb", "-o", "out/mbb.stl"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("enclosed volume 13312.0 mm³"), "{stdout}");
+    let bytes = std::fs::read(dir.join("out/mbb.stl")).unwrap();
+    let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
+    assert_eq!(bytes.len(), 84 + 50 * n);
+    assert_eq!(n, 1352);
+}
+
+#[test]
+fn metrics_offset_flag_explicit_fit_and_bad() {
+    let dir = scratch_dir("metrics_offset");
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "-o",
+            "b.gcode",
+            "--no-metrics",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let gcode = std::fs::read_to_string(dir.join("b.gcode")).unwrap();
+    let off = vdpg::gcode::emit::read_offset(&gcode).unwrap();
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["metrics", "--case", "block", "--gcode", "b.gcode", "--json"];
+        args.extend_from_slice(extra);
+        let out = vdpg(&dir, &args);
+        assert!(out.status.success(), "{}", text(&out));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let recorded = run(&[]);
+    let xyz = format!("{},{},{}", off.x, off.y, off.z);
+    let explicit = run(&["--offset", &xyz]);
+    assert_eq!(recorded, explicit);
+    // The G-code's own figures: travel, filament, motion time.
+    assert!(recorded["gcode"]["motion_time_seconds"].as_f64().unwrap() > 0.0);
+    assert!(recorded["gcode"]["filament_length"].as_f64().unwrap() > 0.0);
+    // The fit centres the roads on the block: XY as recorded, so the
+    // alignment and coverage barely move.
+    let fit = run(&["--offset", "fit"]);
+    let (a, b) = (
+        recorded["coverage"].as_f64().unwrap(),
+        fit["coverage"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 0.05, "{a} vs {b}");
+    assert!(fit["alignment_error_deg"].as_f64().unwrap() < 1.0);
+    let out = vdpg(
+        &dir,
+        &[
+            "metrics", "--case", "block", "--gcode", "b.gcode", "--offset", "1,2",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("three numbers"));
+}

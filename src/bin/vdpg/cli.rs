@@ -62,6 +62,8 @@ enum Command {
     Stream(crate::stream::StreamArgs),
     /// Print the daemon's status.
     Status(crate::status::StatusArgs),
+    /// Write the field's solid as a closed STL mesh (for slicers).
+    ExportStl(crate::export_stl::ExportStlArgs),
 }
 
 /// Flags every pipeline process takes.
@@ -83,7 +85,7 @@ pub(crate) struct PipelineArgs {
 }
 
 #[derive(Args)]
-struct FieldArgs {
+pub(crate) struct FieldArgs {
     /// A built-in case (see `vdpg cases`).
     #[arg(long, conflicts_with = "field")]
     case: Option<String>,
@@ -154,6 +156,12 @@ struct MetricsArgs {
     /// A G-code file: its extruding moves are the paths.
     #[arg(long)]
     gcode: Option<PathBuf>,
+    /// Where the G-code put the part (machine = part + offset): `X,Y,Z` in
+    /// mm, or `fit` to centre the extrusions on the solid and put the first
+    /// layer on its bottom (a slicer's file). Default: the offset vdpg
+    /// writes into its own files, else none.
+    #[arg(long, requires = "gcode", value_name = "X,Y,Z|fit")]
+    offset: Option<String>,
     /// Print the figures as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -168,6 +176,7 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Publish(a) => crate::publish::run(a),
         Command::Stream(a) => crate::stream::run(a),
         Command::Status(a) => crate::status::run(a),
+        Command::ExportStl(a) => crate::export_stl::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");
@@ -192,12 +201,12 @@ pub fn run() -> std::result::Result<(), Failure> {
 }
 
 /// The configuration, the validated parameters and the field.
-struct Loaded {
-    config: Config,
-    params: PlanParams,
-    metrics: MetricsConfig,
-    field: OrientationField,
-    source: String,
+pub(crate) struct Loaded {
+    pub config: Config,
+    pub params: PlanParams,
+    pub metrics: MetricsConfig,
+    pub field: OrientationField,
+    pub source: String,
 }
 
 /// Reads the configuration (file and `--set` overrides) and validates the
@@ -216,7 +225,7 @@ pub(crate) fn load_config(path: Option<&Path>, set: &[String]) -> Result<(Config
     Ok((config, params))
 }
 
-fn load(args: &FieldArgs) -> Result<Loaded> {
+pub(crate) fn load(args: &FieldArgs) -> Result<Loaded> {
     let (config, params) = load_config(args.config.as_deref(), &args.set)?;
     let metrics = config
         .metrics
@@ -605,6 +614,7 @@ fn print_metrics(m: &PlanMetrics, before: Option<&metrics::Spacing>, secs: f64) 
 
 fn cmd_metrics(args: MetricsArgs) -> std::result::Result<(), Failure> {
     let loaded = load(&args.input).code(EXIT_INPUT)?;
+    let mut toolpath = None;
     let paths = if let Some(p) = &args.paths {
         let text = std::fs::read_to_string(p)
             .with_context(|| format!("cannot read {}", p.display()))
@@ -616,17 +626,27 @@ fn cmd_metrics(args: MetricsArgs) -> std::result::Result<(), Failure> {
         let text = std::fs::read_to_string(g)
             .with_context(|| format!("cannot read {}", g.display()))
             .code(EXIT_INPUT)?;
-        let paths = vdpg::gcode::read_toolpath(&text)
+        let mut tp = vdpg::gcode::read_toolpath(&text)
             .with_context(|| format!("invalid G-code file {}", g.display()))
-            .code(EXIT_INPUT)?
-            .paths;
+            .code(EXIT_INPUT)?;
+        let paths = std::mem::take(&mut tp.paths);
+        toolpath = Some(tp);
         // Files vdpg wrote say where they placed the plan: undo it, so the
         // paths meet the field again.
-        match emit::read_offset(&text) {
+        let offset = match args.offset.as_deref() {
+            None => emit::read_offset(&text),
+            Some("fit") => Some(
+                vdpg::gcode::fit_offset(&loaded.field, &paths)
+                    .ok_or_else(|| anyhow!("--offset fit: the G-code extrudes nothing"))
+                    .code(EXIT_INPUT)?,
+            ),
+            Some(xyz) => Some(parse_offset(xyz).code(EXIT_INPUT)?),
+        };
+        match offset {
             Some(off) => {
                 if !args.json {
                     println!(
-                        "(undoing vdpg's bed placement: offset {:.3} {:.3} {:.3} mm)",
+                        "(undoing the bed placement: offset {:.3} {:.3} {:.3} mm)",
                         off.x, off.y, off.z
                     );
                 }
@@ -645,15 +665,50 @@ fn cmd_metrics(args: MetricsArgs) -> std::result::Result<(), Failure> {
         .context("computing metrics")
         .code(EXIT_INPUT)?;
     if args.json {
+        let mut v = serde_json::to_value(&m)
+            .context("serialising")
+            .code(EXIT_FAILURE)?;
+        if let Some(tp) = &toolpath {
+            v["gcode"] = json!({
+                "extrusion_moves": tp.extrusion_moves,
+                "travel_moves": tp.travel_moves,
+                "travel_length": tp.travel_length,
+                "filament_length": tp.filament_length,
+                "motion_time_seconds": tp.motion_time,
+                "untimed_moves": tp.untimed_moves,
+            });
+        }
         println!(
             "{}",
-            serde_json::to_string_pretty(&m)
+            serde_json::to_string_pretty(&v)
                 .context("serialising")
                 .code(EXIT_FAILURE)?
         );
     } else {
         println!("{}: {} paths", loaded.source, paths.len());
         print_metrics(&m, None, t.elapsed().as_secs_f64());
+        if let Some(tp) = &toolpath {
+            println!(
+                "  G-code: {} extruding moves, travel {:.1} mm in {} moves, filament {:.1} mm, \
+                 motion time {:.1} min (acceleration-free, every move at its F)",
+                tp.extrusion_moves,
+                tp.travel_length,
+                tp.travel_moves,
+                tp.filament_length,
+                tp.motion_time / 60.0
+            );
+        }
     }
     Ok(())
+}
+
+/// `--offset X,Y,Z`.
+fn parse_offset(text: &str) -> Result<vdpg::Vec3> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|w| w.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .filter(|v: &Vec<f64>| v.len() == 3)
+        .ok_or_else(|| anyhow!("--offset must be `fit` or three numbers X,Y,Z, got {text:?}"))?;
+    Ok(vdpg::Vec3::new(v[0], v[1], v[2]))
 }

@@ -6,6 +6,7 @@
 
 mod baseline;
 mod cli;
+mod export_stl;
 mod publish;
 mod serve;
 mod status;
