@@ -104,6 +104,12 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
     for (code, [x, y, z, e]) in trace(&gcode) {
         let moves = code.starts_with("G0") || code.starts_with("G1");
         if moves {
+            // Z is monotone: no move, travel or extrusion, goes below the
+            // layer being printed.
+            assert!(
+                z >= layer_z - 1e-9,
+                "{code} goes below the layer at {layer_z}"
+            );
             assert!(
                 (0.0..=bx).contains(&x) && (0.0..=by).contains(&y) && (0.0..=bz).contains(&z),
                 "{code} leaves the build volume: {x} {y} {z}"
@@ -226,8 +232,14 @@ fn vtk_has_layers_and_ids(vtk: &str) {
 
 /// Printrun's `gcoder` (PyPI `printrun`, `pip install --no-deps printrun`)
 /// parses the file; its layer heights, bounds and filament agree with ours.
-/// Skips, saying so, when python3 or printrun is missing.
+/// Skips, saying so, when python3 or printrun is missing, except under
+/// `CI=true` (`.ci/run` installs printrun 2.2.0), where that fails.
 fn printrun_agrees(file: &Path, report: &serde_json::Value) {
+    let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    let skip = |why: String| {
+        assert!(!in_ci, "CI=true but the Printrun check cannot run: {why}");
+        eprintln!("SKIPPED the Printrun check: {why}");
+    };
     let script = r#"
 import json, sys
 from printrun import gcoder
@@ -244,17 +256,14 @@ print(json.dumps({"zs": sorted(g.all_zs), "filament": g.filament_length,
     {
         Ok(o) => o,
         Err(e) => {
-            eprintln!("SKIPPED the Printrun check: cannot run python3 ({e})");
+            skip(format!("cannot run python3 ({e})"));
             return;
         }
     };
     if !out.status.success() {
         let err = String::from_utf8_lossy(&out.stderr);
         if err.contains("No module named 'printrun'") {
-            eprintln!(
-                "SKIPPED the Printrun check: python3 has no printrun \
-                 (pip install --no-deps printrun)"
-            );
+            skip("python3 has no printrun (pip install --no-deps printrun==2.2.0)".to_owned());
             return;
         }
         panic!("Printrun's gcoder failed on our G-code:\n{err}");
