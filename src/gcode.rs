@@ -55,6 +55,42 @@ use thiserror::Error;
 
 pub mod emit;
 
+/// A placement offset (machine = part + offset) for G-code that does not
+/// record one (a slicer's): XY moves the centre of the extruded moves'
+/// bounding box onto the centre of `field`'s solid elements' bounding box;
+/// Z puts the lowest extruded Z, a nozzle height above the bed, at half that
+/// height above the solid's bottom face (a slicer's first layer: the road's
+/// centre at half the layer height). Subtract it from every point to meet
+/// the field. `None` without extruded points or solid elements.
+///
+/// This assumes the slicer only translated the part (no rotation or
+/// scaling) and that every layer has the first layer's height; both hold
+/// for `scripts/slicer-compare.sh`.
+pub fn fit_offset(field: &crate::OrientationField, paths: &[Vec<Vec3>]) -> Option<Vec3> {
+    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for q in paths.iter().flatten().filter(|q| q.is_finite()) {
+        lo = lo.min(*q);
+        hi = hi.max(*q);
+    }
+    if lo.x > hi.x {
+        return None;
+    }
+    let g = field.grid();
+    let e = g.element_size();
+    let (mut slo, mut shi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for i in (0..g.element_count()).filter(|&i| field.is_solid(i)) {
+        let [x, y, z] = g.element_coords(i);
+        let a = g.to_world(Vec3::new(x as Real, y as Real, z as Real) * e);
+        slo = slo.min(a);
+        shi = shi.max(a + e);
+    }
+    if slo.x > shi.x {
+        return None;
+    }
+    let centre = (lo + hi) / 2.0 - (slo + shi) / 2.0;
+    Some(Vec3::new(centre.x, centre.y, lo.z / 2.0 - slo.z))
+}
+
 /// Millimetres per inch.
 const MM_PER_INCH: Real = 25.4;
 
@@ -77,6 +113,15 @@ pub struct Toolpath {
     pub ignored_commands: usize,
     /// Lines of text read.
     pub lines: usize,
+    /// Total length of the travel moves (mm, `X Y Z` distance).
+    pub travel_length: Real,
+    /// Acceleration-free motion time (s): every `G0`/`G1` move takes its
+    /// length over the modal feed `F` (for a move of `E` alone, the `E`
+    /// distance: a retraction or unretraction); the same model as
+    /// [`emit`]'s estimate, so files from different sources compare.
+    pub motion_time: Real,
+    /// Moves that went somewhere before any `F` was set (not timed).
+    pub untimed_moves: usize,
 }
 
 /// Why G-code could not be read. Every variant carries the 1-based line
@@ -141,6 +186,8 @@ struct State {
     unit: Real,
     relative_xyz: bool,
     relative_e: bool,
+    /// Modal feed (mm/min), 0 before the first `F`.
+    feed: Real,
     /// The extruded run being built.
     open: Vec<Vec3>,
     out: Toolpath,
@@ -155,6 +202,7 @@ impl Default for State {
             unit: 1.0,
             relative_xyz: false,
             relative_e: false,
+            feed: 0.0,
             open: Vec::new(),
             out: Toolpath::default(),
         }
@@ -297,11 +345,24 @@ impl State {
                     de += new - e;
                     e = new;
                 }
+                'F' if v > 0.0 => self.feed = v,
                 _ => {}
             }
         }
         self.e = e;
         let moved = target != self.pos;
+        let distance = if moved {
+            (target - self.pos).length()
+        } else {
+            de.abs()
+        };
+        if distance > 0.0 {
+            if self.feed > 0.0 {
+                self.out.motion_time += distance / (self.feed / 60.0);
+            } else {
+                self.out.untimed_moves += 1;
+            }
+        }
         if moved && de > 0.0 {
             if self.open.is_empty() {
                 self.open.push(self.pos);
@@ -314,6 +375,7 @@ impl State {
             // without extruding, so the extruded run ends.
             self.close_path();
             self.out.travel_moves += 1;
+            self.out.travel_length += (target - self.pos).length();
         }
         self.pos = target;
         Ok(())

@@ -39,6 +39,7 @@ pub type Real = f64;
 /// Vector type of all computation.
 pub type Vec3 = glam::DVec3;
 
+pub mod baseline;
 pub mod cases;
 pub mod config;
 pub mod field;
@@ -58,6 +59,7 @@ pub mod preview;
 pub mod printer;
 pub mod proximity;
 pub mod seed;
+pub mod stl;
 pub mod vtk;
 
 pub use field::{FieldError, OrientationField};

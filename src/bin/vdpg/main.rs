@@ -4,7 +4,9 @@
 //! flags); 3 invalid input (field file, configuration, parameters); 4 an
 //! output file could not be written.
 
+mod baseline;
 mod cli;
+mod export_stl;
 mod publish;
 mod serve;
 mod status;
