@@ -42,6 +42,7 @@ pub type Vec3 = glam::DVec3;
 pub mod cases;
 pub mod config;
 pub mod field;
+pub mod fieldio;
 pub mod gcode;
 pub mod geometry;
 pub mod grid;
@@ -58,6 +59,7 @@ pub mod preview;
 pub mod printer;
 pub mod proximity;
 pub mod seed;
+pub mod snapshot;
 pub mod vtk;
 
 pub use field::{FieldError, OrientationField};

@@ -10,6 +10,14 @@
 //! let text = vtk::polydata(&paths, &[0]).unwrap();
 //! assert!(text.contains("DATASET POLYDATA") && text.contains("LINES 1 3"));
 //! ```
+//!
+//! Orientation fields are read and written as VTK images by the submodules
+//! [`legacy`] (`.vtk`) and [`xml`] (`.vti`), through [`image`]; the usual
+//! entry point is [`crate::fieldio`].
+
+pub mod image;
+pub mod legacy;
+pub mod xml;
 
 use crate::Vec3;
 use std::fmt::Write as _;

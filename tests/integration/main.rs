@@ -7,3 +7,4 @@ mod invariance;
 mod pipeline;
 mod properties;
 mod util;
+mod vtk_python;

@@ -8,6 +8,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use vdpg::config::Config;
+use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::gcode::emit::{self, EmitError, EmitOptions, EmitReport};
 use vdpg::metrics::{self, MetricsConfig, PlanMetrics};
 use vdpg::printer::PrinterProfile;
@@ -50,6 +51,9 @@ enum Command {
     Plan(PlanArgs),
     /// Quality figures of a plan (paths JSON) or of a G-code file.
     Metrics(MetricsArgs),
+    /// Convert a field file (or a built-in case) to another format, chosen
+    /// by the output's extension: .json, .vtk, .vti or .vdpg.
+    Convert(ConvertArgs),
     /// List the built-in cases.
     Cases,
     /// List the built-in printer profiles.
@@ -87,9 +91,18 @@ struct FieldArgs {
     /// A built-in case (see `vdpg cases`).
     #[arg(long, conflicts_with = "field")]
     case: Option<String>,
-    /// A field file (JSON interchange format, docs/field-format.md).
+    /// A field file: .json, .vtk (legacy VTK), .vti (VTK ImageData) or
+    /// .vdpg (snapshot), by extension (docs/field-format.md).
     #[arg(long)]
     field: Option<PathBuf>,
+    /// Name of the density cell array in a VTK field (default: density,
+    /// rho, xPhys, … or the only scalar array).
+    #[arg(long, value_name = "NAME")]
+    density_array: Option<String>,
+    /// Name of the orientation cell array in a VTK field (default:
+    /// orientation, direction, … or the only 3-component array).
+    #[arg(long, value_name = "NAME")]
+    orientation_array: Option<String>,
     /// A configuration file (TOML, see config/default.toml).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -136,6 +149,15 @@ struct PlanArgs {
 }
 
 #[derive(Args)]
+struct ConvertArgs {
+    #[command(flatten)]
+    input: FieldArgs,
+    /// The field file to write; its extension picks the format.
+    #[arg(long, short = 'o', value_name = "FILE")]
+    output: PathBuf,
+}
+
+#[derive(Args)]
 struct MetricsArgs {
     #[command(flatten)]
     input: FieldArgs,
@@ -155,6 +177,7 @@ pub fn run() -> std::result::Result<(), Failure> {
     match cli.command {
         Command::Plan(a) => cmd_plan(a),
         Command::Metrics(a) => cmd_metrics(a),
+        Command::Convert(a) => cmd_convert(a),
         Command::Serve(a) => crate::serve::run(a),
         Command::Publish(a) => crate::publish::run(a),
         Command::Stream(a) => crate::stream::run(a),
@@ -220,11 +243,14 @@ fn load(args: &FieldArgs) -> Result<Loaded> {
             format!("case {name}"),
         ),
         (None, Some(path)) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read field file {}", path.display()))?;
-            let field = io::field_from_json(&text, threshold)
-                .with_context(|| format!("invalid field file {}", path.display()))?;
-            (field, path.display().to_string())
+            let options = ReadOptions {
+                solid_threshold: threshold,
+                arrays: vdpg::vtk::image::ArrayNames {
+                    density: args.density_array.clone(),
+                    orientation: args.orientation_array.clone(),
+                },
+            };
+            (read_field_file(path, &options)?, path.display().to_string())
         }
         (None, None) => {
             return Err(anyhow!(
@@ -239,6 +265,37 @@ fn load(args: &FieldArgs) -> Result<Loaded> {
         field,
         source,
     })
+}
+
+/// Reads a field file in the format its extension names.
+pub(crate) fn read_field_file(path: &Path, options: &ReadOptions) -> Result<OrientationField> {
+    let format = Format::from_path(path)?;
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read field file {}", path.display()))?;
+    fieldio::read_field(&bytes, format, options)
+        .with_context(|| format!("invalid field file {}", path.display()))
+}
+
+/// Writes a field file (atomically) in the format its extension names.
+pub(crate) fn write_field_file(path: &Path, field: &OrientationField) -> Result<()> {
+    let format = Format::from_path(path)?;
+    write_atomic(path, &fieldio::write_field(field, format))
+}
+
+fn cmd_convert(args: ConvertArgs) -> std::result::Result<(), Failure> {
+    // Refuse an unknown output extension before reading anything.
+    Format::from_path(&args.output)
+        .context("-o")
+        .code(EXIT_INPUT)?;
+    let loaded = load(&args.input).code(EXIT_INPUT)?;
+    write_field_file(&args.output, &loaded.field).code(EXIT_OUTPUT)?;
+    let [nx, ny, nz] = loaded.field.grid().dims();
+    println!(
+        "{}: {nx} x {ny} x {nz} elements written to {}",
+        loaded.source,
+        args.output.display()
+    );
+    Ok(())
 }
 
 /// A built-in printer profile by name, or a profile file by path (a value
