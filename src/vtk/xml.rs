@@ -856,6 +856,63 @@ mod tests {
     }
 
     #[test]
+    fn reads_appended_raw_and_base64_big_endian_with_information_keys() {
+        let b64 = &base64::engine::general_purpose::STANDARD;
+        // Two arrays in appended data: UInt64 big-endian headers, zlib blocks.
+        let block = |values: &[f64]| {
+            let raw: Vec<u8> = values.iter().flat_map(|v| v.to_be_bytes()).collect();
+            let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+            std::io::Write::write_all(&mut z, &raw).unwrap();
+            let z = z.finish().unwrap();
+            let mut h: Vec<u8> = Vec::new();
+            for w in [1u64, raw.len() as u64, raw.len() as u64, z.len() as u64] {
+                h.extend(w.to_be_bytes());
+            }
+            (h, z)
+        };
+        let (h1, z1) = block(&[1.0, 0.5]);
+        let (h2, z2) = block(&[0.0, 0.0, 1.0, 0.0, 1.0, 0.0]);
+        for encoding in ["raw", "base64"] {
+            let (a1, a2) = if encoding == "raw" {
+                (
+                    [h1.clone(), z1.clone()].concat(),
+                    [h2.clone(), z2.clone()].concat(),
+                )
+            } else {
+                let e = |h: &[u8], z: &[u8]| format!("{}{}", b64.encode(h), b64.encode(z));
+                (e(&h1, &z1).into_bytes(), e(&h2, &z2).into_bytes())
+            };
+            let head = format!(
+                "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"1.0\" \
+                 byte_order=\"BigEndian\" header_type=\"UInt64\" \
+                 compressor=\"vtkZLibDataCompressor\">\n\
+                 <ImageData WholeExtent=\"0 2 0 1 0 1\" Origin=\"0 0 0\" Spacing=\"1 1 1\">\n\
+                 <Piece Extent=\"0 2 0 1 0 1\"><CellData>\
+                 <DataArray type=\"Float64\" Name=\"density\" format=\"appended\" offset=\"0\"/>\
+                 <DataArray type=\"Float64\" Name=\"orientation\" NumberOfComponents=\"3\" \
+                 format=\"appended\" offset=\"{}\"><InformationKey name=\"L2_NORM_RANGE\" \
+                 location=\"vtkDataArray\" length=\"2\"><Value index=\"0\">1</Value>\
+                 </InformationKey></DataArray>\
+                 </CellData></Piece></ImageData>\n<AppendedData encoding=\"{encoding}\">\n_",
+                a1.len()
+            );
+            let mut file = head.into_bytes();
+            file.extend(&a1);
+            file.extend(&a2);
+            file.extend(b"\n</AppendedData>\n</VTKFile>\n");
+            let raw = read(&file)
+                .unwrap_or_else(|e| panic!("{encoding}: {e}"))
+                .to_raw_field(&ArrayNames::default())
+                .unwrap();
+            assert_eq!(raw.densities, [1.0, 0.5], "{encoding}");
+            assert_eq!(raw.orientations[0].z, 1.0, "{encoding}");
+            // Cut inside the appended data: an error, not a short field.
+            let cut = file.len() - 40;
+            assert!(read(&file[..cut]).is_err(), "{encoding}");
+        }
+    }
+
+    #[test]
     fn lying_headers_and_bad_data_are_refused() {
         let b64 = &base64::engine::general_purpose::STANDARD;
         let ascii_dir = "<DataArray type=\"Float32\" Name=\"dir\" NumberOfComponents=\"3\" \

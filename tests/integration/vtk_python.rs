@@ -184,3 +184,59 @@ fn convert_round_trips_through_every_format() {
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("looks like JSON"));
 }
+
+#[test]
+fn vtk_reads_the_files_vdpg_writes_exactly() {
+    // Where the Python files are fresh, VTK is installed: let it read ours.
+    if fresh_dir().is_none() {
+        return;
+    }
+    use vdpg::fieldio::{write_field_opt, WriteOptions};
+    use vdpg::vtk::{legacy::LegacyEncoding, xml::VtiEncoding};
+    let dir = scratch_dir("vtk_python_reads_ours");
+    let field = json_field();
+    let mut files = Vec::new();
+    for (i, vti) in [
+        VtiEncoding::Ascii,
+        VtiEncoding::Base64,
+        VtiEncoding::Base64Zlib,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let o = WriteOptions {
+            vti,
+            ..Default::default()
+        };
+        files.push((
+            format!("ours{i}.vti"),
+            write_field_opt(&field, Format::Vti, &o),
+        ));
+    }
+    for (i, vtk) in [LegacyEncoding::Ascii, LegacyEncoding::Binary]
+        .into_iter()
+        .enumerate()
+    {
+        let o = WriteOptions {
+            vtk,
+            ..Default::default()
+        };
+        files.push((
+            format!("ours{i}.vtk"),
+            write_field_opt(&field, Format::Vtk, &o),
+        ));
+    }
+    let mut args = vec![
+        fixtures().join("check_vdpg_files.py").display().to_string(),
+        fixtures().join("mbb.json").display().to_string(),
+    ];
+    for (name, bytes) in &files {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        args.push(dir.join(name).display().to_string());
+    }
+    let out = std::process::Command::new("python3")
+        .args(&args)
+        .output()
+        .expect("spawn python3");
+    assert!(out.status.success(), "{}", text(&out));
+}

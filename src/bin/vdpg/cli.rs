@@ -276,6 +276,16 @@ pub(crate) fn read_field_file(path: &Path, options: &ReadOptions) -> Result<Orie
         .with_context(|| format!("invalid field file {}", path.display()))
 }
 
+/// Reads a field file's values as written (for `vdpg publish`, which
+/// forwards them unchanged); VTK arrays by their default names.
+pub(crate) fn read_raw_field_file(path: &Path) -> Result<io::RawField> {
+    let format = Format::from_path(path)?;
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read field file {}", path.display()))?;
+    fieldio::read_raw_field(&bytes, format, &ReadOptions::default())
+        .with_context(|| format!("invalid field file {}", path.display()))
+}
+
 /// Writes a field file (atomically) in the format its extension names.
 pub(crate) fn write_field_file(path: &Path, field: &OrientationField) -> Result<()> {
     let format = Format::from_path(path)?;

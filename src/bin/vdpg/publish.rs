@@ -1,7 +1,7 @@
 //! `vdpg publish`: send a field file to the daemon in blocks and wait until
 //! it accepted (or rejected) the generation.
 
-use crate::cli::{Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
+use crate::cli::{read_raw_field_file, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::PathBuf;
@@ -19,7 +19,8 @@ use vdpg_ipc::wire::{
 pub(crate) struct PublishArgs {
     #[command(flatten)]
     pipeline: PipelineArgs,
-    /// The field file (JSON interchange format).
+    /// The field file: .json, .vtk, .vti or .vdpg, by extension (VTK arrays
+    /// by their default names, docs/field-format.md).
     #[arg(long)]
     field: PathBuf,
     /// Largest block, in elements.
@@ -71,12 +72,7 @@ pub(crate) fn tile(dims: [u32; 3], max: u32) -> Vec<BlockBox> {
 }
 
 pub(crate) fn run(args: PublishArgs) -> std::result::Result<(), Failure> {
-    let text = std::fs::read_to_string(&args.field)
-        .with_context(|| format!("cannot read field file {}", args.field.display()))
-        .code(EXIT_INPUT)?;
-    let raw = io::raw_field_from_json(&text)
-        .with_context(|| format!("invalid field file {}", args.field.display()))
-        .code(EXIT_INPUT)?;
+    let raw = read_raw_field_file(&args.field).code(EXIT_INPUT)?;
     let outcome = publish(&args, &raw).code(EXIT_FAILURE)?;
     match outcome {
         Outcome::Accepted { generation } => {
