@@ -1,5 +1,5 @@
-//! Fields written by VTK's own Python writers (`tests/fixtures/vtk/`,
-//! made by `make_fields.py` from `mbb.json`) read as the same field and plan
+//! Fields written by VTK's own Python writers and by pyvista
+//! (`tests/fixtures/vtk/`, made by `make_fields.py` from `mbb.json`) read as the same field and plan
 //! to the same figures as the JSON. CI regenerates the files with a freshly
 //! installed `vtk` into `$VDPG_PY_VTK_DIR`; there a missing file fails the
 //! test instead of skipping it.
@@ -11,7 +11,7 @@ use vdpg::OrientationField;
 
 /// The files `make_fields.py` writes that hold the MBB field exactly, as
 /// cell data.
-const FILES: [&str; 7] = [
+const FILES: [&str; 9] = [
     "vtk_default.vti",
     "vtk_raw.vti",
     "vtk_binary32.vti",
@@ -19,6 +19,8 @@ const FILES: [&str; 7] = [
     "vtk_ascii.vti",
     "vtk_binary.vtk",
     "vtk_rectilinear.vtk",
+    "pyvista.vti",
+    "pyvista.vtk",
 ];
 
 /// VTK's legacy ASCII writer prints 11 significant digits, so this file is
