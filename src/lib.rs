@@ -43,6 +43,7 @@ pub mod baseline;
 pub mod cases;
 pub mod config;
 pub mod field;
+pub mod fieldio;
 pub mod gcode;
 pub mod geometry;
 pub mod grid;
@@ -59,6 +60,7 @@ pub mod preview;
 pub mod printer;
 pub mod proximity;
 pub mod seed;
+pub mod snapshot;
 pub mod stl;
 pub mod vtk;
 

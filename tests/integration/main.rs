@@ -8,3 +8,4 @@ mod invariance;
 mod pipeline;
 mod properties;
 mod util;
+mod vtk_python;
