@@ -8,7 +8,9 @@
 //! Blocking waits use event services (a notifier after every send, a
 //! listener with a timeout on the other side).
 
-use crate::wire::{Cell, ControlMessage, FieldBlockHeader, Point, SegmentHeader, StatusMessage};
+use crate::wire::{
+    Cell, ControlMessage, FieldBlockHeader, Heartbeat, Point, SegmentHeader, StatusMessage,
+};
 use core::fmt::Debug;
 use core::time::Duration;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
@@ -37,6 +39,10 @@ pub type ControlSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, Control
 pub type StatusPublisher = iceoryx2::port::publisher::Publisher<Svc, StatusMessage, ()>;
 /// Status subscriber (clients).
 pub type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, StatusMessage, ()>;
+/// Heartbeat publisher (daemon).
+pub type HeartbeatPublisher = iceoryx2::port::publisher::Publisher<Svc, Heartbeat, ()>;
+/// Heartbeat subscriber (streamers).
+pub type HeartbeatSubscriber = iceoryx2::port::subscriber::Subscriber<Svc, Heartbeat, ()>;
 /// Wakes a waiting peer.
 pub type Notifier = iceoryx2::port::notifier::Notifier<Svc>;
 /// Waits for a peer's notification.
@@ -57,6 +63,8 @@ pub const BLOCK_BUFFER: usize = 8;
 pub const SEGMENT_BUFFER: usize = 64;
 /// Subscriber buffer (samples) of the control and status services.
 pub const SMALL_BUFFER: usize = 32;
+/// How often the daemon publishes a [`Heartbeat`] while idle.
+pub const HEARTBEAT_INTERVAL: Duration = Duration::from_millis(250);
 /// Longest accepted prefix (iceoryx2 file names and the 108-byte socket
 /// path leave room for about this much).
 pub const MAX_PREFIX_LEN: usize = 24;
@@ -114,6 +122,10 @@ impl ServiceNames {
     /// Status, daemon → anyone.
     pub fn status(&self) -> String {
         format!("{}/status", self.prefix)
+    }
+    /// Heartbeats, daemon → streamers (latest value, never blocks).
+    pub fn heartbeat(&self) -> String {
+        format!("{}/heartbeat", self.prefix)
     }
     /// Event: "the daemon has input" (after a block or control message).
     pub fn daemon_event(&self) -> String {
@@ -177,18 +189,42 @@ pub struct Endpoint {
 /// waiting for it again on every message.
 pub const STUCK_MEMORY: Duration = Duration::from_secs(10);
 
+/// The subscribers a publisher's backpressure handler currently treats as
+/// stuck (shared between the handler and its owner, who may
+/// [forget](StuckPeers::forget_all) them, e.g. when a peer asks for a
+/// resync: it is evidently running again).
+#[derive(Clone, Default)]
+pub struct StuckPeers(std::sync::Arc<std::sync::Mutex<Vec<(u128, std::time::Instant)>>>);
+
+impl StuckPeers {
+    /// Treats every subscriber as live again: the next full buffer is
+    /// waited for (up to [`BACKPRESSURE_TIMEOUT`]) before it is skipped.
+    pub fn forget_all(&self) {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).clear();
+    }
+
+    /// How many subscribers are treated as stuck now.
+    pub fn count(&self) -> usize {
+        let mut v = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let now = std::time::Instant::now();
+        v.retain(|(_, t)| now.duration_since(*t) < STUCK_MEMORY);
+        v.len()
+    }
+}
+
 /// The backpressure handler of every publisher: retry a full subscriber
 /// buffer for up to [`BACKPRESSURE_TIMEOUT`], then skip that subscriber
 /// and fail the send; a subscriber that timed out is skipped without
-/// waiting for [`STUCK_MEMORY`], so one stuck peer costs one timeout, not
-/// one per message. Skipped messages show up as sequence gaps on the
-/// subscriber's side, which resyncs.
-fn backpressure_handler() -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
-    let stuck: std::sync::Arc<std::sync::Mutex<Vec<(u128, std::time::Instant)>>> =
-        std::sync::Arc::default();
+/// waiting for [`STUCK_MEMORY`] (or until [`StuckPeers::forget_all`]), so
+/// one stuck peer costs one timeout, not one per message. Skipped messages
+/// show up as sequence gaps on the subscriber's side (within a burst, or
+/// against the next [`Heartbeat`] for the tail of one), which resyncs.
+fn backpressure_handler(
+    stuck: StuckPeers,
+) -> impl Fn(&BackpressureInfo) -> BackpressureAction + Send + 'static {
     move |info: &BackpressureInfo| {
         let now = std::time::Instant::now();
-        let mut stuck = stuck.lock().unwrap_or_else(|e| e.into_inner());
+        let mut stuck = stuck.0.lock().unwrap_or_else(|e| e.into_inner());
         stuck.retain(|(_, t)| now.duration_since(*t) < STUCK_MEMORY);
         if stuck.iter().any(|(id, _)| *id == info.receiver_port_id) {
             return BackpressureAction::DiscardDataAndFail;
@@ -259,7 +295,7 @@ impl Endpoint {
             .initial_max_slice_len(initial_cells.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure_handler())
+            .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
             .max_loaned_samples(2)
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
@@ -325,15 +361,19 @@ impl Endpoint {
             .map_err(|e| setup(n)(&e))
     }
 
-    /// Publisher of path segments.
-    pub fn segment_publisher(&self) -> Result<SegmentPublisher, TransportError> {
+    /// Publisher of path segments; `stuck` is the handle on the subscribers
+    /// its backpressure handler skips.
+    pub fn segment_publisher(
+        &self,
+        stuck: &StuckPeers,
+    ) -> Result<SegmentPublisher, TransportError> {
         let n = self.names.segments();
         self.segment_service()?
             .publisher_builder()
             .initial_max_slice_len(1024)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure_handler())
+            .set_backpressure_handler(backpressure_handler(stuck.clone()))
             .max_loaned_samples(2)
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
@@ -345,6 +385,47 @@ impl Endpoint {
         self.segment_service()?
             .subscriber_builder()
             .buffer_size(SEGMENT_BUFFER)
+            .create()
+            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+    }
+
+    fn heartbeat_service(
+        &self,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Heartbeat, ()>,
+        TransportError,
+    > {
+        let n = self.names.heartbeat();
+        // Latest value: safe overflow on (the oldest heartbeat is replaced,
+        // a send never blocks), one sample per subscriber.
+        self.node
+            .service_builder(&self.service_name(&n)?)
+            .publish_subscribe::<Heartbeat>()
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(1)
+            .history_size(0)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_publishers(2)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| setup(n)(&e))
+    }
+
+    /// Publisher of heartbeats (never blocks: safe overflow).
+    pub fn heartbeat_publisher(&self) -> Result<HeartbeatPublisher, TransportError> {
+        let n = self.names.heartbeat();
+        self.heartbeat_service()?
+            .publisher_builder()
+            .create()
+            .map_err(|e| setup(format!("publisher {n}"))(&e))
+    }
+
+    /// Subscriber of heartbeats (holds the newest one).
+    pub fn heartbeat_subscriber(&self) -> Result<HeartbeatSubscriber, TransportError> {
+        let n = self.names.heartbeat();
+        self.heartbeat_service()?
+            .subscriber_builder()
+            .buffer_size(1)
             .create()
             .map_err(|e| setup(format!("subscriber {n}"))(&e))
     }
@@ -375,7 +456,7 @@ impl Endpoint {
         self.small_service::<ControlMessage>(&n)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure_handler())
+            .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
     }
@@ -396,7 +477,7 @@ impl Endpoint {
         self.small_service::<StatusMessage>(&n)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure_handler())
+            .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
     }
@@ -611,8 +692,38 @@ pub fn request_ready(
     }
 }
 
-/// A nonce unlikely to repeat across processes: the process id and the
-/// clock's nanoseconds.
+/// The files iceoryx2 keeps for the pipeline `prefix` under its default
+/// root (`/dev/shm` and the `iceoryx2` folder in the temporary directory):
+/// what a process killed with SIGKILL leaves behind until dead-node
+/// cleanup. iceoryx2 keeps one persistent node counter per prefix
+/// (`…node.<version>.global_mgmt`, owned by no node); it is listed too.
+pub fn files_of_prefix(prefix: &str) -> Vec<std::path::PathBuf> {
+    fn walk(dir: &std::path::Path, needle: &str, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, needle, out);
+            } else if e.file_name().to_string_lossy().contains(needle) {
+                out.push(p);
+            }
+        }
+    }
+    let needle = format!("vdpg_{prefix}_");
+    let mut out = Vec::new();
+    for d in [
+        std::path::PathBuf::from("/dev/shm"),
+        std::env::temp_dir().join("iceoryx2"),
+    ] {
+        walk(&d, &needle, &mut out);
+    }
+    out
+}
+
+/// A nonce unlikely to repeat across processes, never 0: the process id
+/// and the clock's nanoseconds.
 pub fn fresh_nonce() -> u64 {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

@@ -3,8 +3,8 @@
 //! before anything is indexed or allocated from it.
 
 use crate::wire::{
-    Cell, ControlMessage, FieldBlockHeader, Point, SegmentHeader, CONTROL_HELLO, CONTROL_RESYNC,
-    FLAGS_KNOWN, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET,
+    Cell, ControlMessage, FieldBlockHeader, Heartbeat, Point, SegmentHeader, CONTROL_HELLO,
+    CONTROL_RESYNC, FLAGS_KNOWN, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET,
     PROTOCOL_VERSION,
 };
 use thiserror::Error;
@@ -185,6 +185,9 @@ pub enum SegmentError {
     /// A sequence number of 0 (they start at 1).
     #[error("sequence number 0")]
     Sequence,
+    /// A daemon id of 0 or a non-zero reserved field.
+    #[error("daemon id 0 or reserved field {0} set")]
+    Reserved(u32),
     /// Payload length wrong for the operation: an added path needs 2 to
     /// [`MAX_PATH_POINTS`] points, the other operations none.
     #[error("operation {op} with {points} points")]
@@ -213,6 +216,9 @@ pub fn validate_segment(h: &SegmentHeader, points: &[Point]) -> Result<(), Segme
     if h.sequence == 0 {
         return Err(SegmentError::Sequence);
     }
+    if h.daemon_id == 0 || h.reserved != 0 {
+        return Err(SegmentError::Reserved(h.reserved));
+    }
     let len_ok = match h.op {
         OP_PATH_ADDED => (2..=MAX_PATH_POINTS).contains(&points.len()),
         OP_PATH_REMOVED | OP_GENERATION_COMPLETE | OP_RESET => points.is_empty(),
@@ -229,6 +235,36 @@ pub fn validate_segment(h: &SegmentHeader, points: &[Point]) -> Result<(), Segme
         .position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
     {
         return Err(SegmentError::NonFinite { index });
+    }
+    Ok(())
+}
+
+/// Why a heartbeat was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum HeartbeatError {
+    /// The protocol version is not ours.
+    #[error("protocol version {got}, expected {expected}")]
+    Version {
+        /// Version in the message.
+        got: u32,
+        /// [`PROTOCOL_VERSION`].
+        expected: u32,
+    },
+    /// A daemon id of 0 or a non-zero reserved field.
+    #[error("daemon id 0 or reserved field {0} set")]
+    Reserved(u32),
+}
+
+/// Checks a heartbeat.
+pub fn validate_heartbeat(m: &Heartbeat) -> Result<(), HeartbeatError> {
+    if m.protocol_version != PROTOCOL_VERSION {
+        return Err(HeartbeatError::Version {
+            got: m.protocol_version,
+            expected: PROTOCOL_VERSION,
+        });
+    }
+    if m.daemon_id == 0 || m.reserved != 0 {
+        return Err(HeartbeatError::Reserved(m.reserved));
     }
     Ok(())
 }
@@ -303,10 +339,10 @@ mod tests {
     fn every_header_fault_is_named() {
         let c = cells(6);
         let mut h = header();
-        h.protocol_version = 2;
+        h.protocol_version = 1;
         assert!(matches!(
             validate_block(&h, &c),
-            Err(BlockError::Version { got: 2, .. })
+            Err(BlockError::Version { got: 1, .. })
         ));
         let mut h = header();
         h.flags = 4;
@@ -426,6 +462,7 @@ mod tests {
             protocol_version: PROTOCOL_VERSION,
             op: OP_PATH_ADDED,
             sequence: 1,
+            daemon_id: 9,
             ..Default::default()
         };
         let pts = [
@@ -470,6 +507,14 @@ mod tests {
             validate_segment(&SegmentHeader { sequence: 0, ..h }, &pts),
             Err(SegmentError::Sequence)
         );
+        assert_eq!(
+            validate_segment(&SegmentHeader { daemon_id: 0, ..h }, &pts),
+            Err(SegmentError::Reserved(0))
+        );
+        assert_eq!(
+            validate_segment(&SegmentHeader { reserved: 1, ..h }, &pts),
+            Err(SegmentError::Reserved(1))
+        );
         assert!(matches!(
             validate_segment(
                 &SegmentHeader {
@@ -480,6 +525,32 @@ mod tests {
             ),
             Err(SegmentError::Version { .. })
         ));
+    }
+
+    #[test]
+    fn heartbeats_are_checked() {
+        let b = Heartbeat {
+            protocol_version: PROTOCOL_VERSION,
+            daemon_id: 3,
+            last_sequence: 0,
+            ..Default::default()
+        };
+        assert_eq!(validate_heartbeat(&b), Ok(()));
+        assert!(matches!(
+            validate_heartbeat(&Heartbeat {
+                protocol_version: 1,
+                ..b
+            }),
+            Err(HeartbeatError::Version { got: 1, .. })
+        ));
+        assert_eq!(
+            validate_heartbeat(&Heartbeat { daemon_id: 0, ..b }),
+            Err(HeartbeatError::Reserved(0))
+        );
+        assert_eq!(
+            validate_heartbeat(&Heartbeat { reserved: 5, ..b }),
+            Err(HeartbeatError::Reserved(5))
+        );
     }
 
     #[test]

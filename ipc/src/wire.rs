@@ -2,7 +2,7 @@
 //!
 //! Every type is `#[repr(C)]`, holds only fixed-size primitives and arrays,
 //! and carries an explicit, versioned iceoryx2 type name. Changing a layout
-//! means a new type name (`…v2`) **and** a new [`PROTOCOL_VERSION`]: iceoryx2
+//! means new type names (`…v3`) **and** a new [`PROTOCOL_VERSION`]: iceoryx2
 //! refuses a peer with a different type name or size, but reordered fields of
 //! equal size would corrupt silently.
 
@@ -16,8 +16,12 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the wire protocol. Every header carries it; a message with any
-/// other value is refused.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// other value is refused. Every type name ends in `.v` and this number, so
+/// a peer of another version is refused by iceoryx2 already when it opens a
+/// service (`IncompatibleTypes`).
+///
+/// Version 2 added the [`Heartbeat`] service and [`SegmentHeader::daemon_id`].
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// [`FieldBlockHeader::flags`]: the last block the producer sends for this
 /// generation (informative; completeness is decided by the block count).
@@ -29,7 +33,7 @@ pub const FLAGS_KNOWN: u32 = FLAG_END_OF_GENERATION | FLAG_FINAL;
 
 /// One element of a field block: density and orientation.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Cell.v1")]
+#[type_name("vdpg.Cell.v2")]
 #[repr(C)]
 pub struct Cell {
     /// Element density in `[0, 1]`.
@@ -41,7 +45,7 @@ pub struct Cell {
 /// User header of a field block (producer → daemon); the payload is
 /// `block_dims[0]·block_dims[1]·block_dims[2]` [`Cell`]s, `x` fastest.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.FieldBlockHeader.v1")]
+#[type_name("vdpg.FieldBlockHeader.v2")]
 #[repr(C)]
 pub struct FieldBlockHeader {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -75,7 +79,7 @@ pub struct FieldBlockHeader {
 /// lengths, and `f32` would change those digits, so the streamer's G-code
 /// would no longer equal the in-process plan's.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Point.v1")]
+#[type_name("vdpg.Point.v2")]
 #[repr(C)]
 pub struct Point {
     /// x (mm).
@@ -100,7 +104,7 @@ pub const OP_RESET: u32 = 4;
 /// User header of a segment message (daemon → streamers); the payload is
 /// the path's points for [`OP_PATH_ADDED`], empty otherwise.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.SegmentHeader.v1")]
+#[type_name("vdpg.SegmentHeader.v2")]
 #[repr(C)]
 pub struct SegmentHeader {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -122,6 +126,38 @@ pub struct SegmentHeader {
     pub layer: u32,
     /// Reserved, must be zero.
     pub reserved: u32,
+    /// Identifies the daemon process that sent the message (a random value
+    /// chosen at its start, never 0): sequence numbers are only comparable
+    /// between messages of one daemon.
+    pub daemon_id: u64,
+}
+
+/// The daemon's periodic heartbeat (daemon → streamers), on its own
+/// latest-value service: safe overflow is **on** there, so a heartbeat
+/// never blocks the daemon and a subscriber always holds the newest one.
+///
+/// It tells a streamer how far the segment stream has gone: the daemon
+/// sends it after the segment messages it counts, so a streamer that reads
+/// a heartbeat and then drains its segment buffer must have reached
+/// `last_sequence`; if not, it missed the tail of a burst (it was stopped
+/// while the daemon skipped it) and resyncs. A new `daemon_id` means the
+/// daemon was restarted.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("vdpg.Heartbeat.v2")]
+#[repr(C)]
+pub struct Heartbeat {
+    /// Must equal [`PROTOCOL_VERSION`].
+    pub protocol_version: u32,
+    /// Reserved, must be zero.
+    pub reserved: u32,
+    /// The daemon's [`SegmentHeader::daemon_id`].
+    pub daemon_id: u64,
+    /// Sequence number of the last segment message sent (0: none yet).
+    pub last_sequence: u64,
+    /// Current plan generation (0: no plan yet).
+    pub plan_generation: u64,
+    /// Heartbeat counter, from 1.
+    pub beat: u64,
 }
 
 /// [`ControlMessage::kind`]: "I am connected; answer with a
@@ -134,7 +170,7 @@ pub const CONTROL_RESYNC: u32 = 2;
 
 /// A request to the daemon (any client → daemon).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.ControlMessage.v1")]
+#[type_name("vdpg.ControlMessage.v2")]
 #[repr(C)]
 pub struct ControlMessage {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -163,7 +199,7 @@ pub const STATUS_MESSAGE_BYTES: usize = 240;
 /// The daemon's state after an event (daemon → anyone). Every message holds
 /// the whole state, so a lost status message loses no information.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("vdpg.StatusMessage.v1")]
+#[type_name("vdpg.StatusMessage.v2")]
 #[repr(C)]
 pub struct StatusMessage {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -266,7 +302,14 @@ mod tests {
         assert_eq!(offset_of!(FieldBlockHeader, block_dims), 84);
         assert_eq!(offset_of!(FieldBlockHeader, block_count), 96);
         assert_eq!(offset_of!(FieldBlockHeader, reserved), 100);
-        assert_eq!(size_of::<SegmentHeader>(), 56);
+        assert_eq!(size_of::<SegmentHeader>(), 64);
+        assert_eq!(offset_of!(SegmentHeader, reserved), 52);
+        assert_eq!(offset_of!(SegmentHeader, daemon_id), 56);
+        assert_eq!((size_of::<Heartbeat>(), align_of::<Heartbeat>()), (40, 8));
+        assert_eq!(offset_of!(Heartbeat, daemon_id), 8);
+        assert_eq!(offset_of!(Heartbeat, last_sequence), 16);
+        assert_eq!(offset_of!(Heartbeat, plan_generation), 24);
+        assert_eq!(offset_of!(Heartbeat, beat), 32);
         assert_eq!(offset_of!(SegmentHeader, sequence), 8);
         assert_eq!(offset_of!(SegmentHeader, plan_generation), 16);
         assert_eq!(offset_of!(SegmentHeader, field_id), 24);

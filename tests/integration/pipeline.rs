@@ -421,11 +421,11 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
         (
             "wrong version",
             FieldBlockHeader {
-                protocol_version: 2,
+                protocol_version: 1,
                 ..good(0)
             },
             cells.clone(),
-            "protocol version 2",
+            "protocol version 1",
         ),
     ];
     for (k, (what, h, c, reason)) in cases.iter().enumerate() {
@@ -481,14 +481,43 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     drop(producer);
 }
 
-/// Fault cases of streamers. A streamer stopped (SIGSTOP) while the plan
-/// is published fills its buffer: the daemon waits for it once (the
-/// backpressure timeout), then skips it and finishes the plan. Resumed, the
-/// streamer sees the sequence gap, resyncs and writes the complete G-code.
+/// Polls `ready` every 100 ms until it holds; panics (with the logs) after
+/// `limit`, so a wait that never ends fails instead of hanging.
+fn wait_until(p: &Pipeline, what: &str, limit: Duration, mut ready: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        assert!(
+            start.elapsed() < limit,
+            "gave up after {limit:?} waiting for {what}\n{}",
+            p.logs()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// `vdpg status --json` run as the child `name`.
+fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
+    // The daemon may stall up to the backpressure timeout (5 s) on a
+    // stopped streamer, on top of planning: wait longer than that.
+    assert!(
+        p.run(name, &["status", "--json", "--timeout", "30"])
+            .success(),
+        "{}",
+        p.logs()
+    );
+    let out = std::fs::read_to_string(p.dir.join(format!("{name}.out"))).unwrap();
+    serde_json::from_str(&out).expect("status JSON")
+}
+
+/// Fault cases of streamers (the regression of issue 5's stuck streamer).
+/// A streamer stopped (SIGSTOP) while the plan is published fills its
+/// buffer: the daemon waits for it once (the backpressure timeout), then
+/// skips it and finishes the plan. Resumed, the streamer has a contiguous
+/// prefix of the burst and nothing later; the daemon's heartbeat tells it
+/// the stream went further, so it resyncs and writes the complete G-code.
 /// A streamer killed with SIGKILL and restarted also writes the complete
 /// G-code, and the daemon keeps serving.
 #[test]
-#[ignore = "known failure: a streamer that misses the tail of a burst never sees a later sequence number, so it never detects the gap (fix: heartbeat)"]
 fn stuck_and_killed_streamers_recover_the_complete_gcode() {
     let mut p = Pipeline::new("kill");
     write_wire_exact_mbb(&p.dir.join("field.json"));
@@ -510,20 +539,14 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
     p.spawn("stuck", &["stream", "-o", "stuck.gcode"]);
     // Wait until the streamer is attached: its first resync answer is a
     // reset, after which `vdpg status` shows a sequence number.
-    let status_json = |p: &mut Pipeline, name: &str| -> serde_json::Value {
-        // The daemon stalls up to the backpressure timeout (5 s) on the
-        // stopped streamer, on top of planning: wait longer than that.
+    let mut k = 0;
+    let start = Instant::now();
+    while status_json(&mut p, &format!("s{k}"))["last_sequence"] == 0 {
         assert!(
-            p.run(name, &["status", "--json", "--timeout", "30"])
-                .success(),
-            "{}",
+            start.elapsed() < Duration::from_secs(30),
+            "streamer never attached\n{}",
             p.logs()
         );
-        let out = std::fs::read_to_string(p.dir.join(format!("{name}.out"))).unwrap();
-        serde_json::from_str(&out).expect("status JSON")
-    };
-    let mut k = 0;
-    while status_json(&mut p, &format!("s{k}"))["last_sequence"] == 0 {
         k += 1;
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -535,25 +558,37 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
         p.logs()
     );
     // The daemon finishes the plan despite the stopped streamer.
+    let start = Instant::now();
     loop {
         k += 1;
         if status_json(&mut p, &format!("s{k}"))["plan_generation"] == 1 {
             break;
         }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no plan\n{}",
+            p.logs()
+        );
         std::thread::sleep(Duration::from_millis(200));
     }
     signal(p.pid("stuck"), "CONT");
     let stuck = p.dir.join("stuck.gcode");
-    while std::fs::read_to_string(&stuck).ok().as_deref() != Some(want.as_str()) {
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_until(
+        &p,
+        "the resumed streamer's complete G-code",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&stuck).ok().as_deref() == Some(want.as_str()),
+    );
     assert!(p.log("stuck").contains("sequence gap"), "{}", p.logs());
     assert!(p.log("serve").contains("not delivered"), "{}", p.logs());
 
     // Killed and restarted.
     signal(p.pid("stuck"), "KILL");
     p.wait("stuck");
-    let streamed = p.run("again", &["stream", "-o", "again.gcode", "--once"]);
+    let streamed = p.run(
+        "again",
+        &["stream", "-o", "again.gcode", "--once", "--timeout", "30"],
+    );
     assert!(streamed.success(), "{}", p.logs());
     let got = std::fs::read_to_string(p.dir.join("again.gcode")).unwrap();
     assert!(
@@ -562,4 +597,121 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
         p.logs()
     );
     assert!(p.run("last", &["status"]).success(), "{}", p.logs());
+}
+
+/// A daemon killed with SIGKILL after planning leaves its shared memory
+/// behind; restarted with the same checkpoint file it cleans the dead
+/// node's files, plans the saved generation again, and a streamer started
+/// then writes the complete G-code, equal to `vdpg plan`'s. A producer
+/// continues with the next generation; SIGTERM leaves no files.
+#[test]
+fn killed_daemon_restarts_from_its_checkpoint() {
+    let mut p = Pipeline::new("restart");
+    write_wire_exact_mbb(&p.dir.join("field.json"));
+    let reference = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    p.spawn("serve", &["serve", "--checkpoint", "state/daemon.ckpt"]);
+    assert!(
+        p.run(
+            "publish",
+            &["publish", "--field", "field.json", "--timeout", "30"]
+        )
+        .success(),
+        "{}",
+        p.logs()
+    );
+    let mut k = 0;
+    let start = Instant::now();
+    while status_json(&mut p, &format!("s{k}"))["plan_generation"] != 1 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no plan\n{}",
+            p.logs()
+        );
+        k += 1;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(p.dir.join("state/daemon.ckpt").is_file());
+
+    signal(p.pid("serve"), "KILL");
+    p.wait("serve");
+    let stale: Vec<PathBuf> = ipc_files(&p.prefix)
+        .into_iter()
+        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(!stale.is_empty(), "SIGKILL left no files to clean up");
+
+    p.spawn("serve2", &["serve", "--checkpoint", "state/daemon.ckpt"]);
+    let streamed = p.run(
+        "stream",
+        &[
+            "stream",
+            "-o",
+            "restarted.gcode",
+            "--once",
+            "--timeout",
+            "30",
+        ],
+    );
+    assert!(streamed.success(), "{}", p.logs());
+    let got = std::fs::read_to_string(p.dir.join("restarted.gcode")).unwrap();
+    assert!(
+        got == want,
+        "G-code after the restart differs\n{}",
+        p.logs()
+    );
+    assert!(
+        p.log("serve2").contains("restored field 1 generation 1"),
+        "{}",
+        p.logs()
+    );
+    // The files the dead daemon's node owned are gone (its services'
+    // files may be reused by the new daemon under the same names).
+    let node_files: Vec<&PathBuf> = stale
+        .iter()
+        .filter(|f| f.to_string_lossy().contains("/nodes/"))
+        .filter(|f| f.exists())
+        .collect();
+    let s = status_json(&mut p, "after");
+    assert_eq!(s["accepted_generation"], 1, "{s}");
+    assert_eq!(s["plan_generation"], 1, "{s}");
+    // The producer continues where the dead daemon stopped.
+    assert!(
+        p.run(
+            "publish2",
+            &["publish", "--field", "field.json", "--timeout", "30"]
+        )
+        .success(),
+        "{}",
+        p.logs()
+    );
+    assert!(
+        p.log("publish2").contains("generation 2: accepted"),
+        "{}",
+        p.logs()
+    );
+
+    signal(p.pid("serve2"), "TERM");
+    assert!(p.wait("serve2").success(), "{}", p.logs());
+    let left: Vec<_> = ipc_files(&p.prefix)
+        .into_iter()
+        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+    assert!(
+        node_files.is_empty(),
+        "the dead daemon's node files survived the restart: {node_files:?}"
+    );
 }

@@ -4,6 +4,7 @@
 //! flags); 3 invalid input (field file, configuration, parameters); 4 an
 //! output file could not be written.
 
+mod checkpoint;
 mod cli;
 mod publish;
 mod serve;

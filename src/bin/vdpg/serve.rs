@@ -4,22 +4,26 @@
 //! field, validates every block (a bad one is rejected on the status
 //! service and in the log; the previous field and plan stay), plans when a
 //! generation is complete, and publishes the plan as a delta (paths removed,
-//! paths added, generation complete). Answers hello and resync requests.
+//! paths added, generation complete). Answers hello and resync requests,
+//! and publishes a heartbeat (the last sequence number) so a streamer that
+//! missed the tail of a burst notices. With `--checkpoint` every accepted
+//! generation is saved, and a restarted daemon plans it again at once.
 //! Runs until SIGINT or SIGTERM.
 
 use crate::cli::{load_config, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
 use anyhow::{Context, Result};
 use clap::Args;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vdpg::{plan, Grid, OrientationField, PlanParams, Vec3};
 use vdpg_ipc::transport::{
-    self, send_copy, send_slice, Endpoint, Notifier, SegmentPublisher, StatusPublisher,
-    UpdateConnections,
+    self, fresh_nonce, send_copy, send_slice, Endpoint, HeartbeatPublisher, Notifier,
+    SegmentPublisher, StatusPublisher, StuckPeers, UpdateConnections, HEARTBEAT_INTERVAL,
 };
 use vdpg_ipc::validate::{validate_block, validate_control};
 use vdpg_ipc::wire::{
-    Cell, FieldBlockHeader, Point, SegmentHeader, StatusMessage, CONTROL_RESYNC, FLAG_FINAL,
-    OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET, PROTOCOL_VERSION,
+    Cell, FieldBlockHeader, Heartbeat, Point, SegmentHeader, StatusMessage, CONTROL_RESYNC,
+    FLAG_FINAL, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET, PROTOCOL_VERSION,
     STATUS_ACCEPTED, STATUS_PLANNED, STATUS_READY, STATUS_REJECTED, STATUS_SHUTDOWN,
 };
 
@@ -28,14 +32,19 @@ use vdpg_ipc::wire::{
 pub(crate) struct ServeArgs {
     #[command(flatten)]
     pipeline: PipelineArgs,
+    /// Save every accepted generation to this file (written atomically),
+    /// and on start plan the generation it holds: a daemon killed and
+    /// restarted with the same file serves the same plan again.
+    #[arg(long, value_name = "FILE")]
+    checkpoint: Option<PathBuf>,
 }
 
 /// The grid part of a block header; blocks of one generation must agree.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct GridKey {
-    dims: [u32; 3],
-    element_size: f64,
-    origin: [f64; 3],
+pub(crate) struct GridKey {
+    pub dims: [u32; 3],
+    pub element_size: f64,
+    pub origin: [f64; 3],
 }
 
 impl GridKey {
@@ -48,6 +57,27 @@ impl GridKey {
     }
     fn elements(&self) -> usize {
         self.dims.iter().map(|&d| d as usize).product()
+    }
+}
+
+impl GridKey {
+    /// The header of one block covering the whole grid (what a checkpoint
+    /// is checked as).
+    pub(crate) fn whole_block(&self, field_id: u64, generation: u64) -> FieldBlockHeader {
+        FieldBlockHeader {
+            protocol_version: PROTOCOL_VERSION,
+            flags: 0,
+            field_id,
+            generation,
+            grid_dims: self.dims,
+            block_index: 0,
+            element_size: self.element_size,
+            origin: self.origin,
+            block_origin: [0; 3],
+            block_dims: self.dims,
+            block_count: 1,
+            reserved: 0,
+        }
     }
 }
 
@@ -64,11 +94,11 @@ struct Assembly {
 }
 
 /// The accepted field.
-struct Current {
-    field_id: u64,
-    generation: u64,
-    grid: GridKey,
-    cells: Vec<Cell>,
+pub(crate) struct Current {
+    pub field_id: u64,
+    pub generation: u64,
+    pub grid: GridKey,
+    pub cells: Vec<Cell>,
 }
 
 /// One published path.
@@ -81,6 +111,11 @@ struct PlannedPath {
 struct Daemon {
     params: PlanParams,
     quiet: bool,
+    /// Random, chosen at start: tells streamers which daemon's sequence
+    /// numbers they hold.
+    daemon_id: u64,
+    beats: u64,
+    checkpoint: Option<PathBuf>,
     assembly: Option<Assembly>,
     current: Option<Current>,
     plan: Vec<PlannedPath>,
@@ -230,6 +265,8 @@ fn build_field(grid: &GridKey, cells: &[Cell], threshold: f64) -> Result<Orienta
 struct Out<'a> {
     endpoint: &'a Endpoint,
     segments: &'a SegmentPublisher,
+    stuck: &'a StuckPeers,
+    heartbeat: &'a HeartbeatPublisher,
     status: &'a StatusPublisher,
     clients: &'a Notifier,
 }
@@ -243,6 +280,23 @@ impl Daemon {
             self.log(&format!("{e}"));
         }
         transport::notify(out.clients);
+    }
+
+    /// Publishes a heartbeat: the last sequence number sent. Never blocks
+    /// (the heartbeat service overwrites the oldest sample).
+    fn send_heartbeat(&mut self, out: &Out<'_>) {
+        self.beats += 1;
+        let beat = Heartbeat {
+            protocol_version: PROTOCOL_VERSION,
+            reserved: 0,
+            daemon_id: self.daemon_id,
+            last_sequence: self.sequence,
+            plan_generation: self.status.plan_generation,
+            beat: self.beats,
+        };
+        if let Err(e) = send_copy(out.heartbeat, "heartbeat", beat) {
+            self.log(&format!("{e}"));
+        }
     }
 
     fn reject(&mut self, out: &Out<'_>, h: &FieldBlockHeader, text: &str) {
@@ -273,6 +327,7 @@ impl Daemon {
             path_id,
             layer,
             reserved: 0,
+            daemon_id: self.daemon_id,
         };
         match send_slice(out.segments, "segments", header, points) {
             Ok(_) => {
@@ -313,6 +368,7 @@ impl Daemon {
             let n = self.plan.len() as u64;
             self.send_segment(out, OP_GENERATION_COMPLETE, n, 0, &[]);
         }
+        self.send_heartbeat(out);
     }
 
     /// Before many sends: remove dead peers (a SIGKILLed streamer still
@@ -330,6 +386,7 @@ impl Daemon {
     fn plan_and_publish(&mut self, out: &Out<'_>, done: Completed) {
         self.status.accepted_field_id = done.field_id;
         self.status.accepted_generation = done.generation;
+        self.save_checkpoint();
         self.send_status(out, STATUS_ACCEPTED, 0);
         let started = Instant::now();
         let result = plan::plan(&done.field, &self.params);
@@ -362,6 +419,7 @@ impl Daemon {
         }
         let n = self.plan.len() as u64;
         self.send_segment(out, OP_GENERATION_COMPLETE, n, 0, &[]);
+        self.send_heartbeat(out);
         self.status.path_count = n;
         self.status.plan_micros = micros;
         self.status.set_message("");
@@ -377,30 +435,91 @@ impl Daemon {
     }
 }
 
+impl Daemon {
+    /// Writes the accepted field to the checkpoint file (if any). A failure
+    /// is logged and reported in the status message; the daemon keeps
+    /// serving.
+    fn save_checkpoint(&mut self) {
+        let (Some(path), Some(c)) = (&self.checkpoint, &self.current) else {
+            return;
+        };
+        if let Err(e) = crate::checkpoint::save(path, c) {
+            let text = format!("checkpoint not written: {e:#}");
+            eprintln!("vdpg serve: {text}");
+            self.status.set_message(&text);
+        }
+    }
+
+    /// The generation in the checkpoint file, checked like a received
+    /// block and field; `None` (logged) when there is none or it is bad.
+    fn restore_checkpoint(&mut self) -> Option<Completed> {
+        let path = self.checkpoint.clone()?;
+        if !path.exists() {
+            self.log(&format!("no checkpoint at {} yet", path.display()));
+            return None;
+        }
+        let restored = crate::checkpoint::load(&path).and_then(|c| {
+            let field = build_field(&c.grid, &c.cells, self.params.solid_threshold())?;
+            Ok((c, field))
+        });
+        match restored {
+            Ok((c, field)) => {
+                self.log(&format!(
+                    "restored field {} generation {} from {}",
+                    c.field_id,
+                    c.generation,
+                    path.display()
+                ));
+                let done = Completed {
+                    field_id: c.field_id,
+                    generation: c.generation,
+                    field,
+                    final_flag: false,
+                };
+                self.current = Some(c);
+                Some(done)
+            }
+            Err(e) => {
+                let text = format!("checkpoint {} ignored: {e:#}", path.display());
+                eprintln!("vdpg serve: {text}");
+                self.status.set_message(&text);
+                None
+            }
+        }
+    }
+}
+
 pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
-    serve(p, params).code(EXIT_FAILURE)
+    serve(p, params, args.checkpoint.clone()).code(EXIT_FAILURE)
 }
 
-fn serve(p: &PipelineArgs, params: PlanParams) -> Result<()> {
+fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> Result<()> {
     let ep = Endpoint::open(&p.prefix, "vdpg-serve").context("opening the pipeline")?;
     // Listener first: a notification sent before it exists is lost.
     let listener = ep.daemon_listener()?;
     let clients = ep.client_notifier()?;
     let blocks = ep.block_subscriber()?;
     let control = ep.control_subscriber()?;
-    let segments = ep.segment_publisher()?;
+    let stuck = StuckPeers::default();
+    let segments = ep.segment_publisher(&stuck)?;
+    let heartbeat = ep.heartbeat_publisher()?;
     let status = ep.status_publisher()?;
     let out = Out {
         endpoint: &ep,
         segments: &segments,
+        stuck: &stuck,
+        heartbeat: &heartbeat,
         status: &status,
         clients: &clients,
     };
     let mut d = Daemon {
         params,
         quiet: p.quiet,
+        daemon_id: fresh_nonce(),
+        beats: 0,
+        checkpoint,
         assembly: None,
         current: None,
         plan: Vec::new(),
@@ -410,8 +529,18 @@ fn serve(p: &PipelineArgs, params: PlanParams) -> Result<()> {
         status: StatusMessage::default(),
     };
     d.log(&format!("serving under prefix {:?}", p.prefix));
+    if let Some(done) = d.restore_checkpoint() {
+        // Streamers of the previous daemon see the new daemon id and
+        // resync; new ones get this plan in their first snapshot.
+        d.plan_and_publish(&out, done);
+    }
     let mut last_cleanup = Instant::now();
+    let mut last_beat: Option<Instant> = None;
     while !ep.termination_requested() {
+        if last_beat.is_none_or(|t| t.elapsed() >= HEARTBEAT_INTERVAL) {
+            d.send_heartbeat(&out);
+            last_beat = Some(Instant::now());
+        }
         transport::wait(&listener, Duration::from_millis(100));
         loop {
             let msg = match control.receive() {
@@ -431,6 +560,9 @@ fn serve(p: &PipelineArgs, params: PlanParams) -> Result<()> {
             let _ = status.update_connections();
             let _ = segments.update_connections();
             if msg.kind == CONTROL_RESYNC {
+                // The asker runs (again): wait for full buffers once more
+                // instead of skipping a peer that was stuck a moment ago.
+                out.stuck.forget_all();
                 d.send_snapshot(&out);
             }
             d.send_status(&out, STATUS_READY, msg.nonce);

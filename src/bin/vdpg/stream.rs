@@ -2,9 +2,11 @@
 //! write the G-code of every committed generation.
 //!
 //! The mirror is only trusted after a reset (the daemon's answer to a
-//! resync request): on start, on a sequence gap or on an inconsistent
-//! commit the streamer clears it and asks again, so a streamer that starts
-//! late, or misses a message, still ends up with the whole plan.
+//! resync request): on start, on a sequence gap, on a heartbeat announcing
+//! messages it never received (the tail of a burst it missed), on a new
+//! daemon id (a restarted daemon) or on an inconsistent commit the streamer
+//! clears it and asks again, so a streamer that starts late, is stopped,
+//! or misses a message still ends up with the whole plan.
 
 use crate::cli::{
     gcode_text, load_config, load_printer, write_atomic, Code, Failure, PipelineArgs,
@@ -19,7 +21,7 @@ use std::time::{Duration, Instant};
 use vdpg::printer::PrinterProfile;
 use vdpg::{PlanParams, Vec3};
 use vdpg_ipc::transport::{self, fresh_nonce, send_copy, Endpoint, UpdateConnections};
-use vdpg_ipc::validate::validate_segment;
+use vdpg_ipc::validate::{validate_heartbeat, validate_segment};
 use vdpg_ipc::wire::{
     ControlMessage, CONTROL_RESYNC, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED,
     OP_RESET, PROTOCOL_VERSION,
@@ -58,6 +60,8 @@ pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
 struct Mirror {
     /// Trusted: a reset was seen and no gap since.
     synced: bool,
+    /// The daemon whose sequence numbers these are.
+    daemon_id: u64,
     last_sequence: u64,
     /// Paths by id; ids grow in plan order, so this is the plan's order.
     paths: BTreeMap<u64, Vec<Vec3>>,
@@ -72,6 +76,7 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
     };
     let ep = Endpoint::open(&args.pipeline.prefix, "vdpg-stream")?;
     let listener = ep.client_listener()?;
+    let heartbeats = ep.heartbeat_subscriber()?;
     let segments = ep.segment_subscriber()?;
     let control = ep.control_publisher()?;
     let daemon = ep.daemon_notifier()?;
@@ -88,6 +93,7 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
         // reset arrives (the daemon may not be up yet).
         if !mirror.synced && last_request.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
             let _ = segments.update_connections();
+            let _ = heartbeats.update_connections();
             let msg = ControlMessage {
                 protocol_version: PROTOCOL_VERSION,
                 kind: CONTROL_RESYNC,
@@ -98,6 +104,19 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
             last_request = Some(Instant::now());
         }
         transport::wait(&listener, Duration::from_millis(100));
+        // The heartbeat first: every segment message it counts was queued
+        // before it, so once the segment buffer is drained below, the
+        // mirror must have reached its sequence number.
+        let mut beat = None;
+        while let Some(b) = heartbeats
+            .receive()
+            .map_err(|e| anyhow!("heartbeat receive failed: {e:?}"))?
+        {
+            match validate_heartbeat(b.payload()) {
+                Ok(()) => beat = Some(*b.payload()),
+                Err(e) => log(&format!("bad heartbeat ignored ({e})")),
+            }
+        }
         loop {
             let sample = segments
                 .receive()
@@ -112,12 +131,19 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
             if h.op == OP_RESET {
                 mirror = Mirror {
                     synced: true,
+                    daemon_id: h.daemon_id,
                     last_sequence: h.sequence,
                     paths: BTreeMap::new(),
                 };
                 continue;
             }
             if !mirror.synced {
+                continue;
+            }
+            if h.daemon_id != mirror.daemon_id {
+                log("segment from another daemon (restarted); resyncing");
+                mirror = Mirror::default();
+                last_request = None;
                 continue;
             }
             if h.sequence != mirror.last_sequence.wrapping_add(1) {
@@ -190,6 +216,20 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
                     }
                 }
                 _ => {}
+            }
+        }
+        if let (Some(b), true) = (beat, mirror.synced) {
+            if b.daemon_id != mirror.daemon_id {
+                log("heartbeat of another daemon (restarted); resyncing");
+                mirror = Mirror::default();
+                last_request = None;
+            } else if b.last_sequence > mirror.last_sequence {
+                log(&format!(
+                    "sequence gap at the tail: the daemon sent up to {}, received up to {}; resyncing",
+                    b.last_sequence, mirror.last_sequence
+                ));
+                mirror = Mirror::default();
+                last_request = None;
             }
         }
     }
