@@ -715,3 +715,124 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         "the dead daemon's node files survived the restart: {node_files:?}"
     );
 }
+
+/// `vdpg publish` of a numbered series: three files are three successive
+/// generations; the third is on the second's grid and differs in one
+/// element, so only the block holding it is sent (a delta on top of the
+/// daemon's field). The command exits after the last acknowledgement, and
+/// the streamer's last G-code equals `vdpg plan` of the last file.
+#[test]
+fn a_numbered_series_is_published_as_generations_with_deltas() {
+    use crate::util::block_json;
+    let mut p = Pipeline::new("series");
+    let series = p.dir.join("series");
+    std::fs::create_dir_all(&series).unwrap();
+    let files = [
+        block_json(12, 4, 2, 4.0, None),
+        block_json(10, 4, 2, 4.0, None),
+        block_json(10, 4, 2, 4.0, Some((13, "[0.0,1.0,0.0]"))),
+    ];
+    for (k, f) in files.iter().enumerate() {
+        std::fs::write(series.join(format!("field-{:04}.json", k + 1)), f).unwrap();
+    }
+    let reference = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            "series/field-0003.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+
+    p.spawn("serve", &["serve"]);
+    p.spawn("stream", &["stream", "-o", "out.gcode"]);
+    let published = p.run(
+        "publish",
+        &[
+            "publish",
+            "--field",
+            "series/field-{:04}.json",
+            "--block-elements",
+            "16",
+            "--final",
+        ],
+    );
+    assert!(published.success(), "{}", p.logs());
+    let said = std::fs::read_to_string(p.dir.join("publish.out")).unwrap();
+    let lines: Vec<&str> = said.lines().collect();
+    assert_eq!(lines.len(), 3, "{said}");
+    assert!(
+        lines[0].contains("generation 1: accepted") && lines[0].contains("8 of 8 blocks"),
+        "{said}"
+    );
+    assert!(
+        lines[1].contains("generation 2: accepted") && lines[1].contains("8 of 8 blocks"),
+        "{said}"
+    );
+    assert!(
+        lines[2].contains("generation 3: accepted") && lines[2].contains("1 of 8 blocks"),
+        "{said}"
+    );
+    let out = p.dir.join("out.gcode");
+    wait_until(
+        &p,
+        "the last generation's G-code",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str()),
+    );
+    let s = status_json(&mut p, "status");
+    assert_eq!(s["accepted_generation"], 3, "{s}");
+    assert_eq!(s["plan_generation"], 3, "{s}");
+    assert_eq!(s["rejected_count"], 0, "{s}");
+}
+
+/// `vdpg demo`: producer, daemon and streamer as separate processes; it
+/// writes the field, the G-code (equal to `vdpg plan` of that field) and a
+/// preview SVG, stops the daemon with SIGTERM and leaves no shared memory.
+#[test]
+fn demo_runs_the_whole_pipeline_and_cleans_up() {
+    let p = Pipeline::new("demo");
+    let out = Command::new(env!("CARGO_BIN_EXE_vdpg"))
+        .args(["demo", "--out", "demo-out", "--prefix", &p.prefix])
+        .args(["--timeout", "50"])
+        .current_dir(&p.dir)
+        .output()
+        .expect("spawn vdpg demo");
+    assert!(out.status.success(), "{}", text(&out));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("no shared-memory files left"), "{said}");
+    let d = p.dir.join("demo-out");
+    let svg = std::fs::read_to_string(d.join("preview.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") || svg.starts_with("<?xml"),
+        "not an SVG"
+    );
+    assert!(svg.contains("paths"), "no title in the preview");
+    let reference = vdpg(
+        &d,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+    let want = std::fs::read_to_string(d.join("ref.gcode")).unwrap();
+    let got = std::fs::read_to_string(d.join("mbb.gcode")).unwrap();
+    assert!(got == want, "the demo's G-code differs from vdpg plan's");
+    assert!(
+        ipc_files(&p.prefix).is_empty(),
+        "{:?}",
+        ipc_files(&p.prefix)
+    );
+}

@@ -62,6 +62,9 @@ enum Command {
     Stream(crate::stream::StreamArgs),
     /// Print the daemon's status.
     Status(crate::status::StatusArgs),
+    /// Run the whole pipeline on the MBB beam: producer, daemon and
+    /// streamer as separate processes; writes G-code and a preview.
+    Demo(crate::demo::DemoArgs),
 }
 
 /// Flags every pipeline process takes.
@@ -159,6 +162,7 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Publish(a) => crate::publish::run(a),
         Command::Stream(a) => crate::stream::run(a),
         Command::Status(a) => crate::status::run(a),
+        Command::Demo(a) => crate::demo::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");

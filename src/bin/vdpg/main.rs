@@ -6,6 +6,7 @@
 
 mod checkpoint;
 mod cli;
+mod demo;
 mod publish;
 mod serve;
 mod status;

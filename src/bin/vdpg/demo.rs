@@ -1,0 +1,344 @@
+//! `vdpg demo`: the whole shared-memory pipeline on the built-in MBB beam,
+//! as three separate processes of this executable — a producer
+//! (`vdpg publish`), the daemon (`vdpg serve`) and a streamer
+//! (`vdpg stream`) — under a prefix of their own. It writes the field, the
+//! streamed G-code and a preview SVG to the output directory, stops the
+//! daemon with SIGTERM and checks that no shared memory is left.
+//!
+//! The producer is built in one place, [`producer`]: today it writes the
+//! MBB case's field to a file and publishes it; a topology optimiser that
+//! writes numbered field files (`vdpg publish --field 'dir/f-{:04}.json'`)
+//! or links `vdpg-ipc` itself replaces that function alone.
+
+use crate::cli::{layer_height, load_config, load_printer, write_atomic};
+use crate::cli::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use vdpg::gcode::emit;
+use vdpg::{cases, io, preview};
+
+/// Flags of `vdpg demo`.
+#[derive(Args)]
+pub(crate) struct DemoArgs {
+    /// Output directory: field.json, mbb.gcode, preview.svg and the
+    /// processes' logs (logs/).
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Service prefix of the demo's pipeline (default: `demo` and this
+    /// process's id, so demos never meet each other or a running daemon).
+    #[arg(long)]
+    prefix: Option<String>,
+    /// Printer profile of the G-code (see `vdpg printers`).
+    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
+    printer: String,
+    /// Seconds to wait for each stage before giving up.
+    #[arg(long, default_value_t = 120.0)]
+    timeout: f64,
+}
+
+pub(crate) fn run(args: DemoArgs) -> std::result::Result<(), Failure> {
+    // Inputs are checked before any process starts.
+    load_printer(&args.printer).code(EXIT_INPUT)?;
+    let prefix = args
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("demo{}", std::process::id()));
+    vdpg_ipc::transport::ServiceNames::new(&prefix)
+        .map_err(anyhow::Error::new)
+        .code(EXIT_INPUT)?;
+    std::fs::create_dir_all(args.out.join("logs"))
+        .with_context(|| format!("cannot create {}", args.out.display()))
+        .code(EXIT_OUTPUT)?;
+    demo(&args, &prefix).code(EXIT_FAILURE)
+}
+
+/// The producer: writes its input under `out` and returns the command that
+/// publishes it (arguments after the executable, without `--prefix`). The
+/// one place to change when the field comes from an optimiser.
+fn producer(out: &Path) -> Result<(Vec<String>, PathBuf)> {
+    let field = out.join("field.json");
+    write_atomic(&field, wire_exact_mbb()?.as_bytes())?;
+    let args = vec![
+        "publish".to_owned(),
+        "--field".to_owned(),
+        field.display().to_string(),
+        "--final".to_owned(),
+    ];
+    Ok((args, field))
+}
+
+/// The MBB field in the JSON interchange format with every value rounded to
+/// `f32` (what the wire carries) and written exactly, so that
+/// `vdpg plan --field out/field.json -o …` writes the same G-code as the
+/// pipeline.
+fn wire_exact_mbb() -> Result<String> {
+    use std::fmt::Write;
+    let (_, params) = load_config(None, &[])?;
+    let f = cases::mbb(params.solid_threshold()).context("built-in MBB case")?;
+    let g = f.grid();
+    let [nx, ny, nz] = g.dims();
+    let q = |v: f64| f64::from(v as f32);
+    let o = g.origin();
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":{:?},"origin":[{:?},{:?},{:?}],"densities":["#,
+        g.element_size(),
+        o.x,
+        o.y,
+        o.z
+    );
+    for (i, &d) in f.densities().iter().enumerate() {
+        let _ = write!(s, "{}{:?}", if i > 0 { "," } else { "" }, q(d));
+    }
+    s.push_str("],\"orientations\":[");
+    for (i, v) in f.orientations().iter().enumerate() {
+        let _ = write!(
+            s,
+            "{}[{:?},{:?},{:?}]",
+            if i > 0 { "," } else { "" },
+            q(v.x),
+            q(v.y),
+            q(v.z)
+        );
+    }
+    s.push_str("]}\n");
+    Ok(s)
+}
+
+/// The demo's children: killed on drop (an error path), and the prefix's
+/// shared-memory files removed with them.
+struct Children {
+    prefix: String,
+    logs: PathBuf,
+    running: Vec<(&'static str, Child)>,
+}
+
+impl Children {
+    fn spawn(&mut self, name: &'static str, args: &[String]) -> Result<u32> {
+        let exe = std::env::current_exe().context("locating the vdpg executable")?;
+        let log = |ext: &str| -> Result<std::fs::File> {
+            let p = self.logs.join(format!("{name}.{ext}"));
+            std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))
+        };
+        let child = Command::new(&exe)
+            .args(args)
+            .args(["--prefix", &self.prefix])
+            .stdin(Stdio::null())
+            .stdout(log("out")?)
+            .stderr(log("err")?)
+            .spawn()
+            .with_context(|| format!("cannot start {} {name}", exe.display()))?;
+        let pid = child.id();
+        self.running.push((name, child));
+        Ok(pid)
+    }
+
+    /// The last lines of a child's stderr, for an error message.
+    fn tail(&self, name: &str) -> String {
+        let text =
+            std::fs::read_to_string(self.logs.join(format!("{name}.err"))).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        let from = lines.len().saturating_sub(8);
+        lines[from..].join("\n")
+    }
+
+    /// Waits up to `limit` for `name` to exit successfully, failing early
+    /// when any other child dies.
+    fn wait(&mut self, name: &str, limit: Duration) -> Result<()> {
+        let started = Instant::now();
+        loop {
+            for (n, c) in &mut self.running {
+                if let Some(status) = c.try_wait().context("waiting for a child")? {
+                    let n = *n;
+                    if n == name && status.success() {
+                        self.running.retain(|(m, _)| *m != name);
+                        return Ok(());
+                    }
+                    let tail = self.tail(n);
+                    bail!(
+                        "{n} exited with {status} (log: {})\n{tail}",
+                        self.logs.join(format!("{n}.err")).display()
+                    );
+                }
+            }
+            if started.elapsed() > limit {
+                bail!(
+                    "{name} did not finish within {limit:?} (log: {})\n{}",
+                    self.logs.join(format!("{name}.err")).display(),
+                    self.tail(name)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// SIGTERM to `name`, then waits for a clean exit.
+    fn terminate(&mut self, name: &str, limit: Duration) -> Result<()> {
+        let pid = self
+            .running
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, c)| c.id())
+            .ok_or_else(|| anyhow!("{name} is not running"))?;
+        // std has no signal API and the planner forbids unsafe code: the
+        // system's kill(1) sends it.
+        let sent = Command::new("kill")
+            .args(["-TERM", &pid.to_string()])
+            .status()
+            .context("running kill -TERM")?;
+        if !sent.success() {
+            bail!("kill -TERM {pid} failed ({sent})");
+        }
+        self.wait(name, limit)
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        if self.running.is_empty() {
+            return;
+        }
+        for (_, c) in &mut self.running {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        for f in vdpg_ipc::transport::files_of_prefix(&self.prefix) {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+}
+
+fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
+    let limit = Duration::from_secs_f64(args.timeout.clamp(1.0, 1e6));
+    let started = Instant::now();
+    let step = |n: u32, text: &str| {
+        println!("[{n}/6 {:5.1} s] {text}", started.elapsed().as_secs_f64());
+    };
+    let leftovers = vdpg_ipc::transport::files_of_prefix(prefix);
+    if !leftovers.is_empty() {
+        bail!(
+            "prefix {prefix:?} is in use or was not cleaned up ({} files, e.g. {}); choose another --prefix",
+            leftovers.len(),
+            leftovers[0].display()
+        );
+    }
+    let out = &args.out;
+    let gcode = out.join("mbb.gcode");
+    let svg = out.join("preview.svg");
+    let _ = std::fs::remove_file(&gcode);
+    let timeout = format!("{}", limit.as_secs_f64());
+    let mut kids = Children {
+        prefix: prefix.to_owned(),
+        logs: out.join("logs"),
+        running: Vec::new(),
+    };
+
+    let pid = kids.spawn("serve", &["serve".into(), "-q".into()])?;
+    step(
+        1,
+        &format!("daemon started (vdpg serve, pid {pid}, prefix {prefix:?})"),
+    );
+    let pid = kids.spawn(
+        "stream",
+        &[
+            "stream".into(),
+            "-o".into(),
+            gcode.display().to_string(),
+            "--once".into(),
+            "--timeout".into(),
+            timeout.clone(),
+            "--printer".into(),
+            args.printer.clone(),
+        ],
+    )?;
+    step(2, &format!("streamer started (vdpg stream, pid {pid})"));
+    let (mut publish, field) = producer(out)?;
+    publish.extend(["--timeout".into(), timeout]);
+    let pid = kids.spawn("publish", &publish)?;
+    step(
+        3,
+        &format!(
+            "producer started (vdpg publish of {}, pid {pid}); the daemon plans when the field is complete",
+            field.display()
+        ),
+    );
+    kids.wait("publish", limit)?;
+    let said = std::fs::read_to_string(kids.logs.join("publish.out")).unwrap_or_default();
+    step(4, said.trim());
+    kids.wait("stream", limit)?;
+    let text = std::fs::read_to_string(&gcode)
+        .with_context(|| format!("the streamer wrote no {}", gcode.display()))?;
+    let status = std::fs::read_to_string(kids.logs.join("stream.err")).unwrap_or_default();
+    let paths_line = status
+        .lines()
+        .last()
+        .unwrap_or("")
+        .trim_start_matches("vdpg stream: ");
+    step(
+        5,
+        &format!(
+            "G-code received: {} lines ({paths_line})",
+            text.lines().count()
+        ),
+    );
+
+    // The preview from the streamed G-code (the planner's own SVG code).
+    let (_, params) = load_config(None, &[])?;
+    let field_text = std::fs::read_to_string(&field)?;
+    let f = io::field_from_json(&field_text, params.solid_threshold())
+        .context("reading back the demo field")?;
+    let mut paths = vdpg::gcode::read_toolpath(&text)
+        .context("reading back the streamed G-code")?
+        .paths;
+    if let Some(off) = emit::read_offset(&text) {
+        for p in &mut paths {
+            for q in p.iter_mut() {
+                *q -= off;
+            }
+        }
+    }
+    let opts = preview::PreviewOptions {
+        title: Some(format!(
+            "vdpg demo (MBB via the pipeline) - {} paths",
+            paths.len()
+        )),
+        road_width: params.d_sep(),
+        layer_height: layer_height(&params),
+        ..Default::default()
+    };
+    write_atomic(&svg, preview::svg(&f, &paths, &opts).as_bytes())?;
+
+    kids.terminate("serve", Duration::from_secs(10))?;
+    let left: Vec<PathBuf> = vdpg_ipc::transport::files_of_prefix(prefix)
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    // The node counter iceoryx2 keeps per prefix belongs to no process;
+    // the demo's prefix is its own, so it goes too.
+    for f in vdpg_ipc::transport::files_of_prefix(prefix) {
+        let _ = std::fs::remove_file(f);
+    }
+    if !left.is_empty() {
+        bail!(
+            "the daemon left {} shared-memory file(s) behind, e.g. {}",
+            left.len(),
+            left[0].display()
+        );
+    }
+    step(
+        6,
+        "daemon stopped with SIGTERM; no shared-memory files left",
+    );
+    println!(
+        "wrote {} (G-code), {} (preview), {} (field); logs in {}",
+        gcode.display(),
+        svg.display(),
+        field.display(),
+        kids.logs.display()
+    );
+    Ok(())
+}
