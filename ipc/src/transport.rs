@@ -722,6 +722,15 @@ pub fn files_of_prefix(prefix: &str) -> Vec<std::path::PathBuf> {
     out
 }
 
+/// Whether SIGINT or SIGTERM arrived since the last call, for a process
+/// that has no [`Endpoint`] (one that only supervises others). The first
+/// call installs iceoryx2's handlers for both signals, after which they no
+/// longer end the process: call it once at start, then poll it. Each
+/// signal is reported once.
+pub fn termination_requested() -> bool {
+    iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+}
+
 /// A nonce unlikely to repeat across processes, never 0: the process id
 /// and the clock's nanoseconds.
 pub fn fresh_nonce() -> u64 {

@@ -836,3 +836,33 @@ fn demo_runs_the_whole_pipeline_and_cleans_up() {
         ipc_files(&p.prefix)
     );
 }
+
+/// `vdpg demo` stopped with SIGTERM while its pipeline runs: it stops its
+/// processes cleanly (SIGTERM to each), fails with "interrupted", and no
+/// shared memory of its prefix is left.
+#[test]
+fn demo_stopped_by_sigterm_stops_its_processes_and_cleans_up() {
+    let mut p = Pipeline::new("demoterm");
+    // The MBB plan takes seconds: time enough to stop the demo mid-way.
+    p.spawn("demo", &["demo", "--out", "demo-out", "--timeout", "50"]);
+    let out = p.dir.join("demo.out");
+    wait_until(
+        &p,
+        "the demo's producer step",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&out).is_ok_and(|t| t.contains("[3/6")),
+    );
+    signal(p.pid("demo"), "TERM");
+    let status = p.wait("demo");
+    let log = p.log("demo");
+    if status.success() && log.contains("[6/6") {
+        // The demo finished before the signal arrived: nothing to check.
+        return;
+    }
+    assert!(!status.success(), "{log}");
+    assert!(log.contains("interrupted"), "{log}");
+    let left = ipc_files(&p.prefix);
+    assert!(left.is_empty(), "files left behind: {left:?}\n{log}");
+    let serve = std::fs::read_to_string(p.dir.join("demo-out/logs/serve.err")).unwrap_or_default();
+    assert!(!serve.contains("panicked"), "{serve}");
+}

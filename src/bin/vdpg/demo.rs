@@ -109,8 +109,9 @@ fn wire_exact_mbb() -> Result<String> {
     Ok(s)
 }
 
-/// The demo's children: killed on drop (an error path), and the prefix's
-/// shared-memory files removed with them.
+/// The demo's children: on drop (an error or SIGINT/SIGTERM) each gets
+/// SIGTERM and a moment to shut down cleanly, then SIGKILL; the prefix's
+/// shared-memory files are removed with them.
 struct Children {
     prefix: String,
     logs: PathBuf,
@@ -147,10 +148,13 @@ impl Children {
     }
 
     /// Waits up to `limit` for `name` to exit successfully, failing early
-    /// when any other child dies.
+    /// when any other child dies or SIGINT/SIGTERM arrives.
     fn wait(&mut self, name: &str, limit: Duration) -> Result<()> {
         let started = Instant::now();
         loop {
+            if vdpg_ipc::transport::termination_requested() {
+                bail!("interrupted: stopping the pipeline");
+            }
             for (n, c) in &mut self.running {
                 if let Some(status) = c.try_wait().context("waiting for a child")? {
                     let n = *n;
@@ -184,23 +188,41 @@ impl Children {
             .find(|(n, _)| *n == name)
             .map(|(_, c)| c.id())
             .ok_or_else(|| anyhow!("{name} is not running"))?;
-        // std has no signal API and the planner forbids unsafe code: the
-        // system's kill(1) sends it.
-        let sent = Command::new("kill")
-            .args(["-TERM", &pid.to_string()])
-            .status()
-            .context("running kill -TERM")?;
-        if !sent.success() {
-            bail!("kill -TERM {pid} failed ({sent})");
-        }
+        sigterm(pid)?;
         self.wait(name, limit)
     }
+}
+
+/// Sends SIGTERM. std has no signal API and the planner forbids unsafe
+/// code: the system's kill(1) sends it.
+fn sigterm(pid: u32) -> Result<()> {
+    let sent = Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .stderr(Stdio::null())
+        .status()
+        .context("running kill -TERM")?;
+    if !sent.success() {
+        bail!("kill -TERM {pid} failed ({sent})");
+    }
+    Ok(())
 }
 
 impl Drop for Children {
     fn drop(&mut self) {
         if self.running.is_empty() {
             return;
+        }
+        for (_, c) in &mut self.running {
+            let _ = sigterm(c.id());
+        }
+        let started = Instant::now();
+        while started.elapsed() < Duration::from_secs(5)
+            && self
+                .running
+                .iter_mut()
+                .any(|(_, c)| c.try_wait().ok().flatten().is_none())
+        {
+            std::thread::sleep(Duration::from_millis(20));
         }
         for (_, c) in &mut self.running {
             let _ = c.kill();
@@ -213,6 +235,9 @@ impl Drop for Children {
 }
 
 fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
+    // From here on SIGINT/SIGTERM no longer end the demo at once: it
+    // stops its processes cleanly first (see `Children`).
+    let _ = vdpg_ipc::transport::termination_requested();
     let limit = Duration::from_secs_f64(args.timeout.clamp(1.0, 1e6));
     let started = Instant::now();
     let step = |n: u32, text: &str| {
