@@ -866,3 +866,34 @@ fn demo_stopped_by_sigterm_stops_its_processes_and_cleans_up() {
     let serve = std::fs::read_to_string(p.dir.join("demo-out/logs/serve.err")).unwrap_or_default();
     assert!(!serve.contains("panicked"), "{serve}");
 }
+
+/// A corrupt checkpoint file does not stop the daemon: it reports the
+/// reason (stderr and status), starts without a field, and then plans what
+/// a producer sends — and checkpoints it, so the file is good again.
+#[test]
+fn a_corrupt_checkpoint_is_reported_and_the_daemon_serves_on() {
+    let mut p = Pipeline::new("badckpt");
+    std::fs::write(
+        p.dir.join("field.json"),
+        crate::util::block_json(10, 4, 2, 4.0, None),
+    )
+    .unwrap();
+    std::fs::write(p.dir.join("daemon.ckpt"), b"VDPGCKPT but not really").unwrap();
+    p.spawn("serve", &["serve", "--checkpoint", "daemon.ckpt"]);
+    let s = status_json(&mut p, "s0");
+    assert_eq!(s["plan_generation"], 0, "{s}");
+    let e = s["last_error"].as_str().unwrap_or_default().to_owned();
+    assert!(e.contains("checkpoint") && e.contains("ignored"), "{s}");
+    assert!(
+        p.run(
+            "publish",
+            &["publish", "--field", "field.json", "--timeout", "30"]
+        )
+        .success(),
+        "{}",
+        p.logs()
+    );
+    let bytes = std::fs::read(p.dir.join("daemon.ckpt")).unwrap();
+    assert!(bytes.len() > 88 + 16 * 80, "checkpoint not rewritten");
+    assert!(p.log("serve").contains("ignored"), "{}", p.logs());
+}
