@@ -611,7 +611,7 @@ pub enum HandshakeError {
     /// SIGINT or SIGTERM arrived while waiting.
     #[error("interrupted")]
     Interrupted,
-    /// The transport failed.
+    /// The transport failed (receiving; a failed send is retried).
     #[error(transparent)]
     Transport(#[from] TransportError),
 }
@@ -661,8 +661,10 @@ pub fn request_ready(
                 nonce,
             };
             // Ok(0): the daemon has not attached us yet (or is not there);
-            // the retry covers it.
-            send_copy(ports.control, "control", msg)?;
+            // Err: its control buffer stayed full for the backpressure
+            // timeout (it is busy planning). The retry covers both, up to
+            // `timeout`.
+            let _ = send_copy(ports.control, "control", msg);
             notify(ports.daemon);
             last_sent = Some(std::time::Instant::now());
         }

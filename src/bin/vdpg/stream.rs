@@ -99,7 +99,12 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
                 kind: CONTROL_RESYNC,
                 nonce: fresh_nonce(),
             };
-            send_copy(&control, "control", msg)?;
+            // A daemon busy planning for long fills the control buffer and
+            // the send fails after the backpressure timeout: not fatal, the
+            // request is repeated.
+            if let Err(e) = send_copy(&control, "control", msg) {
+                log(&format!("resync request not delivered ({e}); retrying"));
+            }
             transport::notify(&daemon);
             last_request = Some(Instant::now());
         }
