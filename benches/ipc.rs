@@ -307,6 +307,15 @@ fn main() {
     let mut client = Client::connect(&prefix, block_cells);
     let mut generation = 0;
 
+    // Transport latency alone: hello → ready round trips (control message,
+    // event, status message, event; no planning).
+    let mut round_trips = Vec::new();
+    for _ in 0..200 {
+        let t = Instant::now();
+        client.hello();
+        round_trips.push(t.elapsed().as_secs_f64());
+    }
+
     // Full-field updates: every block (the MBB fits in one).
     let full_blocks = blocks_of(&wire, block_cells);
     let mut full = Vec::new();
@@ -364,6 +373,16 @@ fn main() {
     println!(
         "in-process plan of the MBB field ({paths} paths): {}",
         ms(median(in_process.clone()))
+    );
+    let p99 = {
+        let mut v = round_trips.clone();
+        v.sort_by(f64::total_cmp);
+        v[v.len() * 99 / 100]
+    };
+    println!(
+        "hello → ready round trip (200): median {:.1} µs, p99 {:.1} µs",
+        median(round_trips) * 1e6,
+        p99 * 1e6
     );
     println!("| update | blocks | cells | accepted | first segment | complete | daemon plan | IPC added (complete − plan) |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");

@@ -579,7 +579,13 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
         Duration::from_secs(30),
         || std::fs::read_to_string(&stuck).ok().as_deref() == Some(want.as_str()),
     );
-    assert!(p.log("stuck").contains("sequence gap"), "{}", p.logs());
+    // The heartbeat is what revealed the gap: nothing after the prefix
+    // arrived on the segment service itself.
+    assert!(
+        p.log("stuck").contains("sequence gap at the tail"),
+        "{}",
+        p.logs()
+    );
     assert!(p.log("serve").contains("not delivered"), "{}", p.logs());
 
     // Killed and restarted.
