@@ -68,6 +68,9 @@ enum Command {
     Status(crate::status::StatusArgs),
     /// Write the field's solid as a closed STL mesh (for slicers).
     ExportStl(crate::export_stl::ExportStlArgs),
+    /// Run the whole pipeline on the MBB beam: producer, daemon and
+    /// streamer as separate processes; writes G-code and a preview.
+    Demo(crate::demo::DemoArgs),
 }
 
 /// Flags every pipeline process takes.
@@ -200,6 +203,7 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Stream(a) => crate::stream::run(a),
         Command::Status(a) => crate::status::run(a),
         Command::ExportStl(a) => crate::export_stl::run(a),
+        Command::Demo(a) => crate::demo::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");

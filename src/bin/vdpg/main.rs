@@ -5,7 +5,9 @@
 //! output file could not be written.
 
 mod baseline;
+mod checkpoint;
 mod cli;
+mod demo;
 mod export_stl;
 mod publish;
 mod serve;
