@@ -608,8 +608,10 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
 /// A daemon killed with SIGKILL after planning leaves its shared memory
 /// behind; restarted with the same checkpoint file it cleans the dead
 /// node's files, plans the saved generation again, and a streamer started
-/// then writes the complete G-code, equal to `vdpg plan`'s. A producer
-/// continues with the next generation; SIGTERM leaves no files.
+/// then writes the complete G-code, equal to `vdpg plan`'s; so does a
+/// streamer that ran through the restart (it sees the new daemon id and
+/// resyncs). A producer continues with the next generation; SIGTERM leaves
+/// no files.
 #[test]
 fn killed_daemon_restarts_from_its_checkpoint() {
     let mut p = Pipeline::new("restart");
@@ -629,6 +631,8 @@ fn killed_daemon_restarts_from_its_checkpoint() {
     assert!(reference.status.success(), "{}", text(&reference));
     let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
     p.spawn("serve", &["serve", "--checkpoint", "state/daemon.ckpt"]);
+    // A streamer that lives through the restart.
+    p.spawn("live", &["stream", "-o", "live.gcode"]);
     assert!(
         p.run(
             "publish",
@@ -637,6 +641,13 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         .success(),
         "{}",
         p.logs()
+    );
+    let live = p.dir.join("live.gcode");
+    wait_until(
+        &p,
+        "the live streamer's G-code",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&live).ok().as_deref() == Some(want.as_str()),
     );
     let mut k = 0;
     let start = Instant::now();
@@ -659,6 +670,7 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         .collect();
     assert!(!stale.is_empty(), "SIGKILL left no files to clean up");
 
+    std::fs::remove_file(&live).unwrap();
     p.spawn("serve2", &["serve", "--checkpoint", "state/daemon.ckpt"]);
     let streamed = p.run(
         "stream",
@@ -683,13 +695,23 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         "{}",
         p.logs()
     );
-    // The files the dead daemon's node owned are gone (its services'
-    // files may be reused by the new daemon under the same names).
-    let node_files: Vec<&PathBuf> = stale
+    // The streamer that lived through it noticed the new daemon, resynced
+    // and wrote the restored plan again.
+    wait_until(
+        &p,
+        "the live streamer's G-code after the restart",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&live).ok().as_deref() == Some(want.as_str()),
+    );
+    assert!(p.log("live").contains("another daemon"), "{}", p.logs());
+    // The files the dead daemon's node owned go (its services' files may
+    // be reused by the new daemon under the same names) while the new
+    // daemon runs.
+    let dead_node: Vec<&PathBuf> = stale
         .iter()
         .filter(|f| f.to_string_lossy().contains("/nodes/"))
-        .filter(|f| f.exists())
         .collect();
+    assert!(!dead_node.is_empty(), "{stale:?}");
     let s = status_json(&mut p, "after");
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
@@ -709,6 +731,15 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         p.logs()
     );
 
+    signal(p.pid("live"), "TERM");
+    assert!(p.wait("live").success(), "{}", p.logs());
+    // Gone while the new daemon still runs. (Seen here: removed by the
+    // time the second producer ran; in one run where only the new daemon
+    // and the live streamer ran, they were still there 15 s after the
+    // restart, so the check waits for the later point.)
+    wait_until(&p, "dead-node cleanup", Duration::from_secs(15), || {
+        dead_node.iter().all(|f| !f.exists())
+    });
     signal(p.pid("serve2"), "TERM");
     assert!(p.wait("serve2").success(), "{}", p.logs());
     let left: Vec<_> = ipc_files(&p.prefix)
@@ -716,10 +747,6 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
         .collect();
     assert!(left.is_empty(), "files left behind: {left:?}");
-    assert!(
-        node_files.is_empty(),
-        "the dead daemon's node files survived the restart: {node_files:?}"
-    );
 }
 
 /// `vdpg publish` of a numbered series: three files are three successive

@@ -542,6 +542,9 @@ fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> R
             last_beat = Some(Instant::now());
         }
         transport::wait(&listener, Duration::from_millis(100));
+        // All pending requests at once: one snapshot answers every resync
+        // among them (streamers repeat theirs while the daemon plans).
+        let mut requests = Vec::new();
         loop {
             let msg = match control.receive() {
                 Ok(Some(s)) => *s.payload(),
@@ -551,21 +554,25 @@ fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> R
                     break;
                 }
             };
-            if let Err(e) = validate_control(&msg) {
-                d.log(&format!("control message ignored: {e}"));
-                continue;
+            match validate_control(&msg) {
+                Ok(()) => requests.push(msg),
+                Err(e) => d.log(&format!("control message ignored: {e}")),
             }
+        }
+        if !requests.is_empty() {
             // Attach every peer that appeared, then answer.
             let _ = blocks.update_connections();
             let _ = status.update_connections();
             let _ = segments.update_connections();
-            if msg.kind == CONTROL_RESYNC {
+            if requests.iter().any(|m| m.kind == CONTROL_RESYNC) {
                 // The asker runs (again): wait for full buffers once more
                 // instead of skipping a peer that was stuck a moment ago.
                 out.stuck.forget_all();
                 d.send_snapshot(&out);
             }
-            d.send_status(&out, STATUS_READY, msg.nonce);
+            for m in &requests {
+                d.send_status(&out, STATUS_READY, m.nonce);
+            }
         }
         loop {
             let taken = match blocks.receive() {
