@@ -615,7 +615,12 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
 #[test]
 fn killed_daemon_restarts_from_its_checkpoint() {
     let mut p = Pipeline::new("restart");
-    write_wire_exact_mbb(&p.dir.join("field.json"));
+    // A small part (plans in milliseconds; every value exact in f32).
+    std::fs::write(
+        p.dir.join("field.json"),
+        crate::util::block_json(24, 8, 4, 2.0, None),
+    )
+    .unwrap();
     let reference = vdpg(
         &p.dir,
         &[
