@@ -683,7 +683,7 @@ pub fn read(bytes: &[u8]) -> Result<Image, LegacyVtkError> {
     Ok(image)
 }
 
-/// Legacy VTK encodings [`write`] can produce.
+/// Legacy VTK encodings [`write()`] can produce.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LegacyEncoding {
     /// Text, shortest round-trip decimals: readable and exact.

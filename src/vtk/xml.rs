@@ -714,7 +714,7 @@ fn rfind(h: &[u8], n: &[u8]) -> Option<usize> {
     h.windows(n.len()).rposition(|w| w == n)
 }
 
-/// `.vti` encodings [`write`] can produce.
+/// `.vti` encodings [`write()`] can produce.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum VtiEncoding {
     /// `format="ascii"`: readable text, shortest round-trip decimals.
