@@ -299,6 +299,29 @@ mod tests {
         }
 
         #[test]
+        fn mutated_files_never_panic(
+            format in 0usize..4,
+            ascii in any::<bool>(),
+            edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..4),
+        ) {
+            let g = crate::Grid::new(3, 2, 2, 0.5, crate::Vec3::ZERO).unwrap();
+            let f = OrientationField::new(g, vec![1.0; 12], vec![crate::Vec3::Y; 12], 0.5).unwrap();
+            let o = if ascii {
+                WriteOptions { vtk: LegacyEncoding::Ascii, vti: VtiEncoding::Ascii }
+            } else {
+                WriteOptions::default()
+            };
+            let format = Format::ALL[format];
+            let mut b = write_field_opt(&f, format, &o);
+            for (i, v) in edits {
+                let i = i.index(b.len());
+                b[i] = v;
+            }
+            // Any result but a panic; an accepted file is a valid field.
+            let _ = read_field(&b, format, &ReadOptions::default());
+        }
+
+        #[test]
         fn arbitrary_bytes_never_panic(b in proptest::collection::vec(any::<u8>(), 0..400)) {
             for format in Format::ALL {
                 let _ = read_field(&b, format, &ReadOptions::default());

@@ -242,3 +242,100 @@ fn vtk_reads_the_files_vdpg_writes_exactly() {
         .expect("spawn python3");
     assert!(out.status.success(), "{}", text(&out));
 }
+
+#[test]
+fn bad_field_files_fail_with_code_3_and_say_what_is_wrong() {
+    let dir = scratch_dir("vtk_bad_inputs");
+    let field = json_field();
+    let snap = vdpg::fieldio::write_field(&field, Format::Snapshot);
+    let mut newer = snap.clone();
+    newer[8..12].copy_from_slice(&7u32.to_le_bytes());
+    let mut corrupt = snap.clone();
+    corrupt[100] ^= 0x40;
+    let vtk = String::from_utf8(vdpg::fieldio::write_field_opt(
+        &field,
+        Format::Vtk,
+        &vdpg::fieldio::WriteOptions {
+            vtk: vdpg::vtk::legacy::LegacyEncoding::Ascii,
+            ..Default::default()
+        },
+    ))
+    .unwrap();
+    let vti = String::from_utf8(vdpg::fieldio::write_field_opt(
+        &field,
+        Format::Vti,
+        &vdpg::fieldio::WriteOptions {
+            vti: vdpg::vtk::xml::VtiEncoding::Ascii,
+            ..Default::default()
+        },
+    ))
+    .unwrap();
+    let cases: Vec<(&str, Vec<u8>, &[&str], &str)> = vec![
+        ("newer.vdpg", newer, &[], "version 7 is newer"),
+        ("corrupt.vdpg", corrupt, &[], "checksum mismatch"),
+        (
+            "short.vdpg",
+            snap[..snap.len() / 2].to_vec(),
+            &[],
+            "truncated",
+        ),
+        (
+            "aniso.vtk",
+            vtk.replace("SPACING 4 4 4", "SPACING 4 4 2").into_bytes(),
+            &[],
+            "not equal on all axes",
+        ),
+        (
+            "nan.vti",
+            vti.replacen("0.5", "nan", 1).into_bytes(),
+            &[],
+            "is not finite",
+        ),
+        (
+            "dims.vtk",
+            vtk.replace("DIMENSIONS 61 9 2", "DIMENSIONS 61 9 3")
+                .into_bytes(),
+            &[],
+            "CELL_DATA 480, but DIMENSIONS 61 9 3 give 960 cells",
+        ),
+        (
+            "named.vti",
+            vti.clone().into_bytes(),
+            &["--density-array", "xPhys"],
+            "looked for \"xPhys\"; the file has \"density\" (1 components)",
+        ),
+    ];
+    for (name, bytes, extra, needle) in cases {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        let mut args = vec!["plan", "--field", name, "-q"];
+        args.extend_from_slice(extra);
+        let out = vdpg(&dir, &args);
+        assert_eq!(out.status.code(), Some(3), "{name}: {}", text(&out));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(needle),
+            "{name}: stderr lacks {needle:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+    // An explicit name picks a non-default array.
+    let renamed = vti.replace("Name=\"density\"", "Name=\"TopOpt density\"");
+    std::fs::write(dir.join("renamed.vti"), renamed).unwrap();
+    let out = vdpg(
+        &dir,
+        &[
+            "convert",
+            "--field",
+            "renamed.vti",
+            "--density-array",
+            "TopOpt density",
+            "-o",
+            "renamed.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert_eq!(
+        std::fs::read(dir.join("renamed.json")).unwrap(),
+        std::fs::read(fixtures().join("mbb.json")).unwrap()
+    );
+}
