@@ -681,14 +681,14 @@ pub fn read(bytes: &[u8]) -> Result<Image, VtiError> {
                         ),
                     ));
                 };
-                let raw = if b64 {
+                let raw: std::borrow::Cow<[u8]> = if b64 {
                     let end = offsets
                         .iter()
                         .find(|&&n| n > o)
                         .map_or(tail.len(), |&n| n - o);
-                    base64_pieces(&tail[..end], &a.name)?
+                    base64_pieces(&tail[..end], &a.name)?.into()
                 } else {
-                    tail.to_vec()
+                    tail.into()
                 };
                 to_values(
                     &unpack(&raw, settings, want, &a.name)?,
