@@ -522,8 +522,8 @@ pub fn read(bytes: &[u8]) -> Result<Image, LegacyVtkError> {
                 }
                 let ty = data_type(&p, s, t[2])?;
                 let coords = p.values(n, ty, &kw)?;
-                // Coordinates are checked to be uniform when the grid is
-                // built; here only origin and spacing are derived.
+                // vdpg's grid is uniform: uneven coordinates are refused
+                // here, with the first one off the even spacing.
                 let (o, e) = super::image::uniform_axis(axis, &coords).map_err(|err| {
                     LegacyVtkError::Inconsistent {
                         at: p.at(s),
