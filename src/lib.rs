@@ -58,6 +58,7 @@ pub mod preview;
 pub mod printer;
 pub mod proximity;
 pub mod seed;
+pub mod topopt;
 pub mod vtk;
 
 pub use field::{FieldError, OrientationField};

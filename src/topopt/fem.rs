@@ -1,0 +1,388 @@
+//! Assembly of the global stiffness matrix and its solution by faer's sparse
+//! Cholesky factorisation.
+//!
+//! The sparsity pattern of a structured grid never changes, so it is built
+//! once, with, per element, the slot of each of its `KE` entries in the
+//! matrix; the symbolic factorisation (AMD ordering, supernodal structure)
+//! is computed once as well. Each optimisation iteration only refills the
+//! values and refactorises numerically.
+//!
+//! Only the upper triangle of the free-free block is stored (faer reads the
+//! side it is told). Fixed degrees of freedom are removed, not penalised.
+
+use super::element::Element;
+use super::problem::{Analysis, Problem};
+use crate::Real;
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::Side;
+use thiserror::Error;
+
+/// Why a linear solve failed.
+#[derive(Debug, Error)]
+pub enum SolveError {
+    /// The symbolic analysis ran out of memory or index range.
+    #[error("symbolic factorisation failed: {0:?}")]
+    Symbolic(faer::sparse::FaerError),
+    /// The matrix is not positive definite: the supports leave a rigid-body
+    /// mode free (a mechanism), or the stiffness contrast is so large that
+    /// rounding destroyed definiteness.
+    #[error("stiffness matrix is not positive definite (are the supports enough?): {0:?}")]
+    NotPositiveDefinite(faer::sparse::linalg::LltError),
+}
+
+/// Marks a `KE` entry that touches a fixed degree of freedom.
+const NO_SLOT: u32 = u32::MAX;
+
+/// The finite element system of one problem.
+pub(crate) struct System {
+    pub element: Element,
+    /// Global degrees of freedom of each element, `ndof` per element.
+    pub edofs: Vec<u32>,
+    /// Free index of every global degree of freedom (`u32::MAX` if fixed).
+    free_index: Vec<u32>,
+    /// Number of free degrees of freedom.
+    nfree: usize,
+    col_ptr: Vec<u32>,
+    row_idx: Vec<u32>,
+    /// Per element, the matrix slot of each upper-triangle pair `(a, b)`,
+    /// `a ≤ b`, of its local degrees of freedom.
+    slots: Vec<u32>,
+    /// `KE[a][b]` for the same pairs.
+    ke_upper: Vec<Real>,
+    symbolic: SymbolicLlt<u32>,
+    /// Load vector on the free degrees of freedom.
+    rhs: Vec<Real>,
+}
+
+impl System {
+    /// Builds the pattern and the symbolic factorisation.
+    pub fn new(problem: &Problem, nu: Real) -> Result<Self, SolveError> {
+        let element = match problem.analysis {
+            Analysis::PlaneStress { .. } => Element::plane_stress(nu),
+            Analysis::Solid => Element::hexahedron(nu),
+        };
+        let dim = problem.dim();
+        let ndof = element.ndof;
+        let [nx, ny, nz] = problem.dims;
+        let nel = problem.element_count();
+        let ndofs = problem.dof_count();
+
+        let mut edofs = Vec::with_capacity(nel * ndof);
+        for e in 0..nel {
+            let (ix, iy, iz) = (e % nx, (e / nx) % ny, e / (nx * ny));
+            let nodes: Vec<usize> = match problem.analysis {
+                Analysis::PlaneStress { .. } => {
+                    let n = |x: usize, y: usize| x + (nx + 1) * y;
+                    vec![n(ix, iy), n(ix + 1, iy), n(ix + 1, iy + 1), n(ix, iy + 1)]
+                }
+                Analysis::Solid => (0..8)
+                    .map(|c| {
+                        (ix + (c & 1))
+                            + (nx + 1) * ((iy + ((c >> 1) & 1)) + (ny + 1) * (iz + (c >> 2)))
+                    })
+                    .collect(),
+            };
+            for n in nodes {
+                for c in 0..dim {
+                    edofs.push((dim * n + c) as u32);
+                }
+            }
+        }
+
+        let mut is_fixed = vec![false; ndofs];
+        for &d in &problem.fixed {
+            is_fixed[d] = true;
+        }
+        let mut free_index = vec![NO_SLOT; ndofs];
+        let mut nfree = 0usize;
+        for (d, slot) in free_index.iter_mut().enumerate() {
+            if !is_fixed[d] {
+                *slot = nfree as u32;
+                nfree += 1;
+            }
+        }
+
+        // Pattern: a degree of freedom couples with those of the nodes within
+        // one step in every index. Free indices increase with global ones, so
+        // walking neighbour nodes in increasing index order gives each
+        // column's rows sorted.
+        let (sx, sy, sz) = match problem.analysis {
+            Analysis::PlaneStress { .. } => (nx + 1, ny + 1, 1),
+            Analysis::Solid => (nx + 1, ny + 1, nz + 1),
+        };
+        let mut col_ptr = Vec::with_capacity(nfree + 1);
+        let mut row_idx = Vec::new();
+        col_ptr.push(0u32);
+        for n in 0..sx * sy * sz {
+            let (x, y, z) = (n % sx, (n / sx) % sy, n / (sx * sy));
+            let range = |v: usize, s: usize| v.saturating_sub(1)..=(v + 1).min(s - 1);
+            for c in 0..dim {
+                let col_global = dim * n + c;
+                let col = free_index[col_global];
+                if col == NO_SLOT {
+                    continue;
+                }
+                for qz in range(z, sz) {
+                    for qy in range(y, sy) {
+                        for qx in range(x, sx) {
+                            let m = qx + sx * (qy + sy * qz);
+                            for k in 0..dim {
+                                let r = free_index[dim * m + k];
+                                if r != NO_SLOT && r <= col {
+                                    row_idx.push(r);
+                                }
+                            }
+                        }
+                    }
+                }
+                col_ptr.push(row_idx.len() as u32);
+            }
+        }
+
+        let pairs: Vec<(usize, usize)> = (0..ndof)
+            .flat_map(|a| (a..ndof).map(move |b| (a, b)))
+            .collect();
+        let ke_upper = pairs
+            .iter()
+            .map(|&(a, b)| element.ke[a * ndof + b])
+            .collect();
+        let mut slots = Vec::with_capacity(nel * pairs.len());
+        for e in 0..nel {
+            let ed = &edofs[e * ndof..(e + 1) * ndof];
+            for &(a, b) in &pairs {
+                let (fa, fb) = (free_index[ed[a] as usize], free_index[ed[b] as usize]);
+                if fa == NO_SLOT || fb == NO_SLOT {
+                    slots.push(NO_SLOT);
+                    continue;
+                }
+                let (row, col) = (fa.min(fb), fa.max(fb));
+                let (lo, hi) = (
+                    col_ptr[col as usize] as usize,
+                    col_ptr[col as usize + 1] as usize,
+                );
+                let at = row_idx[lo..hi]
+                    .binary_search(&row)
+                    .expect("element coupling lies in the node-neighbour pattern");
+                slots.push((lo + at) as u32);
+            }
+        }
+
+        let pattern = SymbolicSparseColMatRef::new_checked(nfree, nfree, &col_ptr, None, &row_idx);
+        let symbolic = SymbolicLlt::try_new(pattern, Side::Upper).map_err(SolveError::Symbolic)?;
+
+        let mut rhs = vec![0.0; nfree];
+        for &(d, v) in &problem.loads {
+            let f = free_index[d];
+            if f != NO_SLOT {
+                rhs[f as usize] += v;
+            }
+        }
+        Ok(Self {
+            element,
+            edofs,
+            free_index,
+            nfree,
+            col_ptr,
+            row_idx,
+            slots,
+            ke_upper,
+            symbolic,
+            rhs,
+        })
+    }
+
+    /// Free degrees of freedom.
+    pub fn free_dofs(&self) -> usize {
+        self.nfree
+    }
+
+    /// Stored entries of the upper triangle.
+    pub fn stored_entries(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Assembles `K = Σ moduli[e]·KE` (upper triangle, free block).
+    pub fn assemble(&self, moduli: &[Real]) -> Vec<Real> {
+        let npairs = self.ke_upper.len();
+        let mut values = vec![0.0; self.row_idx.len()];
+        for (e, &m) in moduli.iter().enumerate() {
+            let slots = &self.slots[e * npairs..(e + 1) * npairs];
+            for (&s, &k) in slots.iter().zip(&self.ke_upper) {
+                if s != NO_SLOT {
+                    values[s as usize] += m * k;
+                }
+            }
+        }
+        values
+    }
+
+    /// Solves `K·u = f` for the element moduli and returns `u` on every
+    /// global degree of freedom (zero on fixed ones).
+    pub fn solve(&self, moduli: &[Real]) -> Result<Vec<Real>, SolveError> {
+        let values = self.assemble(moduli);
+        let pattern = SymbolicSparseColMatRef::new_checked(
+            self.nfree,
+            self.nfree,
+            &self.col_ptr,
+            None,
+            &self.row_idx,
+        );
+        let k = SparseColMatRef::new(pattern, &values);
+        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), k, Side::Upper)
+            .map_err(SolveError::NotPositiveDefinite)?;
+        let mut x = faer::Col::<Real>::from_fn(self.nfree, |i| self.rhs[i]);
+        llt.solve_in_place(x.as_mat_mut());
+        Ok(self
+            .free_index
+            .iter()
+            .map(|&f| if f == NO_SLOT { 0.0 } else { x[f as usize] })
+            .collect())
+    }
+
+    /// Degrees of freedom of element `e`.
+    pub fn element_dofs(&self, e: usize) -> &[u32] {
+        let n = self.element.ndof;
+        &self.edofs[e * n..(e + 1) * n]
+    }
+
+    /// `u_eᵀ·KE·u_e` of every element for displacement `u`.
+    pub fn element_energies(&self, u: &[Real]) -> Vec<Real> {
+        let n = self.element.ndof;
+        let ke = &self.element.ke;
+        let nel = self.edofs.len() / n;
+        let mut ue = vec![0.0; n];
+        (0..nel)
+            .map(|e| {
+                for (v, &d) in ue.iter_mut().zip(self.element_dofs(e)) {
+                    *v = u[d as usize];
+                }
+                let mut s = 0.0;
+                for i in 0..n {
+                    let row = &ke[i * n..(i + 1) * n];
+                    let ki: Real = row.iter().zip(&ue).map(|(k, u)| k * u).sum();
+                    s += ue[i] * ki;
+                }
+                s
+            })
+            .collect()
+    }
+
+    /// The load vector on all global degrees of freedom.
+    #[cfg(test)]
+    pub fn load_vector(&self) -> Vec<Real> {
+        self.free_index
+            .iter()
+            .map(|&f| {
+                if f == NO_SLOT {
+                    0.0
+                } else {
+                    self.rhs[f as usize]
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Dense Gaussian elimination, the oracle for tiny systems.
+    #[allow(clippy::needless_range_loop)] // textbook index form
+    fn dense_solve(mut a: Vec<Vec<Real>>, mut b: Vec<Real>) -> Vec<Real> {
+        let n = b.len();
+        for p in 0..n {
+            let piv = (p..n)
+                .max_by(|&i, &j| a[i][p].abs().total_cmp(&a[j][p].abs()))
+                .unwrap();
+            a.swap(p, piv);
+            b.swap(p, piv);
+            for i in p + 1..n {
+                let f = a[i][p] / a[p][p];
+                for j in p..n {
+                    a[i][j] -= f * a[p][j];
+                }
+                b[i] -= f * b[p];
+            }
+        }
+        let mut x = vec![0.0; n];
+        for i in (0..n).rev() {
+            let s: Real = (i + 1..n).map(|j| a[i][j] * x[j]).sum();
+            x[i] = (b[i] - s) / a[i][i];
+        }
+        x
+    }
+
+    fn check_against_dense(problem: &Problem) {
+        let sys = System::new(problem, 0.3).unwrap();
+        let nel = problem.element_count();
+        // Varied moduli so every element matters.
+        let moduli: Vec<Real> = (0..nel)
+            .map(|e| 0.1 + (e as Real * 0.37).sin().abs())
+            .collect();
+        let u = sys.solve(&moduli).unwrap();
+        // Dense global matrix assembled directly from KE, then reduced.
+        let ndofs = problem.dof_count();
+        let n = sys.element.ndof;
+        let mut k = vec![vec![0.0; ndofs]; ndofs];
+        for (e, &m) in moduli.iter().enumerate() {
+            let ed = sys.element_dofs(e);
+            for a in 0..n {
+                for b in 0..n {
+                    k[ed[a] as usize][ed[b] as usize] += m * sys.element.ke[a * n + b];
+                }
+            }
+        }
+        let free: Vec<usize> = (0..ndofs).filter(|d| !problem.fixed.contains(d)).collect();
+        let a: Vec<Vec<Real>> = free
+            .iter()
+            .map(|&i| free.iter().map(|&j| k[i][j]).collect())
+            .collect();
+        let f = sys.load_vector();
+        let b: Vec<Real> = free.iter().map(|&i| f[i]).collect();
+        let want = dense_solve(a, b);
+        let scale = want.iter().fold(0.0 as Real, |s, v| s.max(v.abs()));
+        for (i, &d) in free.iter().enumerate() {
+            assert!(
+                (u[d] - want[i]).abs() < 1e-10 * scale,
+                "dof {d}: {} vs {}",
+                u[d],
+                want[i]
+            );
+        }
+        for &d in &problem.fixed {
+            assert_eq!(u[d], 0.0);
+        }
+        // Compliance two ways: f·u and Σ m_e·u_eᵀ·KE·u_e.
+        let c1: Real = f.iter().zip(&u).map(|(a, b)| a * b).sum();
+        let c2: Real = sys
+            .element_energies(&u)
+            .iter()
+            .zip(&moduli)
+            .map(|(a, b)| a * b)
+            .sum();
+        assert!((c1 - c2).abs() < 1e-10 * c1.abs(), "{c1} {c2}");
+    }
+
+    #[test]
+    fn sparse_cholesky_matches_dense_solve() {
+        check_against_dense(&Problem::mbb(6, 3, 1).unwrap());
+        check_against_dense(&Problem::lbracket(6, 6, 1).unwrap());
+        check_against_dense(&Problem::cantilever_3d(4, 2, 3).unwrap());
+    }
+
+    #[test]
+    fn unsupported_structure_is_reported_not_solved() {
+        let mut p = Problem::cantilever(4, 2, 1).unwrap();
+        p.fixed.clear();
+        let sys = System::new(&p, 0.3).unwrap();
+        let e = sys.solve(&vec![1.0; p.element_count()]);
+        assert!(
+            matches!(e, Err(SolveError::NotPositiveDefinite(_))),
+            "{:?}",
+            e.err()
+        );
+    }
+}
