@@ -13,10 +13,13 @@
 use super::element::Element;
 use super::problem::{Analysis, Problem};
 use crate::Real;
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::Side;
+use faer::{Conj, Side};
 use thiserror::Error;
 
 /// Why a linear solve failed.
@@ -29,7 +32,7 @@ pub enum SolveError {
     /// mode free (a mechanism), or the stiffness contrast is so large that
     /// rounding destroyed definiteness.
     #[error("stiffness matrix is not positive definite (are the supports enough?): {0:?}")]
-    NotPositiveDefinite(faer::sparse::linalg::LltError),
+    NotPositiveDefinite(faer::linalg::cholesky::llt::factor::LltError),
 }
 
 /// Marks a `KE` entry that touches a fixed degree of freedom.
@@ -51,7 +54,7 @@ pub(crate) struct System {
     slots: Vec<u32>,
     /// `KE[a][b]` for the same pairs.
     ke_upper: Vec<Real>,
-    symbolic: SymbolicLlt<u32>,
+    symbolic: SymbolicCholesky<u32>,
     /// Load vector on the free degrees of freedom.
     rhs: Vec<Real>,
 }
@@ -169,8 +172,29 @@ impl System {
             }
         }
 
+        // Nested dissection of the node box: far less fill than AMD on 3-D
+        // grids (measured in docs/topopt.md).
+        let mut fwd = Vec::with_capacity(nfree);
+        for n in nested_dissection([sx, sy, sz]) {
+            for c in 0..dim {
+                let f = free_index[dim * n + c];
+                if f != NO_SLOT {
+                    fwd.push(f);
+                }
+            }
+        }
+        let mut inv = vec![0u32; nfree];
+        for (new, &old) in fwd.iter().enumerate() {
+            inv[old as usize] = new as u32;
+        }
         let pattern = SymbolicSparseColMatRef::new_checked(nfree, nfree, &col_ptr, None, &row_idx);
-        let symbolic = SymbolicLlt::try_new(pattern, Side::Upper).map_err(SolveError::Symbolic)?;
+        let symbolic = factorize_symbolic_cholesky(
+            pattern,
+            Side::Upper,
+            SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, nfree)),
+            Default::default(),
+        )
+        .map_err(SolveError::Symbolic)?;
 
         let mut rhs = vec![0.0; nfree];
         for &(d, v) in &problem.loads {
@@ -196,6 +220,11 @@ impl System {
     /// Free degrees of freedom.
     pub fn free_dofs(&self) -> usize {
         self.nfree
+    }
+
+    /// Entries of the Cholesky factor.
+    pub fn factor_entries(&self) -> usize {
+        self.symbolic.len_val()
     }
 
     /// Stored entries of the upper triangle.
@@ -230,10 +259,27 @@ impl System {
             &self.row_idx,
         );
         let k = SparseColMatRef::new(pattern, &values);
-        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), k, Side::Upper)
+        let par = faer::get_global_parallelism();
+        let mut factor = vec![0.0; self.symbolic.len_val()];
+        let mut work = MemBuffer::new(
+            self.symbolic
+                .factorize_numeric_llt_scratch::<Real>(par, Default::default())
+                .or(self.symbolic.solve_in_place_scratch::<Real>(1, par)),
+        );
+        let llt = self
+            .symbolic
+            .factorize_numeric_llt(
+                &mut factor,
+                k,
+                Side::Upper,
+                Default::default(),
+                par,
+                MemStack::new(&mut work),
+                Default::default(),
+            )
             .map_err(SolveError::NotPositiveDefinite)?;
         let mut x = faer::Col::<Real>::from_fn(self.nfree, |i| self.rhs[i]);
-        llt.solve_in_place(x.as_mat_mut());
+        llt.solve_in_place_with_conj(Conj::No, x.as_mat_mut(), par, MemStack::new(&mut work));
         Ok(self
             .free_index
             .iter()
@@ -283,6 +329,53 @@ impl System {
             })
             .collect()
     }
+}
+
+/// Nodes of an `s[0] × s[1] × s[2]` node box in nested-dissection order:
+/// split the longest side at its middle plane, order both halves
+/// recursively, then the plane (the separator, which couples them).
+fn nested_dissection(s: [usize; 3]) -> Vec<usize> {
+    fn recurse(lo: [usize; 3], hi: [usize; 3], s: [usize; 3], out: &mut Vec<usize>) {
+        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        if ext.contains(&0) {
+            return;
+        }
+        let axis = (0..3)
+            .max_by_key(|&a| (ext[a], usize::MAX - a))
+            .unwrap_or(0);
+        if ext[0] * ext[1] * ext[2] <= 32 || ext[axis] <= 2 {
+            for z in lo[2]..hi[2] {
+                for y in lo[1]..hi[1] {
+                    for x in lo[0]..hi[0] {
+                        out.push(x + s[0] * (y + s[1] * z));
+                    }
+                }
+            }
+            return;
+        }
+        let mid = lo[axis] + ext[axis] / 2;
+        let (mut left_hi, mut right_lo) = (hi, lo);
+        left_hi[axis] = mid;
+        right_lo[axis] = mid + 1;
+        recurse(lo, left_hi, s, out);
+        recurse(right_lo, hi, s, out);
+        let (mut plane_lo, mut plane_hi) = (lo, hi);
+        plane_lo[axis] = mid;
+        plane_hi[axis] = mid + 1;
+        recurse_flat(plane_lo, plane_hi, s, out);
+    }
+    fn recurse_flat(lo: [usize; 3], hi: [usize; 3], s: [usize; 3], out: &mut Vec<usize>) {
+        for z in lo[2]..hi[2] {
+            for y in lo[1]..hi[1] {
+                for x in lo[0]..hi[0] {
+                    out.push(x + s[0] * (y + s[1] * z));
+                }
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(s[0] * s[1] * s[2]);
+    recurse([0; 3], s, s, &mut out);
+    out
 }
 
 #[cfg(test)]
@@ -371,6 +464,15 @@ mod tests {
         check_against_dense(&Problem::mbb(6, 3, 1).unwrap());
         check_against_dense(&Problem::lbracket(6, 6, 1).unwrap());
         check_against_dense(&Problem::cantilever_3d(4, 2, 3).unwrap());
+    }
+
+    #[test]
+    fn nested_dissection_is_a_permutation() {
+        for s in [[1, 1, 1], [7, 3, 1], [9, 5, 4], [2, 17, 3]] {
+            let mut order = nested_dissection(s);
+            order.sort_unstable();
+            assert_eq!(order, (0..s[0] * s[1] * s[2]).collect::<Vec<_>>(), "{s:?}");
+        }
     }
 
     #[test]

@@ -184,6 +184,8 @@ pub struct Outcome {
     pub free_dofs: usize,
     /// Stored (upper-triangle) entries of the stiffness matrix.
     pub matrix_entries: usize,
+    /// Entries of its Cholesky factor (the fill the ordering left).
+    pub factor_entries: usize,
     /// Total wall time of the solves, seconds.
     pub solve_seconds: Real,
     /// Total wall time, seconds.
@@ -397,6 +399,7 @@ pub fn optimize(
         compliance,
         free_dofs: system.free_dofs(),
         matrix_entries: system.stored_entries(),
+        factor_entries: system.factor_entries(),
         solve_seconds: solve_total,
         seconds: started.elapsed().as_secs_f64(),
         problem: problem.clone(),

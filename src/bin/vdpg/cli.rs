@@ -62,6 +62,8 @@ enum Command {
     Stream(crate::stream::StreamArgs),
     /// Print the daemon's status.
     Status(crate::status::StatusArgs),
+    /// Topology-optimise a load case and write its orientation field.
+    Optimize(crate::optimize::OptimizeArgs),
 }
 
 /// Flags every pipeline process takes.
@@ -159,6 +161,7 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Publish(a) => crate::publish::run(a),
         Command::Stream(a) => crate::stream::run(a),
         Command::Status(a) => crate::status::run(a),
+        Command::Optimize(a) => crate::optimize::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");

@@ -5,6 +5,7 @@
 //! output file could not be written.
 
 mod cli;
+mod optimize;
 mod publish;
 mod serve;
 mod status;
