@@ -1,11 +1,13 @@
-//! Assembly of the global stiffness matrix and its solution by faer's sparse
-//! Cholesky factorisation.
+//! Assembly of the global stiffness matrix and its solution, by faer's
+//! supernodal sparse Cholesky factorisation or, for large 3-D meshes, by a
+//! Jacobi-preconditioned conjugate gradient method ([`LinearSolver`]).
 //!
 //! The sparsity pattern of a structured grid never changes, so it is built
 //! once, with, per element, the slot of each of its `KE` entries in the
-//! matrix; the symbolic factorisation (AMD ordering, supernodal structure)
-//! is computed once as well. Each optimisation iteration only refills the
-//! values and refactorises numerically.
+//! matrix; the symbolic factorisation (nested-dissection ordering of the
+//! node box, supernodal structure) is computed once as well. Each
+//! optimisation iteration only refills the values and refactorises
+//! numerically.
 //!
 //! Only the upper triangle of the free-free block is stored (faer reads the
 //! side it is told). Fixed degrees of freedom are removed, not penalised.
@@ -33,6 +35,53 @@ pub enum SolveError {
     /// rounding destroyed definiteness.
     #[error("stiffness matrix is not positive definite (are the supports enough?): {0:?}")]
     NotPositiveDefinite(faer::linalg::cholesky::llt::factor::LltError),
+    /// CG met a direction of non-positive curvature or a non-finite
+    /// residual: the matrix is not positive definite (a mechanism).
+    #[error("conjugate gradients broke down after {iterations} iterations (is the structure supported?)")]
+    CgBreakdown {
+        /// Iterations done.
+        iterations: usize,
+    },
+}
+
+/// How the linear systems are solved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinearSolver {
+    /// [`Cholesky`](Self::Cholesky) up to [`AUTO_CHOLESKY_MAX_DOFS`] free
+    /// degrees of freedom, [`Pcg`](Self::Pcg) with its default settings
+    /// above.
+    Auto,
+    /// faer's supernodal sparse Cholesky factorisation (exact to rounding).
+    /// Its fill grows quickly on 3-D meshes (docs/topopt.md).
+    Cholesky,
+    /// Conjugate gradients with a diagonal (Jacobi) preconditioner, started
+    /// from the previous iteration's displacements, stopping when the
+    /// residual is below `rel_tol` times the load's norm or after
+    /// `max_iterations`.
+    Pcg {
+        /// Relative residual tolerance, in (0, 1).
+        rel_tol: Real,
+        /// Iterations at most, at least 1.
+        max_iterations: usize,
+    },
+}
+
+/// Free degrees of freedom up to which [`LinearSolver::Auto`] factorises.
+pub const AUTO_CHOLESKY_MAX_DOFS: usize = 60_000;
+
+/// Default relative residual of [`LinearSolver::Pcg`] under `Auto`.
+pub const DEFAULT_PCG_TOLERANCE: Real = 1e-8;
+
+/// Default iteration cap of [`LinearSolver::Pcg`] under `Auto`.
+pub const DEFAULT_PCG_ITERATIONS: usize = 20_000;
+
+/// What one solve did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveStats {
+    /// CG iterations (0 for the Cholesky solver).
+    pub iterations: usize,
+    /// Final relative residual `|f − K·u| / |f|` (CG only, else 0).
+    pub relative_residual: Real,
 }
 
 /// Marks a `KE` entry that touches a fixed degree of freedom.
@@ -54,14 +103,19 @@ pub(crate) struct System {
     slots: Vec<u32>,
     /// `KE[a][b]` for the same pairs.
     ke_upper: Vec<Real>,
-    symbolic: SymbolicCholesky<u32>,
+    /// The symbolic Cholesky factorisation (Cholesky solver only).
+    symbolic: Option<SymbolicCholesky<u32>>,
+    /// Full (both triangles) pattern for CG: per row, its columns and the
+    /// upper-triangle slot holding each value (PCG solver only).
+    full: Option<FullPattern>,
+    solver: LinearSolver,
     /// Load vector on the free degrees of freedom.
     rhs: Vec<Real>,
 }
 
 impl System {
     /// Builds the pattern and the symbolic factorisation.
-    pub fn new(problem: &Problem, nu: Real) -> Result<Self, SolveError> {
+    pub fn new(problem: &Problem, nu: Real, solver: LinearSolver) -> Result<Self, SolveError> {
         let element = match problem.analysis {
             Analysis::PlaneStress { .. } => Element::plane_stress(nu),
             Analysis::Solid => Element::hexahedron(nu),
@@ -172,29 +226,21 @@ impl System {
             }
         }
 
-        // Nested dissection of the node box: far less fill than AMD on 3-D
-        // grids (measured in docs/topopt.md).
-        let mut fwd = Vec::with_capacity(nfree);
-        for n in nested_dissection([sx, sy, sz]) {
-            for c in 0..dim {
-                let f = free_index[dim * n + c];
-                if f != NO_SLOT {
-                    fwd.push(f);
-                }
-            }
-        }
-        let mut inv = vec![0u32; nfree];
-        for (new, &old) in fwd.iter().enumerate() {
-            inv[old as usize] = new as u32;
-        }
-        let pattern = SymbolicSparseColMatRef::new_checked(nfree, nfree, &col_ptr, None, &row_idx);
-        let symbolic = factorize_symbolic_cholesky(
-            pattern,
-            Side::Upper,
-            SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, nfree)),
-            Default::default(),
-        )
-        .map_err(SolveError::Symbolic)?;
+        let solver = match solver {
+            LinearSolver::Auto if nfree <= AUTO_CHOLESKY_MAX_DOFS => LinearSolver::Cholesky,
+            LinearSolver::Auto => LinearSolver::Pcg {
+                rel_tol: DEFAULT_PCG_TOLERANCE,
+                max_iterations: DEFAULT_PCG_ITERATIONS,
+            },
+            s => s,
+        };
+        let (symbolic, full) = if solver == LinearSolver::Cholesky {
+            let symbolic =
+                Self::symbolic(&free_index, nfree, dim, [sx, sy, sz], &col_ptr, &row_idx)?;
+            (Some(symbolic), None)
+        } else {
+            (None, Some(FullPattern::new(nfree, &col_ptr, &row_idx)))
+        };
 
         let mut rhs = vec![0.0; nfree];
         for &(d, v) in &problem.loads {
@@ -213,8 +259,48 @@ impl System {
             slots,
             ke_upper,
             symbolic,
+            full,
+            solver,
             rhs,
         })
+    }
+
+    fn symbolic(
+        free_index: &[u32],
+        nfree: usize,
+        dim: usize,
+        [sx, sy, sz]: [usize; 3],
+        col_ptr: &[u32],
+        row_idx: &[u32],
+    ) -> Result<SymbolicCholesky<u32>, SolveError> {
+        // Nested dissection of the node box: far less fill than AMD on 3-D
+        // grids (measured in docs/topopt.md).
+        let mut fwd = Vec::with_capacity(nfree);
+        for n in nested_dissection([sx, sy, sz]) {
+            for c in 0..dim {
+                let f = free_index[dim * n + c];
+                if f != NO_SLOT {
+                    fwd.push(f);
+                }
+            }
+        }
+        let mut inv = vec![0u32; nfree];
+        for (new, &old) in fwd.iter().enumerate() {
+            inv[old as usize] = new as u32;
+        }
+        let pattern = SymbolicSparseColMatRef::new_checked(nfree, nfree, col_ptr, None, row_idx);
+        factorize_symbolic_cholesky(
+            pattern,
+            Side::Upper,
+            SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, nfree)),
+            Default::default(),
+        )
+        .map_err(SolveError::Symbolic)
+    }
+
+    /// The solver in use (`Auto` resolved).
+    pub fn solver(&self) -> LinearSolver {
+        self.solver
     }
 
     /// Free degrees of freedom.
@@ -224,7 +310,7 @@ impl System {
 
     /// Entries of the Cholesky factor.
     pub fn factor_entries(&self) -> usize {
-        self.symbolic.len_val()
+        self.symbolic.as_ref().map_or(0, |s| s.len_val())
     }
 
     /// Stored entries of the upper triangle.
@@ -248,9 +334,65 @@ impl System {
     }
 
     /// Solves `K·u = f` for the element moduli and returns `u` on every
-    /// global degree of freedom (zero on fixed ones).
-    pub fn solve(&self, moduli: &[Real]) -> Result<Vec<Real>, SolveError> {
+    /// global degree of freedom (zero on fixed ones). `guess` (global
+    /// degrees of freedom) starts CG; the Cholesky solver ignores it.
+    pub fn solve(
+        &self,
+        moduli: &[Real],
+        guess: Option<&[Real]>,
+    ) -> Result<(Vec<Real>, SolveStats), SolveError> {
         let values = self.assemble(moduli);
+        let (x, stats) = match (&self.symbolic, &self.full, self.solver) {
+            (Some(symbolic), _, _) => (
+                self.cholesky(symbolic, &values)?,
+                SolveStats {
+                    iterations: 0,
+                    relative_residual: 0.0,
+                },
+            ),
+            (
+                None,
+                Some(full),
+                LinearSolver::Pcg {
+                    rel_tol,
+                    max_iterations,
+                },
+            ) => {
+                let x0: Vec<Real> = match guess {
+                    Some(g) => self
+                        .free_index
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, &f)| f != NO_SLOT)
+                        .map(|(d, _)| g[d])
+                        .collect(),
+                    None => vec![0.0; self.nfree],
+                };
+                full.pcg(
+                    &values,
+                    &self.col_ptr,
+                    &self.rhs,
+                    x0,
+                    rel_tol,
+                    max_iterations,
+                )?
+            }
+            _ => unreachable!("System::new sets up the solver it resolved"),
+        };
+        Ok((
+            self.free_index
+                .iter()
+                .map(|&f| if f == NO_SLOT { 0.0 } else { x[f as usize] })
+                .collect(),
+            stats,
+        ))
+    }
+
+    fn cholesky(
+        &self,
+        symbolic: &SymbolicCholesky<u32>,
+        values: &[Real],
+    ) -> Result<Vec<Real>, SolveError> {
         let pattern = SymbolicSparseColMatRef::new_checked(
             self.nfree,
             self.nfree,
@@ -258,16 +400,15 @@ impl System {
             None,
             &self.row_idx,
         );
-        let k = SparseColMatRef::new(pattern, &values);
+        let k = SparseColMatRef::new(pattern, values);
         let par = faer::get_global_parallelism();
-        let mut factor = vec![0.0; self.symbolic.len_val()];
+        let mut factor = vec![0.0; symbolic.len_val()];
         let mut work = MemBuffer::new(
-            self.symbolic
+            symbolic
                 .factorize_numeric_llt_scratch::<Real>(par, Default::default())
-                .or(self.symbolic.solve_in_place_scratch::<Real>(1, par)),
+                .or(symbolic.solve_in_place_scratch::<Real>(1, par)),
         );
-        let llt = self
-            .symbolic
+        let llt = symbolic
             .factorize_numeric_llt(
                 &mut factor,
                 k,
@@ -280,11 +421,7 @@ impl System {
             .map_err(SolveError::NotPositiveDefinite)?;
         let mut x = faer::Col::<Real>::from_fn(self.nfree, |i| self.rhs[i]);
         llt.solve_in_place_with_conj(Conj::No, x.as_mat_mut(), par, MemStack::new(&mut work));
-        Ok(self
-            .free_index
-            .iter()
-            .map(|&f| if f == NO_SLOT { 0.0 } else { x[f as usize] })
-            .collect())
+        Ok((0..self.nfree).map(|i| x[i]).collect())
     }
 
     /// Degrees of freedom of element `e`.
@@ -328,6 +465,140 @@ impl System {
                 }
             })
             .collect()
+    }
+}
+
+/// Both triangles of the symmetric matrix, row by row, for the CG product;
+/// values are read from the upper-triangle array through `slot`.
+struct FullPattern {
+    row_ptr: Vec<usize>,
+    cols: Vec<u32>,
+    slot: Vec<u32>,
+}
+
+impl FullPattern {
+    #[allow(clippy::needless_range_loop)] // CSC index form
+    fn new(n: usize, col_ptr: &[u32], row_idx: &[u32]) -> Self {
+        // Row i holds (i, j) for every stored (i, j) with i ≤ j and every
+        // stored (j, i) with j < i, i.e. upper entries of column j = i's
+        // mirror. Count, then fill.
+        let mut count = vec![0usize; n + 1];
+        for j in 0..n {
+            for k in col_ptr[j] as usize..col_ptr[j + 1] as usize {
+                let i = row_idx[k] as usize;
+                count[i] += 1;
+                if i != j {
+                    count[j] += 1;
+                }
+            }
+        }
+        let mut row_ptr = vec![0usize; n + 1];
+        for i in 0..n {
+            row_ptr[i + 1] = row_ptr[i] + count[i];
+        }
+        let mut next = row_ptr.clone();
+        let mut cols = vec![0u32; row_ptr[n]];
+        let mut slot = vec![0u32; row_ptr[n]];
+        for j in 0..n {
+            for k in col_ptr[j] as usize..col_ptr[j + 1] as usize {
+                let i = row_idx[k] as usize;
+                cols[next[i]] = j as u32;
+                slot[next[i]] = k as u32;
+                next[i] += 1;
+                if i != j {
+                    cols[next[j]] = i as u32;
+                    slot[next[j]] = k as u32;
+                    next[j] += 1;
+                }
+            }
+        }
+        Self {
+            row_ptr,
+            cols,
+            slot,
+        }
+    }
+
+    /// `y = K·x`, rows in parallel; `values` in this pattern's order.
+    fn apply(&self, values: &[Real], x: &[Real], y: &mut [Real]) {
+        use rayon::prelude::*;
+        y.par_chunks_mut(4096).enumerate().for_each(|(c, chunk)| {
+            for (o, yi) in chunk.iter_mut().enumerate() {
+                let i = c * 4096 + o;
+                let mut s = 0.0;
+                for k in self.row_ptr[i]..self.row_ptr[i + 1] {
+                    s += values[k] * x[self.cols[k] as usize];
+                }
+                *yi = s;
+            }
+        });
+    }
+
+    /// Jacobi-preconditioned conjugate gradients from `x`.
+    fn pcg(
+        &self,
+        values: &[Real],
+        col_ptr: &[u32],
+        b: &[Real],
+        mut x: Vec<Real>,
+        rel_tol: Real,
+        max_iterations: usize,
+    ) -> Result<(Vec<Real>, SolveStats), SolveError> {
+        let n = b.len();
+        let dot = |a: &[Real], b: &[Real]| a.iter().zip(b).map(|(x, y)| x * y).sum::<Real>();
+        // The diagonal is the last stored entry of each upper column.
+        let inv_diag: Vec<Real> = (0..n)
+            .map(|j| 1.0 / values[col_ptr[j + 1] as usize - 1])
+            .collect();
+        // Values in row order once, so the products read them in sequence.
+        let values: Vec<Real> = self.slot.iter().map(|&k| values[k as usize]).collect();
+        let values = &values[..];
+        let b_norm = dot(b, b).sqrt();
+        let mut r = vec![0.0; n];
+        self.apply(values, &x, &mut r);
+        for (ri, bi) in r.iter_mut().zip(b) {
+            *ri = bi - *ri;
+        }
+        let mut z: Vec<Real> = r.iter().zip(&inv_diag).map(|(a, d)| a * d).collect();
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let mut q = vec![0.0; n];
+        let mut iterations = 0;
+        let mut residual = dot(&r, &r).sqrt() / b_norm;
+        while residual > rel_tol && iterations < max_iterations {
+            self.apply(values, &p, &mut q);
+            let pq = dot(&p, &q);
+            if pq.is_nan() || pq <= 0.0 {
+                return Err(SolveError::CgBreakdown { iterations });
+            }
+            let alpha = rz / pq;
+            for (xi, pi) in x.iter_mut().zip(&p) {
+                *xi += alpha * pi;
+            }
+            for ((ri, zi), (qi, di)) in r.iter_mut().zip(z.iter_mut()).zip(q.iter().zip(&inv_diag))
+            {
+                *ri -= alpha * qi;
+                *zi = *ri * di;
+            }
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for (pi, zi) in p.iter_mut().zip(&z) {
+                *pi = zi + beta * *pi;
+            }
+            iterations += 1;
+            residual = dot(&r, &r).sqrt() / b_norm;
+        }
+        if !residual.is_finite() {
+            return Err(SolveError::CgBreakdown { iterations });
+        }
+        Ok((
+            x,
+            SolveStats {
+                iterations,
+                relative_residual: residual,
+            },
+        ))
     }
 }
 
@@ -408,14 +679,14 @@ mod tests {
         x
     }
 
-    fn check_against_dense(problem: &Problem) {
-        let sys = System::new(problem, 0.3).unwrap();
+    fn check_against_dense(problem: &Problem, solver: LinearSolver) {
+        let sys = System::new(problem, 0.3, solver).unwrap();
         let nel = problem.element_count();
         // Varied moduli so every element matters.
         let moduli: Vec<Real> = (0..nel)
             .map(|e| 0.1 + (e as Real * 0.37).sin().abs())
             .collect();
-        let u = sys.solve(&moduli).unwrap();
+        let (u, _) = sys.solve(&moduli, None).unwrap();
         // Dense global matrix assembled directly from KE, then reduced.
         let ndofs = problem.dof_count();
         let n = sys.element.ndof;
@@ -461,9 +732,15 @@ mod tests {
 
     #[test]
     fn sparse_cholesky_matches_dense_solve() {
-        check_against_dense(&Problem::mbb(6, 3, 1).unwrap());
-        check_against_dense(&Problem::lbracket(6, 6, 1).unwrap());
-        check_against_dense(&Problem::cantilever_3d(4, 2, 3).unwrap());
+        let pcg = LinearSolver::Pcg {
+            rel_tol: 1e-14,
+            max_iterations: 10_000,
+        };
+        for solver in [LinearSolver::Cholesky, pcg, LinearSolver::Auto] {
+            check_against_dense(&Problem::mbb(6, 3, 1).unwrap(), solver);
+            check_against_dense(&Problem::lbracket(6, 6, 1).unwrap(), solver);
+            check_against_dense(&Problem::cantilever_3d(4, 2, 3).unwrap(), solver);
+        }
     }
 
     #[test]
@@ -479,8 +756,8 @@ mod tests {
     fn unsupported_structure_is_reported_not_solved() {
         let mut p = Problem::cantilever(4, 2, 1).unwrap();
         p.fixed.clear();
-        let sys = System::new(&p, 0.3).unwrap();
-        let e = sys.solve(&vec![1.0; p.element_count()]);
+        let sys = System::new(&p, 0.3, LinearSolver::Cholesky).unwrap();
+        let e = sys.solve(&vec![1.0; p.element_count()], None);
         assert!(
             matches!(e, Err(SolveError::NotPositiveDefinite(_))),
             "{:?}",

@@ -44,7 +44,7 @@ pub mod fem;
 pub mod principal;
 mod problem;
 
-pub use fem::SolveError;
+pub use fem::{LinearSolver, SolveError, SolveStats};
 pub use problem::{default_dims, Analysis, Problem, ProblemError, PROBLEM_NAMES};
 
 use crate::field::{FieldError, OrientationField};
@@ -81,6 +81,9 @@ pub struct Options {
     /// Stop when the largest density change of an iteration is below this,
     /// positive; 0.01 as in top88.
     pub tolerance: Real,
+    /// Linear solver; [`LinearSolver::Auto`] (sparse Cholesky, or PCG on
+    /// large meshes).
+    pub solver: LinearSolver,
 }
 
 impl Default for Options {
@@ -95,6 +98,7 @@ impl Default for Options {
             poisson: 0.3,
             max_iterations: 200,
             tolerance: 0.01,
+            solver: LinearSolver::Auto,
         }
     }
 }
@@ -137,6 +141,8 @@ pub struct Iteration<'a> {
     pub seconds: Real,
     /// Wall time of assembly, factorisation and solve, seconds.
     pub solve_seconds: Real,
+    /// What the linear solver did.
+    pub solve: SolveStats,
     /// The physical densities that were analysed, one per mesh element.
     pub densities: &'a [Real],
     /// Their displacements, one per degree of freedom.
@@ -184,8 +190,13 @@ pub struct Outcome {
     pub free_dofs: usize,
     /// Stored (upper-triangle) entries of the stiffness matrix.
     pub matrix_entries: usize,
-    /// Entries of its Cholesky factor (the fill the ordering left).
+    /// Entries of its Cholesky factor (the fill the ordering left; 0 with
+    /// PCG).
     pub factor_entries: usize,
+    /// The solver used (`Auto` resolved).
+    pub solver: LinearSolver,
+    /// CG iterations over all solves (0 with Cholesky).
+    pub cg_iterations: usize,
     /// Total wall time of the solves, seconds.
     pub solve_seconds: Real,
     /// Total wall time, seconds.
@@ -273,6 +284,24 @@ pub fn optimize(
         "at least 1",
     )?;
     check("tolerance", o.tolerance, o.tolerance > 0.0, "positive")?;
+    if let LinearSolver::Pcg {
+        rel_tol,
+        max_iterations,
+    } = o.solver
+    {
+        check(
+            "solver rel_tol",
+            rel_tol,
+            rel_tol > 0.0 && rel_tol < 1.0,
+            "in (0, 1)",
+        )?;
+        check(
+            "solver max_iterations",
+            max_iterations as Real,
+            max_iterations >= 1,
+            "at least 1",
+        )?;
+    }
     let nel = problem.element_count();
     if problem.passive_void.len() != nel {
         return Err(OptimizeError::BadProblem(
@@ -296,7 +325,7 @@ pub fn optimize(
     }
 
     let started = Instant::now();
-    let system = fem::System::new(problem, o.poisson)?;
+    let system = fem::System::new(problem, o.poisson, o.solver)?;
     let filter = Filter::new(problem, o.filter_radius);
     let target = volfrac * active.len() as Real;
     let design_volume = |x: &[Real]| active.iter().map(|&e| x[e]).sum::<Real>();
@@ -314,13 +343,15 @@ pub fn optimize(
     let mut history = Vec::new();
     let mut solve_total = 0.0;
     let mut converged = false;
+    let mut previous: Option<Vec<Real>> = None;
+    let mut cg_total = 0;
     let modulus = |d: Real| o.e_min + d.powf(o.penalty) * (o.e0 - o.e_min);
 
     for index in 1..=o.max_iterations {
         let t = Instant::now();
         let moduli: Vec<Real> = phys.iter().map(|&d| modulus(d)).collect();
         let ts = Instant::now();
-        let u = system.solve(&moduli)?;
+        let (u, stats) = system.solve(&moduli, previous.as_deref())?;
         let solve_seconds = ts.elapsed().as_secs_f64();
         solve_total += solve_seconds;
         let energies = system.element_energies(&u);
@@ -367,11 +398,14 @@ pub fn optimize(
             change,
             seconds: t.elapsed().as_secs_f64(),
             solve_seconds,
+            solve: stats,
             densities: &phys,
             displacements: &u,
             problem,
             system: &system,
         });
+        cg_total += stats.iterations;
+        previous = Some(u);
         x = x_new;
         phys = phys_new;
         if change < o.tolerance {
@@ -382,7 +416,8 @@ pub fn optimize(
     // Analyse the final densities, so the field's stresses belong to them.
     let moduli: Vec<Real> = phys.iter().map(|&d| modulus(d)).collect();
     let ts = Instant::now();
-    let displacements = system.solve(&moduli)?;
+    let (displacements, stats) = system.solve(&moduli, previous.as_deref())?;
+    cg_total += stats.iterations;
     solve_total += ts.elapsed().as_secs_f64();
     let compliance = system
         .element_energies(&displacements)
@@ -400,6 +435,8 @@ pub fn optimize(
         free_dofs: system.free_dofs(),
         matrix_entries: system.stored_entries(),
         factor_entries: system.factor_entries(),
+        solver: system.solver(),
+        cg_iterations: cg_total,
         solve_seconds: solve_total,
         seconds: started.elapsed().as_secs_f64(),
         problem: problem.clone(),

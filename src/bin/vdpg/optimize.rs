@@ -4,7 +4,7 @@ use crate::cli::{write_atomic, Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUT
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
-use vdpg::topopt::{self, Options, Problem};
+use vdpg::topopt::{self, LinearSolver, Options, Problem};
 use vdpg::OrientationField;
 
 /// Flags of `vdpg optimize`.
@@ -55,6 +55,16 @@ pub(crate) struct OptimizeArgs {
     /// Stop when the largest density change falls below this.
     #[arg(long, default_value_t = Options::default().tolerance)]
     tol: f64,
+    /// Linear solver: auto (Cholesky up to 60000 free dofs, else pcg),
+    /// cholesky or pcg.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "cholesky", "pcg"])]
+    solver: String,
+    /// Relative residual at which PCG stops.
+    #[arg(long, default_value_t = topopt::fem::DEFAULT_PCG_TOLERANCE)]
+    cg_tol: f64,
+    /// PCG iterations at most per solve.
+    #[arg(long, default_value_t = topopt::fem::DEFAULT_PCG_ITERATIONS)]
+    cg_max_iter: usize,
     /// Density at or above which an element of the field is solid.
     #[arg(long, default_value_t = vdpg::field::DEFAULT_SOLID_THRESHOLD)]
     threshold: f64,
@@ -134,6 +144,20 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
         poisson: a.nu,
         max_iterations: a.max_iter,
         tolerance: a.tol,
+        solver: match a.solver.as_str() {
+            "cholesky" => LinearSolver::Cholesky,
+            "pcg" => LinearSolver::Pcg {
+                rel_tol: a.cg_tol,
+                max_iterations: a.cg_max_iter,
+            },
+            _ if a.cg_tol != topopt::fem::DEFAULT_PCG_TOLERANCE
+                || a.cg_max_iter != topopt::fem::DEFAULT_PCG_ITERATIONS =>
+            {
+                return Err(anyhow!("--cg-tol and --cg-max-iter need --solver pcg"))
+                    .code(EXIT_INPUT)
+            }
+            _ => LinearSolver::Auto,
+        },
         ..Options::default()
     };
     if !a.quiet {
@@ -155,8 +179,13 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     let mut write_error: Option<Failure> = None;
     let outcome = topopt::optimize(&problem, &options, &mut |it| {
         if !a.quiet {
+            let cg = if it.solve.iterations > 0 {
+                format!(", {} CG iterations", it.solve.iterations)
+            } else {
+                String::new()
+            };
             println!(
-                "  it {:4}  compliance {:14.6}  volume {:.4}  change {:.4}  ({:.3} s, solve {:.3} s)",
+                "  it {:4}  compliance {:14.6}  volume {:.4}  change {:.4}  ({:.3} s, solve {:.3} s{cg})",
                 it.index, it.compliance, it.volume_fraction, it.change, it.seconds, it.solve_seconds
             );
         }
@@ -187,7 +216,8 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     if !a.quiet {
         println!(
             "{} after {} iterations: compliance {:.6}, {} of {} elements solid; \
-             {:.2} s ({:.2} s in solves, {} free dofs, {} matrix entries, {} in the factor); wrote {}",
+             {:.2} s ({:.2} s in solves, {:?}, {} free dofs, {} matrix entries, {} in the factor, \
+             {} CG iterations); wrote {}",
             if outcome.converged {
                 "converged"
             } else {
@@ -199,9 +229,11 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
             field.grid().element_count(),
             outcome.seconds,
             outcome.solve_seconds,
+            outcome.solver,
             outcome.free_dofs,
             outcome.matrix_entries,
             outcome.factor_entries,
+            outcome.cg_iterations,
             a.output.display()
         );
     }
