@@ -23,6 +23,9 @@
 //! 8. [`order`] — layers by Z and a short-travel order per layer;
 //! 9. [`gcode::emit`] with a [`printer`] profile — printable G-code.
 //!
+//! [`topopt`] is the producer of fields: a SIMP topology optimiser on the
+//! same grid whose result carries principal stress directions.
+//!
 //! The library is pure: no files, processes or IPC. The `vdpg` binary and the
 //! `vdpg-ipc` crate sit on top of it.
 //!

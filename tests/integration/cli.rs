@@ -172,3 +172,89 @@ fn unwritable_output_fails_with_code_4() {
     );
     assert_eq!(out.status.code(), Some(4), "{}", text(&out));
 }
+
+#[test]
+fn optimize_writes_iterations_and_a_plannable_field() {
+    let dir = scratch_dir("cli_optimize");
+    let out = vdpg(
+        &dir,
+        &[
+            "optimize",
+            "--case",
+            "mbb",
+            "--nelx",
+            "20",
+            "--nely",
+            "4",
+            "--nelz",
+            "2",
+            "--max-iter",
+            "12",
+            "--every",
+            "5",
+            "-o",
+            "out/f.json",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        out.stdout.is_empty(),
+        "--quiet prints nothing: {}",
+        text(&out)
+    );
+    for name in ["f-0005.json", "f-0010.json", "f.json"] {
+        let t = std::fs::read_to_string(dir.join("out").join(name)).unwrap();
+        let f = vdpg::io::field_from_json(&t, 0.5).unwrap();
+        assert_eq!(f.grid().dims(), [20, 4, 2], "{name}");
+        assert_eq!(f.grid().element_size(), 4.0);
+    }
+    assert!(!dir.join("out/f-0015.json").exists());
+    let a = std::fs::read_to_string(dir.join("out/f-0005.json")).unwrap();
+    let b = std::fs::read_to_string(dir.join("out/f-0010.json")).unwrap();
+    assert_ne!(a, b, "iterations differ");
+    let out = vdpg(
+        &dir,
+        &["plan", "--field", "out/f.json", "--no-metrics", "--quiet"],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    // A compliance line per iteration without --quiet.
+    let out = vdpg(
+        &dir,
+        &[
+            "optimize",
+            "--nelx",
+            "12",
+            "--nely",
+            "3",
+            "--max-iter",
+            "3",
+            "-o",
+            "out/g.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        s.lines().filter(|l| l.contains("compliance")).count(),
+        4,
+        "{s}"
+    );
+    // Bad input: exit code 3, nothing written.
+    let out = vdpg(
+        &dir,
+        &[
+            "optimize",
+            "--volfrac",
+            "1.5",
+            "-o",
+            "out/h.json",
+            "--quiet",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(text(&out).contains("volume_fraction"), "{}", text(&out));
+    assert!(!dir.join("out/h.json").exists());
+    let out = vdpg(&dir, &["optimize", "--case", "nope", "-o", "out/h.json"]);
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+}
