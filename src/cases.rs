@@ -98,6 +98,14 @@
 //!
 //! The benches use [`BENCH3D_DIMS`] with element size 1.
 //!
+//! # The optimised MBB beam ([`mbb_optimized`], case `mbb-opt`)
+//!
+//! The same 60 × 8 × 1 grid of edge 4 and the same supports and load as
+//! [`mbb`], but designed by the built-in topology optimiser
+//! ([`crate::topopt`], default options, volume fraction 208/480): physical
+//! densities and the principal stress direction of largest magnitude per
+//! element. Computed on demand (well under a second), deterministic.
+//!
 //! # The block ([`block`])
 //!
 //! A fully solid box (density 1 everywhere) with one uniform orientation,
@@ -109,7 +117,7 @@ use crate::{Real, Vec3};
 use thiserror::Error;
 
 /// Names accepted by [`by_name`].
-pub const CASE_NAMES: &[&str] = &["mbb", "block", "bench3d"];
+pub const CASE_NAMES: &[&str] = &["mbb", "block", "bench3d", "mbb-opt"];
 
 /// Elements of the MBB beam along x, y and z (the paper's mesh).
 pub const MBB_DIMS: [usize; 3] = [60, 8, 1];
@@ -150,12 +158,14 @@ pub enum CaseError {
 }
 
 /// A built-in case by name, for the command line: `mbb` ([`mbb`]), `block`
-/// ([`block`] of [`BLOCK_DIMS`], element size 1, orientation +x) or `bench3d`
-/// ([`bench3d`] of [`BENCH3D_DIMS`], element size 1). Names are matched
+/// ([`block`] of [`BLOCK_DIMS`], element size 1, orientation +x), `bench3d`
+/// ([`bench3d`] of [`BENCH3D_DIMS`], element size 1) or `mbb-opt`
+/// ([`mbb_optimized`]). Names are matched
 /// exactly. Every case is built with `solid_threshold`.
 pub fn by_name(name: &str, solid_threshold: Real) -> Result<OrientationField, CaseError> {
     let (case, result): (&'static str, _) = match name {
         "mbb" => ("mbb", mbb(solid_threshold)),
+        "mbb-opt" => ("mbb-opt", mbb_optimized(solid_threshold)),
         "block" => {
             let [nx, ny, nz] = BLOCK_DIMS;
             (
@@ -304,6 +314,22 @@ pub fn mbb(solid_threshold: Real) -> Result<OrientationField, FieldError> {
         .collect();
     let orientations = model.stress.iter().map(principal_direction).collect();
     OrientationField::new(grid, densities, orientations, solid_threshold)
+}
+
+/// The MBB beam designed by the built-in topology optimiser, as described
+/// in the [module documentation](self): `vdpg optimize --case mbb` run in
+/// place, its field built with `solid_threshold`.
+///
+/// # Panics
+///
+/// Only if the optimiser refuses its own fixed, valid problem (a bug).
+pub fn mbb_optimized(solid_threshold: Real) -> Result<OrientationField, FieldError> {
+    use crate::topopt::{optimize, Options, Problem};
+    let [nx, ny, nz] = MBB_DIMS;
+    let problem = Problem::mbb(nx, ny, nz).expect("the MBB mesh is valid");
+    let outcome = optimize(&problem, &Options::default(), &mut |_| {})
+        .expect("the built-in MBB problem is valid and supported");
+    outcome.field(MBB_ELEMENT_SIZE, solid_threshold)
 }
 
 /// Plane stress `[σx, σy, τxy]`.
@@ -649,6 +675,27 @@ mod tests {
     }
 
     #[test]
+    fn optimized_mbb_is_the_papers_grid_with_a_symmetric_design() {
+        let f = by_name("mbb-opt", 0.5).unwrap();
+        assert_eq!(f.grid().dims(), MBB_DIMS);
+        assert_eq!(f.grid().element_size(), MBB_ELEMENT_SIZE);
+        // Close to the paper's 208 solid elements (the volume constraint is
+        // on densities, not on the thresholded count).
+        let solid = f.solid_count();
+        assert!((180..=240).contains(&solid), "{solid}");
+        for iy in 0..8 {
+            for ix in 0..60 {
+                let (a, b) = (ix + 60 * iy, 59 - ix + 60 * iy);
+                assert!((f.densities()[a] - f.densities()[b]).abs() < 1e-6);
+            }
+        }
+        // The supports and the load point are solid.
+        for i in [0, 59, 29 + 60 * 7, 30 + 60 * 7] {
+            assert!(f.is_solid(i), "{i}");
+        }
+    }
+
+    #[test]
     fn block_is_uniform_and_solid() {
         let f = block(3, 2, 2, 0.5, Vec3::new(0.0, 2.0, 0.0)).unwrap();
         assert_eq!(f.solid_count(), 12);
@@ -700,7 +747,7 @@ mod tests {
         let e = by_name("mmb", 0.5).unwrap_err();
         let msg = e.to_string();
         assert!(
-            msg.contains("mmb") && msg.contains("mbb, block, bench3d"),
+            msg.contains("mmb") && msg.contains("mbb, block, bench3d, mbb-opt"),
             "{msg}"
         );
         let e = by_name("block", 1.5).unwrap_err();
