@@ -71,6 +71,8 @@ enum Command {
     /// Run the whole pipeline on the MBB beam: producer, daemon and
     /// streamer as separate processes; writes G-code and a preview.
     Demo(crate::demo::DemoArgs),
+    /// Topology-optimise a load case and write its orientation field.
+    Optimize(crate::optimize::OptimizeArgs),
 }
 
 /// Flags every pipeline process takes.
@@ -204,6 +206,7 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Status(a) => crate::status::run(a),
         Command::ExportStl(a) => crate::export_stl::run(a),
         Command::Demo(a) => crate::demo::run(a),
+        Command::Optimize(a) => crate::optimize::run(a),
         Command::Cases => {
             for name in cases::CASE_NAMES {
                 println!("{name}");

@@ -9,6 +9,7 @@ mod checkpoint;
 mod cli;
 mod demo;
 mod export_stl;
+mod optimize;
 mod publish;
 mod serve;
 mod status;
