@@ -15,10 +15,12 @@
 //! * paths (world coordinates, like the grid's origin) are polylines of width
 //!   [`PreviewOptions::road_width`] in model units, drawn with some
 //!   transparency so overlaps show, lowest first, each coloured by its mean z
-//!   on the viridis ramp over the range of all paths' mean z;
+//!   on the viridis ramp over the range of all paths' mean z — or, with
+//!   [`PathColour::Alignment`], each segment by its angle to the field
+//!   (0°–90°, grey outside the solid);
 //! * a title line gives the grid, the solid count and the path counts (plus
-//!   [`PreviewOptions::title`]), and a legend below the drawing maps z to
-//!   colour.
+//!   [`PreviewOptions::title`]), and a legend below the drawing maps z (or
+//!   the angle) to colour.
 //!
 //! Coordinates are in pixels with two decimals. Non-finite path points are
 //! skipped, and nonsensical options fall back to their defaults, so any input
@@ -51,6 +53,22 @@ pub struct PreviewOptions {
     pub layer_height: Real,
     /// Draw the element orientations (default true).
     pub show_orientations: bool,
+    /// What the path colour shows (default [`PathColour::Layer`]).
+    pub colour: PathColour,
+}
+
+/// What the colour of a path shows in [`svg`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PathColour {
+    /// The path's mean z on the viridis ramp over all paths' range.
+    #[default]
+    Layer,
+    /// Per segment, the angle between the segment and the orientation of
+    /// the solid element at its midpoint, folded into [0°, 90°] (as
+    /// `metrics` measures alignment), on the viridis ramp from 0° to 90°
+    /// in 1° steps; segments whose midpoint is not in a solid element are
+    /// grey.
+    Alignment,
 }
 
 impl Default for PreviewOptions {
@@ -63,6 +81,7 @@ impl Default for PreviewOptions {
             layer: None,
             layer_height: 0.7 * 0.75_f64.sqrt(),
             show_orientations: true,
+            colour: PathColour::Layer,
         }
     }
 }
@@ -94,6 +113,7 @@ impl PreviewOptions {
             layer: self.layer.filter(|z| z.is_finite()),
             layer_height: positive(self.layer_height, d.layer_height),
             show_orientations: self.show_orientations,
+            colour: self.colour,
         }
     }
 }
@@ -121,6 +141,55 @@ const VIRIDIS: [[u8; 3]; 11] = [
     [0xbd, 0xdf, 0x26],
     [0xfd, 0xe7, 0x25],
 ];
+
+/// Colour of segments outside the solid (alignment view).
+const GREY: &str = "9a9a9a";
+
+/// Alignment bins (degrees) of the alignment view.
+const ANGLE_STEP: Real = 1.0;
+
+/// Draws `path` segment by segment, coloured by alignment, merging runs of
+/// segments of the same colour into one polyline.
+fn draw_aligned(out: &mut String, field: &OrientationField, view: &View, path: &[Vec3]) {
+    let grid = field.grid();
+    let pts: Vec<Vec3> = path.iter().copied().filter(|p| p.is_finite()).collect();
+    let mut run: Option<(String, String)> = None; // (colour, points)
+    let flush = |out: &mut String, run: &mut Option<(String, String)>| {
+        if let Some((c, p)) = run.take() {
+            let _ = writeln!(out, r#"<polyline stroke="{c}" points="{p}"/>"#);
+        }
+    };
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let u = b - a;
+        let (Some((ax, ay)), Some((bx, by))) = (view.map(a.x, a.y), view.map(b.x, b.y)) else {
+            flush(out, &mut run);
+            continue;
+        };
+        let colour = match field.solid_element_at_local(grid.to_local((a + b) / 2.0)) {
+            Some(i) if u.length() > 0.0 => {
+                let o = field.orientations()[i];
+                let angle = u.cross(o).length().atan2(u.dot(o).abs()).to_degrees();
+                let bin = (angle / ANGLE_STEP).round() * ANGLE_STEP;
+                viridis(bin / 90.0)
+            }
+            _ => format!("#{GREY}"),
+        };
+        match &mut run {
+            Some((c, p)) if *c == colour => {
+                let _ = write!(p, " {},{}", f2(bx), f2(by));
+            }
+            _ => {
+                flush(out, &mut run);
+                run = Some((
+                    colour,
+                    format!("{},{} {},{}", f2(ax), f2(ay), f2(bx), f2(by)),
+                ));
+            }
+        }
+    }
+    flush(out, &mut run);
+}
 
 /// Viridis colour at `t` in `[0, 1]` (clamped), as `#rrggbb`.
 fn viridis(t: Real) -> String {
@@ -391,6 +460,10 @@ pub fn svg(field: &OrientationField, paths: &[Vec<Vec3>], opts: &PreviewOptions)
         f2(opts.path_opacity)
     );
     for (z, path) in &drawn {
+        if opts.colour == PathColour::Alignment {
+            draw_aligned(&mut out, field, &view, path);
+            continue;
+        }
         let mut points = String::new();
         let mut last: Option<(String, String)> = None;
         let mut count = 0;
@@ -444,12 +517,25 @@ pub fn svg(field: &OrientationField, paths: &[Vec<Vec3>], opts: &PreviewOptions)
         out.push_str("</linearGradient></defs>\n");
         let label_x = MARGIN;
         let bar_x = MARGIN + 70.0;
+        let aligned = opts.colour == PathColour::Alignment;
+        let (zmin, zmax) = if aligned { (0.0, 90.0) } else { (zmin, zmax) };
         let _ = writeln!(
             out,
-            r#"<text x="{}" y="{}">path z</text>"#,
+            r#"<text x="{}" y="{}">{}</text>"#,
             f2(label_x),
-            f2(y + 14.0)
+            f2(y + 14.0),
+            if aligned { "angle \u{b0}" } else { "path z" }
         );
+        if aligned {
+            let _ = writeln!(
+                out,
+                r##"<rect x="{}" y="{}" width="36" height="18" fill="#{GREY}"/><text x="{}" y="{}">outside the solid</text>"##,
+                f2(bar_x + bar_w + 24.0),
+                f2(y),
+                f2(bar_x + bar_w + 66.0),
+                f2(y + 14.0)
+            );
+        }
         if zmax > zmin {
             let _ = writeln!(
                 out,
@@ -617,6 +703,45 @@ mod tests {
     }
 
     #[test]
+    fn alignment_colours_each_segment_by_its_angle_to_the_field() {
+        // Field along +X on a 10 × 5 block: a path along X, then turning
+        // to 45°, then to Y, then leaving the part.
+        let f = cases::block(10, 5, 1, 1.0, Vec3::X).unwrap();
+        let path = vec![
+            Vec3::new(1.0, 1.0, 0.5),
+            Vec3::new(3.0, 1.0, 0.5),
+            Vec3::new(4.0, 2.0, 0.5),
+            Vec3::new(4.0, 4.0, 0.5),
+            Vec3::new(4.0, 7.0, 0.5),
+        ];
+        let opts = PreviewOptions {
+            colour: PathColour::Alignment,
+            ..Default::default()
+        };
+        let picture = svg(&f, std::slice::from_ref(&path), &opts);
+        let (_, text) = parse(&picture);
+        assert!(
+            text.contains("angle") && text.contains("outside the solid"),
+            "{text}"
+        );
+        let strokes: Vec<&str> = polylines(&picture)
+            .iter()
+            .map(|l| l.split('"').nth(1).unwrap())
+            .collect();
+        // 0°, 45°, 90° inside; the last segment's midpoint (4, 5.5) is
+        // outside the grid.
+        assert_eq!(
+            strokes,
+            [viridis(0.0), viridis(0.5), viridis(1.0), format!("#{GREY}")]
+        );
+        // Flipping the field's signs changes no path colour.
+        assert_eq!(
+            polylines(&svg(&f.flipped(), &[path], &opts)),
+            polylines(&picture)
+        );
+    }
+
+    #[test]
     fn layer_option_selects_paths_by_mean_z() {
         let f = cases::block(10, 5, 2, 1.0, Vec3::X).unwrap();
         let path = |z: Real| vec![Vec3::new(1.0, 1.0, z), Vec3::new(5.0, 2.0, z)];
@@ -675,8 +800,14 @@ mod tests {
             layer: Some(Real::INFINITY),
             layer_height: 0.0,
             show_orientations: true,
+            colour: PathColour::Layer,
         };
         let s = svg(&f, &paths, &opts);
+        let aligned = PreviewOptions {
+            colour: PathColour::Alignment,
+            ..opts.clone()
+        };
+        parse(&svg(&f, &paths, &aligned));
         let (counts, _) = parse(&s);
         // A one-point path is a dot; the absurd point is left out.
         assert_eq!(counts["polyline"], 2);

@@ -114,6 +114,10 @@ struct PlanArgs {
     /// mean Z lies within half a layer of it).
     #[arg(long, value_name = "Z", requires = "svg")]
     layer: Option<f64>,
+    /// Colour the SVG's paths by layer (mean Z) or, per segment, by the
+    /// alignment error against the field (0-90°).
+    #[arg(long, value_name = "BY", default_value = "layer", value_parser = ["layer", "alignment"], requires = "svg")]
+    colour_by: String,
     /// Write the G-code (Marlin/RepRap flavour, Klipper-compatible): paths
     /// ordered by layer with short travels, placed on the printer's bed.
     #[arg(long, short = 'o', visible_alias = "gcode", value_name = "FILE")]
@@ -394,6 +398,11 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             road_width: params.d_sep(),
             layer: args.layer,
             layer_height: layer_height(params),
+            colour: if args.colour_by == "alignment" {
+                preview::PathColour::Alignment
+            } else {
+                preview::PathColour::Layer
+            },
             ..Default::default()
         };
         write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
