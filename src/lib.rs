@@ -23,6 +23,11 @@
 //! 8. [`order`] — layers by Z and a short-travel order per layer;
 //! 9. [`gcode::emit`] with a [`printer`] profile — printable G-code.
 //!
+//! Beside the pipeline: [`baseline`] lays the standard-slicer reference
+//! (rectilinear ±45° roads on the same layers, ignoring the field) for
+//! "field-aligned vs standard" comparisons, and [`stl`] writes the solid as
+//! a closed mesh for a real slicer.
+//!
 //! The library is pure: no files, processes or IPC. The `vdpg` binary and the
 //! `vdpg-ipc` crate sit on top of it.
 //!

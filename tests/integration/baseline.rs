@@ -181,3 +181,39 @@ fn metrics_offset_flag_explicit_fit_and_bad() {
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("three numbers"));
 }
+
+#[test]
+fn a_non_planar_plan_has_no_baseline_but_its_other_outputs() {
+    let dir = scratch_dir("baseline_non_planar");
+    // A solid block whose orientation climbs at 45° in XZ: paths change Z.
+    let (nx, ny, nz) = (4, 2, 4);
+    let n = nx * ny * nz;
+    let field = format!(
+        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":2.0,"origin":[0,0,0],"densities":[{}],"orientations":[{}]}}"#,
+        vec!["1.0"; n].join(","),
+        vec!["[0.70710678,0.0,0.70710678]"; n].join(",")
+    );
+    std::fs::write(dir.join("tilted.json"), field).unwrap();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--field",
+            "tilted.json",
+            "--baseline-gcode",
+            "base.gcode",
+            "--summary",
+            "summary.json",
+            "--no-metrics",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("no baseline"), "{stdout}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("not writing base.gcode") && err.contains("not planar"),
+        "{err}"
+    );
+    assert!(dir.join("summary.json").exists() && !dir.join("base.gcode").exists());
+}
