@@ -217,3 +217,37 @@ fn a_non_planar_plan_has_no_baseline_but_its_other_outputs() {
     );
     assert!(dir.join("summary.json").exists() && !dir.join("base.gcode").exists());
 }
+
+#[test]
+fn png_preview_is_a_png_of_the_svgs_size() {
+    let dir = scratch_dir("png_preview");
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--svg",
+            "p.svg",
+            "--png",
+            "p.png",
+            "--colour-by",
+            "alignment",
+            "--no-metrics",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let png = std::fs::read(dir.join("p.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert_eq!(&png[12..16], b"IHDR");
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let height = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    let svg = std::fs::read_to_string(dir.join("p.svg")).unwrap();
+    let attr = |name: &str| -> f64 {
+        let start = svg.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
+        svg[start..].split('"').next().unwrap().parse().unwrap()
+    };
+    assert_eq!(width as f64, attr("width").round());
+    assert_eq!(height as f64, attr("height").round());
+}

@@ -110,13 +110,16 @@ struct PlanArgs {
     /// Write an SVG preview (XY projection, paths coloured by layer).
     #[arg(long, value_name = "FILE")]
     svg: Option<PathBuf>,
-    /// Draw only the layer around this Z in the SVG preview (paths whose
-    /// mean Z lies within half a layer of it).
-    #[arg(long, value_name = "Z", requires = "svg")]
+    /// The same preview as PNG (rendered from the SVG with resvg).
+    #[arg(long, value_name = "FILE")]
+    png: Option<PathBuf>,
+    /// Draw only the layer around this Z in the preview (paths whose mean
+    /// Z lies within half a layer of it).
+    #[arg(long, value_name = "Z")]
     layer: Option<f64>,
-    /// Colour the SVG's paths by layer (mean Z) or, per segment, by the
+    /// Colour the preview's paths by layer (mean Z) or, per segment, by the
     /// alignment error against the field (0-90°).
-    #[arg(long, value_name = "BY", default_value = "layer", value_parser = ["layer", "alignment"], requires = "svg")]
+    #[arg(long, value_name = "BY", default_value = "layer", value_parser = ["layer", "alignment"])]
     colour_by: String,
     /// Write the G-code (Marlin/RepRap flavour, Klipper-compatible): paths
     /// ordered by layer with short travels, placed on the printer's bed.
@@ -382,7 +385,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         );
         write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)?;
     }
-    if let Some(path) = &args.svg {
+    if args.svg.is_some() || args.png.is_some() {
         let title = match &figures {
             Some((_, m, _)) => format!(
                 "{} - {} paths, coverage {:.2} %, over-deposition {:.2} %",
@@ -405,8 +408,16 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             },
             ..Default::default()
         };
-        write_atomic(path, preview::svg(field, &result.paths, &opts).as_bytes())
-            .code(EXIT_OUTPUT)?;
+        let picture = preview::svg(field, &result.paths, &opts);
+        if let Some(path) = &args.svg {
+            write_atomic(path, picture.as_bytes()).code(EXIT_OUTPUT)?;
+        }
+        if let Some(path) = &args.png {
+            let png = crate::png::render(&picture)
+                .context("rendering the PNG preview")
+                .code(EXIT_FAILURE)?;
+            write_atomic(path, &png).code(EXIT_OUTPUT)?;
+        }
     }
     if let Some(path) = &args.vtk {
         // Layers from the Z grouping alone (no tour needed); −1 everywhere

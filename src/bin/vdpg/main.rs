@@ -7,6 +7,7 @@
 mod baseline;
 mod cli;
 mod export_stl;
+mod png;
 mod publish;
 mod serve;
 mod status;
