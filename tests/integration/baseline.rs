@@ -116,6 +116,60 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(summary["baseline"]["metrics"].is_null());
     assert!(summary["baseline"]["gcode"]["layers"].as_u64().unwrap() >= 2);
+    let roads = |s: &serde_json::Value| -> u64 {
+        s["baseline"]["layers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["roads"].as_u64().unwrap())
+            .sum()
+    };
+    let wide = roads(&summary);
+
+    // Half the spacing: about twice the roads.
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--no-metrics",
+            "--baseline-gcode",
+            "out/base.gcode",
+            "--baseline-spacing",
+            "0.35",
+            "--summary",
+            "half.json",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let half: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("half.json")).unwrap()).unwrap();
+    assert_eq!(half["baseline"]["spacing"].as_f64(), Some(0.35));
+    let narrow = roads(&half);
+    assert!(
+        narrow > 2 * wide - wide / 5 && narrow < 2 * wide + wide / 5,
+        "{wide} → {narrow}"
+    );
+
+    // A spacing of 0 is refused, naming the option.
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--no-metrics",
+            "--baseline-gcode",
+            "out/zero.gcode",
+            "--baseline-spacing",
+            "0",
+            "--quiet",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("spacing must be"));
 }
 
 #[test]

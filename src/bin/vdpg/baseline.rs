@@ -14,11 +14,13 @@ use vdpg::{OrientationField, PlanParams, Vec3};
 /// The baseline of a plan and what was computed from it.
 pub(crate) struct Compared {
     pub baseline: Baseline,
+    pub spacing: f64,
     pub metrics: Option<PlanMetrics>,
     pub emitted: std::result::Result<Emitted, EmitError>,
 }
 
-/// Rectilinear roads (width and spacing `d_sep`, inset `d_sep/2`, ±45°) on
+/// Rectilinear roads (width `d_sep`, spacing `spacing` or `d_sep`, inset
+/// `d_sep/2`, ±45°) on
 /// the Zs of the plan's layers; metrics when `with_metrics`; G-code with
 /// the same printer, road width and height as the plan's.
 pub(crate) fn build(
@@ -28,6 +30,7 @@ pub(crate) fn build(
     metrics_cfg: &MetricsConfig,
     printer: &PrinterProfile,
     with_metrics: bool,
+    spacing: Option<f64>,
 ) -> Result<Compared> {
     let layers = order::order(
         plan_paths,
@@ -41,8 +44,12 @@ pub(crate) fn build(
     if zs.is_empty() {
         return Err(anyhow!("the plan has no layers to lay a baseline in"));
     }
-    let base = baseline::rectilinear(field, &zs, &BaselineOptions::for_road(params.d_sep()))
-        .context("building the rectilinear baseline")?;
+    let mut opts = BaselineOptions::for_road(params.d_sep());
+    if let Some(s) = spacing {
+        opts.spacing = s;
+    }
+    let base = baseline::rectilinear(field, &zs, &opts)
+        .context("building the rectilinear baseline (--baseline-spacing)")?;
     let metrics = if with_metrics {
         Some(
             metrics::compute(field, &base.paths, metrics_cfg)
@@ -63,6 +70,7 @@ pub(crate) fn build(
     );
     Ok(Compared {
         baseline: base,
+        spacing: opts.spacing,
         metrics,
         emitted,
     })
@@ -71,7 +79,8 @@ pub(crate) fn build(
 /// The baseline's part of the summary JSON.
 pub(crate) fn summary_json(c: &Compared) -> serde_json::Value {
     json!({
-        "kind": "rectilinear, width = spacing = d_sep, inset d_sep/2, +45/-45 degrees",
+        "kind": "rectilinear, width d_sep, inset d_sep/2, +45/-45 degrees",
+        "spacing": c.spacing,
         "layers": c.baseline.layers.iter().map(|l| json!({
             "z": l.z, "angle_deg": l.angle_deg, "roads": l.roads,
         })).collect::<Vec<_>>(),
@@ -101,7 +110,8 @@ pub(crate) fn print_table(
     };
     let base_gcode = c.emitted.as_ref().ok().map(|e| &e.report);
     println!(
-        "  field-aligned vs standard (rectilinear ±45°, same {layers} layers, road width and printer):"
+        "  field-aligned vs standard (rectilinear ±45° at {:.3} mm, same {layers} layers, road width and printer):",
+        c.spacing
     );
     println!(
         "    {:<28} {:>14} {:>14}",

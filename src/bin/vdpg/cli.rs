@@ -148,6 +148,11 @@ struct PlanArgs {
     /// and road) to FILE.
     #[arg(long, value_name = "FILE")]
     baseline_gcode: Option<PathBuf>,
+    /// Distance between the baseline's road centrelines (mm); default
+    /// `d_sep`. A slicer's solid infill uses `w − h·(1 − π/4)` (0.57 mm
+    /// at Table 1).
+    #[arg(long, value_name = "MM")]
+    baseline_spacing: Option<f64>,
     /// Print nothing but errors.
     #[arg(long, short)]
     quiet: bool,
@@ -356,6 +361,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
             &loaded.metrics,
             &printer,
             args.compare,
+            args.baseline_spacing,
         )
     });
     let mut summary = json!({
