@@ -26,6 +26,11 @@
 //! [`topopt`] is the producer of fields: a SIMP topology optimiser on the
 //! same grid whose result carries principal stress directions.
 //!
+//! Beside the pipeline: [`baseline`] lays the standard-slicer reference
+//! (rectilinear ±45° roads on the same layers, ignoring the field) for
+//! "field-aligned vs standard" comparisons, and [`stl`] writes the solid as
+//! a closed mesh for a real slicer.
+//!
 //! The library is pure: no files, processes or IPC. The `vdpg` binary and the
 //! `vdpg-ipc` crate sit on top of it.
 //!

@@ -116,6 +116,60 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(summary["baseline"]["metrics"].is_null());
     assert!(summary["baseline"]["gcode"]["layers"].as_u64().unwrap() >= 2);
+    let roads = |s: &serde_json::Value| -> u64 {
+        s["baseline"]["layers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["roads"].as_u64().unwrap())
+            .sum()
+    };
+    let wide = roads(&summary);
+
+    // Half the spacing: about twice the roads.
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--no-metrics",
+            "--baseline-gcode",
+            "out/base.gcode",
+            "--baseline-spacing",
+            "0.35",
+            "--summary",
+            "half.json",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let half: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("half.json")).unwrap()).unwrap();
+    assert_eq!(half["baseline"]["spacing"].as_f64(), Some(0.35));
+    let narrow = roads(&half);
+    assert!(
+        narrow > 2 * wide - wide / 5 && narrow < 2 * wide + wide / 5,
+        "{wide} → {narrow}"
+    );
+
+    // A spacing of 0 is refused, naming the option.
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--no-metrics",
+            "--baseline-gcode",
+            "out/zero.gcode",
+            "--baseline-spacing",
+            "0",
+            "--quiet",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("spacing must be"));
 }
 
 #[test]
@@ -180,4 +234,74 @@ fn metrics_offset_flag_explicit_fit_and_bad() {
     );
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("three numbers"));
+}
+
+#[test]
+fn a_non_planar_plan_has_no_baseline_but_its_other_outputs() {
+    let dir = scratch_dir("baseline_non_planar");
+    // A solid block whose orientation climbs at 45° in XZ: paths change Z.
+    let (nx, ny, nz) = (4, 2, 4);
+    let n = nx * ny * nz;
+    let field = format!(
+        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":2.0,"origin":[0,0,0],"densities":[{}],"orientations":[{}]}}"#,
+        vec!["1.0"; n].join(","),
+        vec!["[0.70710678,0.0,0.70710678]"; n].join(",")
+    );
+    std::fs::write(dir.join("tilted.json"), field).unwrap();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--field",
+            "tilted.json",
+            "--baseline-gcode",
+            "base.gcode",
+            "--summary",
+            "summary.json",
+            "--no-metrics",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("no baseline"), "{stdout}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("not writing base.gcode") && err.contains("not planar"),
+        "{err}"
+    );
+    assert!(dir.join("summary.json").exists() && !dir.join("base.gcode").exists());
+}
+
+#[test]
+fn png_preview_is_a_png_of_the_svgs_size() {
+    let dir = scratch_dir("png_preview");
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--svg",
+            "p.svg",
+            "--png",
+            "p.png",
+            "--colour-by",
+            "alignment",
+            "--no-metrics",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let png = std::fs::read(dir.join("p.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert_eq!(&png[12..16], b"IHDR");
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let height = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    let svg = std::fs::read_to_string(dir.join("p.svg")).unwrap();
+    let attr = |name: &str| -> f64 {
+        let start = svg.find(&format!(" {name}=\"")).unwrap() + name.len() + 3;
+        svg[start..].split('"').next().unwrap().parse().unwrap()
+    };
+    assert_eq!(width as f64, attr("width").round());
+    assert_eq!(height as f64, attr("height").round());
 }

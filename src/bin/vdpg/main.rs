@@ -10,6 +10,7 @@ mod cli;
 mod demo;
 mod export_stl;
 mod optimize;
+mod png;
 mod publish;
 mod serve;
 mod status;
