@@ -153,7 +153,7 @@ pub struct EmitReport {
 pub enum EmitError {
     /// The plan is not a stack of flat layers (or a path is not finite).
     #[error("cannot write G-code for this plan: {0}; vdpg writes G-code for planar plans only")]
-    NonPlanar(#[source] OrderError),
+    NonPlanar(OrderError),
     /// The road does not suit the nozzle (or is not a positive size).
     #[error(
         "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
