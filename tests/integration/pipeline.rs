@@ -830,6 +830,97 @@ fn a_numbered_series_is_published_as_generations_with_deltas() {
     assert_eq!(s["rejected_count"], 0, "{s}");
 }
 
+/// `vdpg optimize --publish`: the built-in optimiser as the producer. Every
+/// 20th iteration and the final field go to the daemon as generations of
+/// one field id; the streamer's G-code of the final generation equals
+/// `vdpg plan` of the final field the optimiser wrote (`-o`, rounded to
+/// what the wire carries).
+#[test]
+fn the_optimiser_publishes_its_iterations_and_the_final_field() {
+    let mut p = Pipeline::new("opt");
+    p.spawn("serve", &["serve"]);
+    p.spawn("stream", &["stream", "-o", "out.gcode"]);
+    let optimized = p.run(
+        "optimize",
+        &[
+            "optimize",
+            "--case",
+            "mbb",
+            "--max-iter",
+            "60",
+            "--publish",
+            "--every",
+            "20",
+            "--block-elements",
+            "64",
+            "-o",
+            "final.json",
+        ],
+    );
+    assert!(optimized.success(), "{}", p.logs());
+    let said = std::fs::read_to_string(p.dir.join("optimize.out")).unwrap();
+    let published: Vec<&str> = said
+        .lines()
+        .filter(|l| l.contains("accepted by the daemon"))
+        .collect();
+    // Iterations 20 and 40, then the final field (iteration 60 is the last:
+    // only the final field after it is sent).
+    assert_eq!(published.len(), 3, "{said}");
+    assert!(
+        published[0].contains("generation 1: accepted") && published[0].contains("iteration 20"),
+        "{said}"
+    );
+    assert!(
+        published[1].contains("generation 2: accepted") && published[1].contains("iteration 40"),
+        "{said}"
+    );
+    assert!(
+        published[2].contains("generation 3 (final): accepted"),
+        "{said}"
+    );
+
+    let reference = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            "final.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(reference.status.success(), "{}", text(&reference));
+    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    assert!(want.lines().count() > 100, "reference G-code is too short");
+    let out = p.dir.join("out.gcode");
+    wait_until(
+        &p,
+        "the final generation's G-code",
+        Duration::from_secs(30),
+        || std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str()),
+    );
+    let s = status_json(&mut p, "status");
+    assert_eq!(s["accepted_generation"], 3, "{s}");
+    assert_eq!(s["plan_generation"], 3, "{s}");
+    assert_eq!(s["rejected_count"], 0, "{s}");
+}
+
+/// Without a daemon `vdpg optimize --publish` fails after its timeout,
+/// before optimising.
+#[test]
+fn the_optimiser_without_a_daemon_fails_clearly() {
+    let mut p = Pipeline::new("optnod");
+    let status = p.run(
+        "optimize",
+        &["optimize", "--publish", "--timeout", "1", "-q"],
+    );
+    assert!(!status.success(), "{}", p.logs());
+    let err = std::fs::read_to_string(p.dir.join("optimize.err")).unwrap();
+    assert!(err.contains("no daemon"), "{err}");
+}
+
 /// `vdpg demo`: producer, daemon and streamer as separate processes; it
 /// writes the field, the G-code (equal to `vdpg plan` of that field) and a
 /// preview SVG, stops the daemon with SIGTERM and leaves no shared memory.

@@ -75,38 +75,9 @@ fn producer(out: &Path) -> Result<(Vec<String>, PathBuf)> {
 /// `vdpg plan --field out/field.json -o …` writes the same G-code as the
 /// pipeline.
 fn wire_exact_mbb() -> Result<String> {
-    use std::fmt::Write;
     let (_, params) = load_config(None, &[])?;
     let f = cases::mbb(params.solid_threshold()).context("built-in MBB case")?;
-    let g = f.grid();
-    let [nx, ny, nz] = g.dims();
-    let q = |v: f64| f64::from(v as f32);
-    let o = g.origin();
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":{:?},"origin":[{:?},{:?},{:?}],"densities":["#,
-        g.element_size(),
-        o.x,
-        o.y,
-        o.z
-    );
-    for (i, &d) in f.densities().iter().enumerate() {
-        let _ = write!(s, "{}{:?}", if i > 0 { "," } else { "" }, q(d));
-    }
-    s.push_str("],\"orientations\":[");
-    for (i, v) in f.orientations().iter().enumerate() {
-        let _ = write!(
-            s,
-            "{}[{:?},{:?},{:?}]",
-            if i > 0 { "," } else { "" },
-            q(v.x),
-            q(v.y),
-            q(v.z)
-        );
-    }
-    s.push_str("]}\n");
-    Ok(s)
+    Ok(crate::publish::wire_exact_json(&f))
 }
 
 /// The demo's children: on drop (an error or SIGINT/SIGTERM) each gets

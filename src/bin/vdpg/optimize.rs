@@ -1,9 +1,14 @@
-//! `vdpg optimize`: run the built-in topology optimiser and write its field.
+//! `vdpg optimize`: run the built-in topology optimiser and write its field,
+//! or with `--publish` send its iterations to the daemon (`vdpg serve`) as
+//! successive generations of one field id.
 
-use crate::cli::{write_atomic, Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
-use anyhow::{anyhow, Context, Result};
+use crate::cli::{load_config, write_atomic, Code, Failure, PipelineArgs};
+use crate::cli::{EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use crate::publish::{wire_exact_json, Producer, ProducerOptions};
+use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
+use vdpg::io::RawField;
 use vdpg::topopt::{self, LinearSolver, Options, Problem};
 use vdpg::OrientationField;
 
@@ -13,13 +18,42 @@ pub(crate) struct OptimizeArgs {
     /// Load case: mbb, cantilever, lbracket or 3d.
     #[arg(long, default_value = "mbb")]
     case: String,
-    /// Output field file (JSON, docs/field-format.md).
-    #[arg(long, short = 'o', value_name = "FILE")]
-    output: PathBuf,
-    /// Also write every N-th iteration's field beside the output, as
-    /// `STEM-0005.EXT` and so on.
+    /// Output field file (JSON, docs/field-format.md); required without
+    /// `--publish`. With `--publish` the final field as the daemon received
+    /// it (every value rounded to f32), so `vdpg plan --field FILE` plans
+    /// what the pipeline planned.
+    #[arg(
+        long,
+        short = 'o',
+        value_name = "FILE",
+        required_unless_present = "publish"
+    )]
+    output: Option<PathBuf>,
+    /// Without `--publish`: also write every N-th iteration's field beside
+    /// the output, as `STEM-0005.EXT` and so on. With `--publish`: publish
+    /// every N-th iteration (default 1) instead; the final field is always
+    /// published.
     #[arg(long, value_name = "N")]
     every: Option<usize>,
+    /// Publish the iterations to the daemon (`vdpg serve` under `--prefix`)
+    /// as successive generations of one field id, the final field last
+    /// with the final flag; exits once the daemon accepted it. Before each
+    /// further generation the optimiser waits until the daemon planned the
+    /// previous one, so a planner slower than the optimiser slows it down
+    /// (no generation is skipped).
+    #[arg(long)]
+    publish: bool,
+    /// With `--publish`: field id of the generations.
+    #[arg(long, default_value_t = 1, requires = "publish")]
+    field_id: u64,
+    /// With `--publish`: largest block, in elements.
+    #[arg(long, default_value_t = 4096, requires = "publish")]
+    block_elements: u32,
+    /// With `--publish`: seconds to wait for the daemon (per generation).
+    #[arg(long, default_value_t = 30.0, requires = "publish")]
+    timeout: f64,
+    #[command(flatten)]
+    pipeline: PipelineArgs,
     /// Elements along x (default: the case's).
     #[arg(long)]
     nelx: Option<usize>,
@@ -65,12 +99,10 @@ pub(crate) struct OptimizeArgs {
     /// PCG iterations at most per solve.
     #[arg(long, default_value_t = topopt::fem::DEFAULT_PCG_ITERATIONS)]
     cg_max_iter: usize,
-    /// Density at or above which an element of the field is solid.
-    #[arg(long, default_value_t = vdpg::field::DEFAULT_SOLID_THRESHOLD)]
-    threshold: f64,
-    /// Print nothing but errors.
-    #[arg(long, short)]
-    quiet: bool,
+    /// Density at or above which an element of the field is solid
+    /// (default: the configuration's, `--config` / `--set`).
+    #[arg(long)]
+    threshold: Option<f64>,
 }
 
 /// Writes a field in the format its extension names. The one place to add
@@ -97,7 +129,55 @@ fn iteration_path(path: &Path, index: usize) -> PathBuf {
     path.with_file_name(name)
 }
 
+/// A field as a producer sends it: the values exactly as they are.
+fn raw_of(field: &OrientationField) -> RawField {
+    RawField {
+        grid: *field.grid(),
+        densities: field.densities().to_vec(),
+        orientations: field.orientations().to_vec(),
+    }
+}
+
+/// The producer of `--publish` and what it printed.
+struct Publishing {
+    producer: Producer,
+    field_id: u64,
+    quiet: bool,
+}
+
+impl Publishing {
+    /// Publishes one generation; a rejection is an error.
+    fn send(&mut self, field: &OrientationField, what: &str, final_flag: bool) -> Result<()> {
+        // A further generation follows a non-final one: wait for its plan
+        // first (the daemon is busy meanwhile), as `vdpg publish` does.
+        let sent = self
+            .producer
+            .send(&raw_of(field), final_flag, !final_flag)?;
+        if let Some(reason) = sent.rejected {
+            bail!(
+                "field {} generation {} ({what}) rejected by the daemon: {reason}",
+                self.field_id,
+                sent.generation
+            );
+        }
+        if !self.quiet {
+            println!(
+                "  field {} generation {}{}: accepted by the daemon ({what}; {} of {} blocks sent)",
+                self.field_id,
+                sent.generation,
+                if final_flag { " (final)" } else { "" },
+                sent.blocks_sent,
+                sent.blocks_total
+            );
+        }
+        Ok(())
+    }
+}
+
 pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
+    let (_, params) =
+        load_config(a.pipeline.config.as_deref(), &a.pipeline.set).code(EXIT_INPUT)?;
+    let threshold = a.threshold.unwrap_or_else(|| params.solid_threshold());
     let defaults = topopt::default_dims(&a.case)
         .ok_or_else(|| {
             anyhow!(
@@ -129,12 +209,8 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     if a.every == Some(0) {
         return Err(anyhow!("--every must be at least 1")).code(EXIT_INPUT);
     }
-    if !(a.threshold > 0.0 && a.threshold <= 1.0) {
-        return Err(anyhow!(
-            "--threshold must be in (0, 1], got {}",
-            a.threshold
-        ))
-        .code(EXIT_INPUT);
+    if !(threshold > 0.0 && threshold <= 1.0) {
+        return Err(anyhow!("--threshold must be in (0, 1], got {threshold}")).code(EXIT_INPUT);
     }
     let options = Options {
         volume_fraction: a.volfrac,
@@ -160,7 +236,29 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
         },
         ..Options::default()
     };
-    if !a.quiet {
+    // The daemon must answer before the optimiser starts.
+    let mut publishing = if a.publish {
+        let producer = Producer::open(ProducerOptions {
+            prefix: a.pipeline.prefix.clone(),
+            block_elements: a.block_elements,
+            field_id: a.field_id,
+            all_blocks: false,
+            first_generation: None,
+            timeout: a.timeout,
+        })
+        .and_then(|p| p.ready().map(|_| p))
+        .with_context(|| format!("no daemon under prefix {:?}", a.pipeline.prefix))
+        .code(EXIT_FAILURE)?;
+        Some(Publishing {
+            producer,
+            field_id: a.field_id,
+            quiet: a.pipeline.quiet,
+        })
+    } else {
+        None
+    };
+    let every = a.every.unwrap_or(1);
+    if !a.pipeline.quiet {
         println!(
             "{}: {} x {} x {} elements ({}), {} degrees of freedom",
             a.case,
@@ -178,7 +276,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     // failure is kept and reported after the run stops.
     let mut write_error: Option<Failure> = None;
     let outcome = topopt::optimize(&problem, &options, &mut |it| {
-        if !a.quiet {
+        if !a.pipeline.quiet {
             let cg = if it.solve.iterations > 0 {
                 format!(", {} CG iterations", it.solve.iterations)
             } else {
@@ -192,11 +290,25 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
         if write_error.is_some() {
             return;
         }
-        if let Some(n) = a.every {
+        if let Some(p) = &mut publishing {
+            // The last iteration's field is followed by the final one at
+            // once: only that is published.
+            let last = it.index == a.max_iter || it.change < a.tol;
+            if it.index % every == 0 && !last {
+                write_error = it
+                    .field(element_size, threshold)
+                    .with_context(|| format!("iteration {} has no valid field", it.index))
+                    .and_then(|f| p.send(&f, &format!("iteration {}", it.index), false))
+                    .code(EXIT_FAILURE)
+                    .err();
+            }
+            return;
+        }
+        if let (Some(n), Some(output)) = (a.every, &a.output) {
             if it.index % n == 0 {
-                let path = iteration_path(&a.output, it.index);
+                let path = iteration_path(output, it.index);
                 let result = it
-                    .field(element_size, a.threshold)
+                    .field(element_size, threshold)
                     .with_context(|| format!("iteration {} has no valid field", it.index))
                     .code(EXIT_FAILURE)
                     .and_then(|f| write_field(&path, &f).code(EXIT_OUTPUT));
@@ -209,15 +321,29 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     }
     let outcome = outcome.context("optimisation failed").code(EXIT_INPUT)?;
     let field = outcome
-        .field(element_size, a.threshold)
+        .field(element_size, threshold)
         .context("the optimised design is not a valid field")
         .code(EXIT_FAILURE)?;
-    write_field(&a.output, &field).code(EXIT_OUTPUT)?;
-    if !a.quiet {
+    if let Some(output) = &a.output {
+        if a.publish {
+            write_atomic(output, wire_exact_json(&field).as_bytes()).code(EXIT_OUTPUT)?;
+        } else {
+            write_field(output, &field).code(EXIT_OUTPUT)?;
+        }
+    }
+    if let Some(p) = &mut publishing {
+        p.send(
+            &field,
+            &format!("final field after {} iterations", outcome.iterations),
+            true,
+        )
+        .code(EXIT_FAILURE)?;
+    }
+    if !a.pipeline.quiet {
         println!(
             "{} after {} iterations: compliance {:.6}, {} of {} elements solid; \
              {:.2} s ({:.2} s in solves, {:?}, {} free dofs, {} matrix entries, {} in the factor, \
-             {} CG iterations); wrote {}",
+             {} CG iterations){}",
             if outcome.converged {
                 "converged"
             } else {
@@ -234,7 +360,10 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
             outcome.matrix_entries,
             outcome.factor_entries,
             outcome.cg_iterations,
-            a.output.display()
+            match &a.output {
+                Some(o) => format!("; wrote {}", o.display()),
+                None => String::new(),
+            }
         );
     }
     Ok(())

@@ -181,51 +181,180 @@ pub(crate) fn run(args: PublishArgs) -> std::result::Result<(), Failure> {
         let raw = read_raw_field_file(f).code(EXIT_INPUT)?;
         fields.push(raw);
     }
-    let mut session = Session::open(&args).code(EXIT_FAILURE)?;
-    let mut previous: Option<(u64, Wire)> = None;
+    let mut producer = Producer::open(ProducerOptions {
+        prefix: args.pipeline.prefix.clone(),
+        block_elements: args.block_elements,
+        field_id: args.field_id,
+        all_blocks: args.all_blocks,
+        first_generation: args.generation,
+        timeout: args.timeout,
+    })
+    .code(EXIT_FAILURE)?;
     for (k, (file, raw)) in files.iter().zip(&fields).enumerate() {
         let last = k + 1 == files.len();
-        let wire = Wire::of(raw);
-        let ready = session.hello().code(EXIT_FAILURE)?;
-        let generation = match (&previous, args.generation) {
-            (Some((g, _)), _) => g + 1,
-            (None, Some(g)) => g,
-            (None, None) if ready.accepted_field_id == args.field_id => {
-                ready.accepted_generation + 1
-            }
-            (None, None) => 1,
-        };
-        // A delta only on top of what the daemon holds.
-        let base = previous.as_ref().and_then(|(g, w)| {
-            let held = ready.accepted_field_id == args.field_id && ready.accepted_generation == *g;
-            (held && !args.all_blocks && w.same_grid(&wire)).then_some(w)
-        });
-        let (sent, total) = session
-            .send_generation(&args, &wire, generation, base, last && args.final_flag)
-            .code(EXIT_FAILURE)?;
         // Before the next generation, wait for the plan (the daemon is busy
         // meanwhile); after the last, for the acceptance.
-        let outcome = session
-            .verdict(&args, generation, ready.rejected_count, !last)
+        let sent = producer
+            .send(raw, last && args.final_flag, !last)
             .code(EXIT_FAILURE)?;
-        if let Some(reason) = outcome {
+        if let Some(reason) = sent.rejected {
             return Err(anyhow!(
-                "field {} generation {generation} ({}) rejected by the daemon: {reason}",
+                "field {} generation {} ({}) rejected by the daemon: {reason}",
                 args.field_id,
+                sent.generation,
                 file.display()
             ))
             .code(EXIT_INPUT);
         }
         if !args.pipeline.quiet {
             println!(
-                "field {} generation {generation}: accepted by the daemon ({}; {sent} of {total} blocks sent)",
+                "field {} generation {}: accepted by the daemon ({}; {} of {} blocks sent)",
                 args.field_id,
-                file.display()
+                sent.generation,
+                file.display(),
+                sent.blocks_sent,
+                sent.blocks_total
             );
         }
-        previous = Some((generation, wire));
     }
     Ok(())
+}
+
+/// How a [`Producer`] publishes.
+pub(crate) struct ProducerOptions {
+    /// Service prefix of the pipeline.
+    pub prefix: String,
+    /// Largest block, in elements.
+    pub block_elements: u32,
+    /// Field id (identifies the part).
+    pub field_id: u64,
+    /// Send every block of every generation (no deltas).
+    pub all_blocks: bool,
+    /// Generation number of the first field; `None`: one more than the
+    /// daemon's accepted generation of this field id.
+    pub first_generation: Option<u64>,
+    /// Seconds to wait for the daemon (per generation).
+    pub timeout: f64,
+}
+
+/// What became of one generation.
+pub(crate) struct Sent {
+    /// Its generation number.
+    pub generation: u64,
+    /// Blocks sent (fewer than the tiling's when a delta).
+    pub blocks_sent: usize,
+    /// Blocks of the tiling.
+    pub blocks_total: usize,
+    /// `Some(reason)` when the daemon rejected it.
+    pub rejected: Option<String>,
+}
+
+/// A producer: successive generations of one field id, sent in blocks
+/// (a delta on top of the previous one when the daemon still holds it).
+/// Shared by `vdpg publish` and `vdpg optimize --publish`.
+pub(crate) struct Producer {
+    session: Session,
+    options: ProducerOptions,
+    previous: Option<(u64, Wire)>,
+}
+
+impl Producer {
+    /// Opens the ports under the prefix; nothing is sent yet.
+    pub(crate) fn open(options: ProducerOptions) -> Result<Self> {
+        let session = Session::open(&options.prefix, options.timeout)?;
+        Ok(Self {
+            session,
+            options,
+            previous: None,
+        })
+    }
+
+    /// The ready handshake alone: fails when no daemon answers within the
+    /// timeout.
+    pub(crate) fn ready(&self) -> Result<StatusMessage> {
+        self.session.hello()
+    }
+
+    /// Sends `raw` as the next generation (`final_flag`: the last one) and
+    /// waits for the daemon's verdict: its acceptance, or with `planned`
+    /// also its plan.
+    pub(crate) fn send(
+        &mut self,
+        raw: &io::RawField,
+        final_flag: bool,
+        planned: bool,
+    ) -> Result<Sent> {
+        let o = &self.options;
+        let wire = Wire::of(raw);
+        let ready = self.session.hello()?;
+        let generation = match (&self.previous, o.first_generation) {
+            (Some((g, _)), _) => g + 1,
+            (None, Some(g)) => g,
+            (None, None) if ready.accepted_field_id == o.field_id => ready.accepted_generation + 1,
+            (None, None) => 1,
+        };
+        // A delta only on top of what the daemon holds.
+        let base = self.previous.as_ref().and_then(|(g, w)| {
+            let held = ready.accepted_field_id == o.field_id && ready.accepted_generation == *g;
+            (held && !o.all_blocks && w.same_grid(&wire)).then_some(w)
+        });
+        let (blocks_sent, blocks_total) = self.session.send_generation(
+            o.block_elements,
+            o.field_id,
+            &wire,
+            generation,
+            base,
+            final_flag,
+        )?;
+        let rejected =
+            self.session
+                .verdict(o.field_id, generation, ready.rejected_count, planned)?;
+        if rejected.is_none() {
+            self.previous = Some((generation, wire));
+        }
+        Ok(Sent {
+            generation,
+            blocks_sent,
+            blocks_total,
+            rejected,
+        })
+    }
+}
+
+/// A field with every value rounded to `f32` (what the wire carries), as
+/// the JSON interchange format written exactly: `vdpg plan --field` of it
+/// plans what the daemon plans of the published field.
+pub(crate) fn wire_exact_json(f: &vdpg::OrientationField) -> String {
+    use std::fmt::Write;
+    let g = f.grid();
+    let [nx, ny, nz] = g.dims();
+    let q = |v: f64| f64::from(v as f32);
+    let o = g.origin();
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":{:?},"origin":[{:?},{:?},{:?}],"densities":["#,
+        g.element_size(),
+        o.x,
+        o.y,
+        o.z
+    );
+    for (i, &d) in f.densities().iter().enumerate() {
+        let _ = write!(s, "{}{:?}", if i > 0 { "," } else { "" }, q(d));
+    }
+    s.push_str("],\"orientations\":[");
+    for (i, v) in f.orientations().iter().enumerate() {
+        let _ = write!(
+            s,
+            "{}[{:?},{:?},{:?}]",
+            if i > 0 { "," } else { "" },
+            q(v.x),
+            q(v.y),
+            q(v.z)
+        );
+    }
+    s.push_str("]}\n");
+    s
 }
 
 /// A field as it goes on the wire.
@@ -287,8 +416,8 @@ struct Session {
 }
 
 impl Session {
-    fn open(args: &PublishArgs) -> Result<Self> {
-        let ep = Endpoint::open(&args.pipeline.prefix, "vdpg-publish")?;
+    fn open(prefix: &str, timeout: f64) -> Result<Self> {
+        let ep = Endpoint::open(prefix, "vdpg-publish")?;
         let listener = ep.client_listener()?;
         let status = ep.status_subscriber()?;
         let control = ep.control_publisher()?;
@@ -300,7 +429,7 @@ impl Session {
             control,
             daemon,
             publisher: None,
-            timeout: Duration::from_secs_f64(args.timeout.clamp(0.0, 1e6)),
+            timeout: Duration::from_secs_f64(timeout.clamp(0.0, 1e6)),
         })
     }
 
@@ -329,13 +458,14 @@ impl Session {
     /// that differ from it. Returns (blocks sent, blocks of the tiling).
     fn send_generation(
         &mut self,
-        args: &PublishArgs,
+        block_elements: u32,
+        field_id: u64,
         wire: &Wire,
         generation: u64,
         base: Option<&Wire>,
         final_flag: bool,
     ) -> Result<(usize, usize)> {
-        let tiles = tile(wire.dims, args.block_elements);
+        let tiles = tile(wire.dims, block_elements);
         let mut chosen: Vec<(&BlockBox, Vec<Cell>)> = tiles
             .iter()
             .map(|t| (t, wire.block(t)))
@@ -370,7 +500,7 @@ impl Session {
             let header = FieldBlockHeader {
                 protocol_version: PROTOCOL_VERSION,
                 flags,
-                field_id: args.field_id,
+                field_id,
                 generation,
                 grid_dims: wire.dims,
                 block_index: index as u32,
@@ -394,7 +524,7 @@ impl Session {
     /// (and, with `planned`, planned), `Ok(Some(reason))` rejected.
     fn verdict(
         &self,
-        args: &PublishArgs,
+        field_id: u64,
         generation: u64,
         rejected_before: u64,
         planned: bool,
@@ -419,13 +549,13 @@ impl Session {
             {
                 let m = s.payload();
                 if m.rejected_count > rejected_before
-                    && m.rejected_field_id == args.field_id
+                    && m.rejected_field_id == field_id
                     && m.rejected_generation == generation
                 {
                     return Ok(Some(m.message_text()));
                 }
                 let accepted =
-                    m.accepted_field_id == args.field_id && m.accepted_generation == generation;
+                    m.accepted_field_id == field_id && m.accepted_generation == generation;
                 if accepted && (!planned || m.kind == STATUS_PLANNED) {
                     return Ok(None);
                 }
