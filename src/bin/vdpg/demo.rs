@@ -8,7 +8,10 @@
 //! The producer is built in one place, [`producer`]: today it writes the
 //! MBB case's field to a file and publishes it; a topology optimiser that
 //! writes numbered field files (`vdpg publish --field 'dir/f-{:04}.json'`)
-//! or links `vdpg-ipc` itself replaces that function alone.
+//! or links `vdpg-ipc` itself replaces that function alone. The built-in
+//! optimiser (`vdpg optimize --publish -o out/field.json`) would fit there
+//! too, with the streamer waiting for the final generation instead of
+//! `--once` (it publishes several).
 
 use crate::cli::{layer_height, load_config, load_printer, write_atomic};
 use crate::cli::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};

@@ -106,9 +106,11 @@ pub(crate) struct OptimizeArgs {
 }
 
 /// Writes a field in the format its extension names. The one place to add
-/// formats: only JSON exists so far.
-fn write_field(path: &Path, field: &OrientationField) -> Result<()> {
+/// formats: only JSON exists so far. `wire_exact`: every value rounded to
+/// `f32`, as the daemon receives it.
+fn write_field(path: &Path, field: &OrientationField, wire_exact: bool) -> Result<()> {
     match path.extension().and_then(|e| e.to_str()) {
+        Some("json") | None if wire_exact => write_atomic(path, wire_exact_json(field).as_bytes()),
         Some("json") | None => write_atomic(path, vdpg::io::field_to_json(field).as_bytes()),
         Some(other) => Err(anyhow!(
             "cannot write {}: unknown field format .{other} (supported: .json)",
@@ -311,7 +313,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
                     .field(element_size, threshold)
                     .with_context(|| format!("iteration {} has no valid field", it.index))
                     .code(EXIT_FAILURE)
-                    .and_then(|f| write_field(&path, &f).code(EXIT_OUTPUT));
+                    .and_then(|f| write_field(&path, &f, false).code(EXIT_OUTPUT));
                 write_error = result.err();
             }
         }
@@ -325,11 +327,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
         .context("the optimised design is not a valid field")
         .code(EXIT_FAILURE)?;
     if let Some(output) = &a.output {
-        if a.publish {
-            write_atomic(output, wire_exact_json(&field).as_bytes()).code(EXIT_OUTPUT)?;
-        } else {
-            write_field(output, &field).code(EXIT_OUTPUT)?;
-        }
+        write_field(output, &field, a.publish).code(EXIT_OUTPUT)?;
     }
     if let Some(p) = &mut publishing {
         p.send(
