@@ -257,4 +257,20 @@ fn optimize_writes_iterations_and_a_plannable_field() {
     assert!(!dir.join("out/h.json").exists());
     let out = vdpg(&dir, &["optimize", "--case", "nope", "-o", "out/h.json"]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    // Other formats by extension: the same field as the JSON; an unknown
+    // extension is refused before optimising.
+    let small = ["optimize", "--nelx", "12", "--nely", "3", "--max-iter", "3"];
+    for ext in ["vti", "vdpg"] {
+        let name = format!("out/g.{ext}");
+        let out = vdpg(&dir, &[&small[..], &["-o", &name, "-q"]].concat());
+        assert!(out.status.success(), "{}", text(&out));
+        let bytes = std::fs::read(dir.join(&name)).unwrap();
+        let format = vdpg::fieldio::Format::from_path(std::path::Path::new(&name)).unwrap();
+        let got = vdpg::fieldio::read_field(&bytes, format, &Default::default()).unwrap();
+        let json = std::fs::read_to_string(dir.join("out/g.json")).unwrap();
+        assert_eq!(got, vdpg::io::field_from_json(&json, 0.5).unwrap(), "{ext}");
+    }
+    let out = vdpg(&dir, &[&small[..], &["-o", "out/g.xyz", "-q"]].concat());
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(text(&out).contains("field format"), "{}", text(&out));
 }

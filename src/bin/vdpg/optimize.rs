@@ -2,12 +2,13 @@
 //! or with `--publish` send its iterations to the daemon (`vdpg serve`) as
 //! successive generations of one field id.
 
-use crate::cli::{load_config, write_atomic, Code, Failure, PipelineArgs};
+use crate::cli::{load_config, write_atomic, write_field_file, Code, Failure, PipelineArgs};
 use crate::cli::{EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
 use crate::publish::{wire_exact_json, Producer, ProducerOptions};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
+use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::io::RawField;
 use vdpg::topopt::{self, LinearSolver, Options, Problem};
 use vdpg::OrientationField;
@@ -18,7 +19,8 @@ pub(crate) struct OptimizeArgs {
     /// Load case: mbb, cantilever, lbracket or 3d.
     #[arg(long, default_value = "mbb")]
     case: String,
-    /// Output field file (JSON, docs/field-format.md); required without
+    /// Output field file (.json, .vtk, .vti or .vdpg by extension,
+    /// docs/field-format.md); required without
     /// `--publish`. With `--publish` the final field as the daemon received
     /// it (every value rounded to f32), so `vdpg plan --field FILE` plans
     /// what the pipeline planned.
@@ -105,18 +107,26 @@ pub(crate) struct OptimizeArgs {
     threshold: Option<f64>,
 }
 
-/// Writes a field in the format its extension names. The one place to add
-/// formats: only JSON exists so far. `wire_exact`: every value rounded to
-/// `f32`, as the daemon receives it.
+/// Writes a field in the format its extension names (`.json`, `.vtk`,
+/// `.vti`, `.vdpg`; docs/field-format.md). `wire_exact`: every value
+/// rounded to `f32` first, as the daemon receives it, so that `vdpg plan`
+/// of the file plans what the daemon planned.
 fn write_field(path: &Path, field: &OrientationField, wire_exact: bool) -> Result<()> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("json") | None if wire_exact => write_atomic(path, wire_exact_json(field).as_bytes()),
-        Some("json") | None => write_atomic(path, vdpg::io::field_to_json(field).as_bytes()),
-        Some(other) => Err(anyhow!(
-            "cannot write {}: unknown field format .{other} (supported: .json)",
-            path.display()
-        )),
+    let format = Format::from_path(path)?;
+    if !wire_exact {
+        return write_field_file(path, field);
     }
+    let text = wire_exact_json(field);
+    if format == Format::Json {
+        return write_atomic(path, text.as_bytes());
+    }
+    let options = ReadOptions {
+        solid_threshold: field.solid_threshold(),
+        ..Default::default()
+    };
+    let rounded = fieldio::read_field(text.as_bytes(), Format::Json, &options)
+        .context("rounding the field to f32")?;
+    write_field_file(path, &rounded)
 }
 
 /// `dir/stem-0005.ext` for `dir/stem.ext`.
@@ -180,6 +190,12 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     let (_, params) =
         load_config(a.pipeline.config.as_deref(), &a.pipeline.set).code(EXIT_INPUT)?;
     let threshold = a.threshold.unwrap_or_else(|| params.solid_threshold());
+    // An unknown extension is refused before hours of optimisation.
+    if let Some(o) = &a.output {
+        Format::from_path(o)
+            .with_context(|| format!("-o {}", o.display()))
+            .code(EXIT_INPUT)?;
+    }
     let defaults = topopt::default_dims(&a.case)
         .ok_or_else(|| {
             anyhow!(
