@@ -450,46 +450,49 @@ impl Endpoint {
             .map_err(|e| setup(n)(&e))
     }
 
-    /// Publisher of control messages.
-    pub fn control_publisher(&self) -> Result<ControlPublisher, TransportError> {
-        let n = self.names.control();
-        self.small_service::<ControlMessage>(&n)?
+    /// A no-loss publisher on a small service (control, status).
+    fn small_publisher<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        n: &str,
+    ) -> Result<iceoryx2::port::publisher::Publisher<Svc, T, ()>, TransportError> {
+        self.small_service::<T>(n)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
             .create()
             .map_err(|e| setup(format!("publisher {n}"))(&e))
+    }
+
+    /// A subscriber on a small service (control, status).
+    fn small_subscriber<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        n: &str,
+    ) -> Result<iceoryx2::port::subscriber::Subscriber<Svc, T, ()>, TransportError> {
+        self.small_service::<T>(n)?
+            .subscriber_builder()
+            .buffer_size(SMALL_BUFFER)
+            .create()
+            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+    }
+
+    /// Publisher of control messages.
+    pub fn control_publisher(&self) -> Result<ControlPublisher, TransportError> {
+        self.small_publisher(&self.names.control())
     }
 
     /// Subscriber of control messages.
     pub fn control_subscriber(&self) -> Result<ControlSubscriber, TransportError> {
-        let n = self.names.control();
-        self.small_service::<ControlMessage>(&n)?
-            .subscriber_builder()
-            .buffer_size(SMALL_BUFFER)
-            .create()
-            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+        self.small_subscriber(&self.names.control())
     }
 
     /// Publisher of status messages.
     pub fn status_publisher(&self) -> Result<StatusPublisher, TransportError> {
-        let n = self.names.status();
-        self.small_service::<StatusMessage>(&n)?
-            .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
-            .create()
-            .map_err(|e| setup(format!("publisher {n}"))(&e))
+        self.small_publisher(&self.names.status())
     }
 
     /// Subscriber of status messages.
     pub fn status_subscriber(&self) -> Result<StatusSubscriber, TransportError> {
-        let n = self.names.status();
-        self.small_service::<StatusMessage>(&n)?
-            .subscriber_builder()
-            .buffer_size(SMALL_BUFFER)
-            .create()
-            .map_err(|e| setup(format!("subscriber {n}"))(&e))
+        self.small_subscriber(&self.names.status())
     }
 
     fn event_service(

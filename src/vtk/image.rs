@@ -360,6 +360,92 @@ impl Image {
     }
 }
 
+#[derive(Clone, Copy, PartialEq, Debug)]
+/// A VTK numeric data type, as both file flavours name them.
+pub(crate) enum Ty {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    I64,
+    U64,
+    F32,
+    F64,
+}
+
+impl Ty {
+    /// A legacy `.vtk` type name (case-insensitive).
+    pub(crate) fn parse_legacy(name: &str) -> Option<Self> {
+        Some(match name.to_ascii_lowercase().as_str() {
+            "char" | "signed_char" => Ty::I8,
+            "unsigned_char" => Ty::U8,
+            "short" => Ty::I16,
+            "unsigned_short" => Ty::U16,
+            "int" => Ty::I32,
+            "unsigned_int" => Ty::U32,
+            // LP64, as VTK writes them on Linux and macOS.
+            "long" | "vtktypeint64" | "vtkidtype" => Ty::I64,
+            "unsigned_long" | "vtktypeuint64" => Ty::U64,
+            "float" => Ty::F32,
+            "double" => Ty::F64,
+            _ => return None,
+        })
+    }
+
+    /// A VTK XML `type` attribute.
+    pub(crate) fn parse_xml(name: &str) -> Option<Self> {
+        Some(match name {
+            "Int8" | "Char" => Ty::I8,
+            "UInt8" | "UChar" => Ty::U8,
+            "Int16" => Ty::I16,
+            "UInt16" => Ty::U16,
+            "Int32" => Ty::I32,
+            "UInt32" => Ty::U32,
+            "Int64" => Ty::I64,
+            "UInt64" => Ty::U64,
+            "Float32" => Ty::F32,
+            "Float64" => Ty::F64,
+            _ => return None,
+        })
+    }
+
+    /// Bytes per value.
+    pub(crate) fn size(self) -> usize {
+        match self {
+            Ty::I8 | Ty::U8 => 1,
+            Ty::I16 | Ty::U16 => 2,
+            Ty::I32 | Ty::U32 | Ty::F32 => 4,
+            Ty::I64 | Ty::U64 | Ty::F64 => 8,
+        }
+    }
+
+    /// The value in `b` (exactly `size()` bytes), big- or little-endian.
+    pub(crate) fn decode(self, b: &[u8], big: bool) -> Real {
+        let mut a = [0u8; 8];
+        let n = b.len();
+        a[..n].copy_from_slice(b);
+        if big {
+            a[..n].reverse();
+        }
+        // `a` now holds the value little-endian.
+        let a4 = [a[0], a[1], a[2], a[3]];
+        match self {
+            Ty::I8 => a[0] as i8 as Real,
+            Ty::U8 => a[0] as Real,
+            Ty::I16 => i16::from_le_bytes([a[0], a[1]]) as Real,
+            Ty::U16 => u16::from_le_bytes([a[0], a[1]]) as Real,
+            Ty::I32 => i32::from_le_bytes(a4) as Real,
+            Ty::U32 => u32::from_le_bytes(a4) as Real,
+            Ty::F32 => f32::from_le_bytes(a4) as Real,
+            Ty::I64 => i64::from_le_bytes(a) as Real,
+            Ty::U64 => u64::from_le_bytes(a) as Real,
+            Ty::F64 => f64::from_le_bytes(a),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,7 +10,7 @@
 //! skipped. Array names have `%20`-style escapes decoded. Sizes are checked
 //! against the bytes actually left in the file before anything is allocated.
 
-use super::image::{DataArray, Image};
+use super::image::{DataArray, Image, Ty};
 use crate::field::OrientationField;
 use crate::Real;
 use std::fmt::Write as _;
@@ -125,66 +125,6 @@ pub enum LegacyVtkError {
     },
 }
 
-#[derive(Clone, Copy, PartialEq, Debug)]
-enum Ty {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    I64,
-    U64,
-    F32,
-    F64,
-}
-
-impl Ty {
-    fn parse(name: &str) -> Option<Self> {
-        Some(match name.to_ascii_lowercase().as_str() {
-            "char" | "signed_char" => Ty::I8,
-            "unsigned_char" => Ty::U8,
-            "short" => Ty::I16,
-            "unsigned_short" => Ty::U16,
-            "int" => Ty::I32,
-            "unsigned_int" => Ty::U32,
-            // LP64, as VTK writes them on Linux and macOS.
-            "long" | "vtktypeint64" | "vtkidtype" => Ty::I64,
-            "unsigned_long" | "vtktypeuint64" => Ty::U64,
-            "float" => Ty::F32,
-            "double" => Ty::F64,
-            _ => return None,
-        })
-    }
-
-    fn size(self) -> usize {
-        match self {
-            Ty::I8 | Ty::U8 => 1,
-            Ty::I16 | Ty::U16 => 2,
-            Ty::I32 | Ty::U32 | Ty::F32 => 4,
-            Ty::I64 | Ty::U64 | Ty::F64 => 8,
-        }
-    }
-
-    /// The big-endian value in `b` (exactly `size()` bytes).
-    fn decode_be(self, b: &[u8]) -> Real {
-        let mut a = [0u8; 8];
-        a[..b.len()].copy_from_slice(b);
-        match self {
-            Ty::I8 => b[0] as i8 as Real,
-            Ty::U8 => b[0] as Real,
-            Ty::I16 => i16::from_be_bytes([b[0], b[1]]) as Real,
-            Ty::U16 => u16::from_be_bytes([b[0], b[1]]) as Real,
-            Ty::I32 => i32::from_be_bytes([a[0], a[1], a[2], a[3]]) as Real,
-            Ty::U32 => u32::from_be_bytes([a[0], a[1], a[2], a[3]]) as Real,
-            Ty::F32 => f32::from_be_bytes([a[0], a[1], a[2], a[3]]) as Real,
-            Ty::I64 => i64::from_be_bytes(a) as Real,
-            Ty::U64 => u64::from_be_bytes(a) as Real,
-            Ty::F64 => f64::from_be_bytes(a),
-        }
-    }
-}
-
 struct Parser<'a> {
     b: &'a [u8],
     pos: usize,
@@ -255,7 +195,7 @@ impl<'a> Parser<'a> {
             };
             let out = self.b[self.pos..self.pos + need]
                 .chunks_exact(ty.size())
-                .map(|c| ty.decode_be(c))
+                .map(|c| ty.decode(c, true))
                 .collect();
             self.pos += need;
             return Ok(out);
@@ -349,7 +289,7 @@ fn triple<T: std::str::FromStr + Copy + Default>(
 }
 
 fn data_type(p: &Parser, start: usize, name: &str) -> Result<Ty, LegacyVtkError> {
-    Ty::parse(name).ok_or_else(|| LegacyVtkError::DataType {
+    Ty::parse_legacy(name).ok_or_else(|| LegacyVtkError::DataType {
         at: p.at(start),
         found: name.to_owned(),
     })

@@ -12,7 +12,7 @@
 //! actually there before memory is reserved, and zlib output is capped at
 //! the size the array must have.
 
-use super::image::{DataArray, Image};
+use super::image::{DataArray, Image, Ty};
 use crate::field::OrientationField;
 use crate::Real;
 use base64::Engine as _;
@@ -59,70 +59,6 @@ pub enum VtiError {
         /// What is wrong.
         message: String,
     },
-}
-
-#[derive(Clone, Copy, PartialEq, Debug)]
-enum Ty {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    I64,
-    U64,
-    F32,
-    F64,
-}
-
-impl Ty {
-    fn parse(name: &str) -> Option<Self> {
-        Some(match name {
-            "Int8" | "Char" => Ty::I8,
-            "UInt8" | "UChar" => Ty::U8,
-            "Int16" => Ty::I16,
-            "UInt16" => Ty::U16,
-            "Int32" => Ty::I32,
-            "UInt32" => Ty::U32,
-            "Int64" => Ty::I64,
-            "UInt64" => Ty::U64,
-            "Float32" => Ty::F32,
-            "Float64" => Ty::F64,
-            _ => return None,
-        })
-    }
-
-    fn size(self) -> usize {
-        match self {
-            Ty::I8 | Ty::U8 => 1,
-            Ty::I16 | Ty::U16 => 2,
-            Ty::I32 | Ty::U32 | Ty::F32 => 4,
-            Ty::I64 | Ty::U64 | Ty::F64 => 8,
-        }
-    }
-
-    fn decode(self, b: &[u8], big: bool) -> Real {
-        let mut a = [0u8; 8];
-        let n = b.len();
-        a[..n].copy_from_slice(b);
-        if big {
-            a[..n].reverse();
-        }
-        // `a` now holds the value little-endian.
-        let a4 = [a[0], a[1], a[2], a[3]];
-        match self {
-            Ty::I8 => a[0] as i8 as Real,
-            Ty::U8 => a[0] as Real,
-            Ty::I16 => i16::from_le_bytes([a[0], a[1]]) as Real,
-            Ty::U16 => u16::from_le_bytes([a[0], a[1]]) as Real,
-            Ty::I32 => i32::from_le_bytes(a4) as Real,
-            Ty::U32 => u32::from_le_bytes(a4) as Real,
-            Ty::F32 => f32::from_le_bytes(a4) as Real,
-            Ty::I64 => i64::from_le_bytes(a) as Real,
-            Ty::U64 => u64::from_le_bytes(a) as Real,
-            Ty::F64 => f64::from_le_bytes(a),
-        }
-    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -514,7 +450,7 @@ pub fn read(bytes: &[u8]) -> Result<Image, VtiError> {
                             message,
                         };
                         let ty_name = attr(&e, "type")?.unwrap_or_default();
-                        let ty = Ty::parse(&ty_name)
+                        let ty = Ty::parse_xml(&ty_name)
                             .ok_or_else(|| bad("type", format!("unsupported type {ty_name:?}")))?;
                         let components = match attr(&e, "NumberOfComponents")? {
                             None => 1,

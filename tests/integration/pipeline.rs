@@ -135,36 +135,9 @@ fn signal(pid: u32, sig: &str) {
         .status();
 }
 
-/// Where iceoryx2 keeps the files of a prefix: shared memory and the
-/// root folder in the temporary directory.
-fn ipc_dirs() -> Vec<PathBuf> {
-    vec![
-        PathBuf::from("/dev/shm"),
-        std::env::temp_dir().join("iceoryx2"),
-    ]
-}
-
-/// Files (recursively) whose name contains the prefix's file prefix.
+/// The prefix's shared-memory files (the transport's own listing).
 fn ipc_files(prefix: &str) -> Vec<PathBuf> {
-    fn walk(dir: &Path, needle: &str, out: &mut Vec<PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            return;
-        };
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, needle, out);
-            } else if e.file_name().to_string_lossy().contains(needle) {
-                out.push(p);
-            }
-        }
-    }
-    let needle = format!("vdpg_{prefix}_");
-    let mut out = Vec::new();
-    for d in ipc_dirs() {
-        walk(&d, &needle, &mut out);
-    }
-    out
+    vdpg_ipc::transport::files_of_prefix(prefix)
 }
 
 fn remove_ipc_files(prefix: &str) {
