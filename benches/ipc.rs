@@ -263,7 +263,7 @@ fn main() {
     let threshold = params.solid_threshold();
 
     // The MBB field as the wire carries it (f32).
-    let mbb = vdpg::cases::mbb(threshold).expect("mbb");
+    let mbb = vdpg::cases::mbb_beam(threshold).expect("mbb");
     let [nx, ny, nz] = mbb.grid().dims();
     let wire = WireField {
         dims: [nx as u32, ny as u32, nz as u32],

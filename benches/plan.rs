@@ -10,7 +10,7 @@ use vdpg::{cases, plan, PlanConfig, PlanParams, ProximityKind};
 fn bench_plan(c: &mut Criterion) {
     let params = PlanParams::default();
     let fixtures = [
-        ("mbb-60x8x1", cases::mbb(0.5).expect("mbb")),
+        ("mbb-beam-60x8x1", cases::mbb_beam(0.5).expect("mbb-beam")),
         (
             "bench3d-120x60x20",
             cases::bench3d(120, 60, 20, 0.5).expect("bench3d"),
@@ -35,7 +35,9 @@ fn bench_plan(c: &mut Criterion) {
     let field = &fixtures[0].1;
     let steps = plan::plan(field, &kd).stats.integration_steps;
     group.throughput(Throughput::Elements(steps as u64));
-    group.bench_function("mbb-60x8x1-kd-tree", |b| b.iter(|| plan::plan(field, &kd)));
+    group.bench_function("mbb-beam-60x8x1-kd-tree", |b| {
+        b.iter(|| plan::plan(field, &kd))
+    });
     group.finish();
 }
 

@@ -1,4 +1,5 @@
-//! Measures the coverage estimator on the planned MBB beam at several
+//! Measures the coverage estimator on the planned beam-theory MBB beam
+//! (`mbb-beam`, as in docs/metrics.md) at several
 //! lattice spacings and refinement depths: coverage, rigorous bound,
 //! statistical standard error and time of `metrics::compute` (which also
 //! computes spacing and alignment). Self-checking: every estimate must lie
@@ -40,7 +41,7 @@ fn main() -> ExitCode {
     if cells.is_empty() {
         cells = vec![0.2, 0.1, 0.05];
     }
-    let field = match cases::mbb(0.5) {
+    let field = match cases::mbb_beam(0.5) {
         Ok(f) => f,
         Err(e) => {
             eprintln!("cannot build the MBB case: {e}");

@@ -1,4 +1,5 @@
-//! Parameter sweep on the built-in MBB case: seed order × boundary inset ×
+//! Parameter sweep on the beam-theory MBB case (`mbb-beam`, the default
+//! case when the sweep chose the defaults): seed order × boundary inset ×
 //! end refinements × seed clearance, with the paper's Table 1 distances.
 //! Prints a Markdown table (the one in docs/results.md) and checks, for
 //! every run, the guarantees: spacing of distinct paths never below
@@ -11,7 +12,7 @@ use vdpg::metrics::{self, MetricsConfig};
 use vdpg::{cases, plan, PlanConfig, PlanParams, SeedOrder};
 
 fn main() -> ExitCode {
-    let field = cases::mbb(0.5).expect("built-in MBB");
+    let field = cases::mbb_beam(0.5).expect("built-in beam-theory MBB");
     let mcfg = MetricsConfig::default();
     let mut failures = 0;
     println!("| seed order | inset | end ref. | seed clear. | paths | coverage % | overlap % | over-dep. % | outside mm³ | min spacing raw / lin | alignment ° | plan s |");

@@ -3,13 +3,16 @@
 # (PrusaSlicer, Debian package) on the MBB case, all read back from their
 # G-code by the same reader and scored by the same `vdpg metrics`.
 #
-#   scripts/slicer-compare.sh [OUT_DIR]      (default out/slicer-compare)
+#   scripts/slicer-compare.sh [OUT_DIR [CASE]]
+#       (defaults out/slicer-compare and mbb; docs/results.md's table is
+#       CASE=mbb-beam)
 #
 # Installs prusa-slicer with apt-get when it is missing (needs root). A
 # comparison for docs/results.md, not a CI test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/slicer-compare}
+CASE=${2:-mbb}
 mkdir -p "$OUT"
 
 # The plan's road: d_sep = 0.7 mm wide, d_sep·sin 60° high.
@@ -27,10 +30,10 @@ cargo build --release --quiet
 VDPG=target/release/vdpg
 
 echo "== the MBB solid as STL"
-"$VDPG" export-stl --case mbb -o "$OUT/mbb.stl"
+"$VDPG" export-stl --case "$CASE" -o "$OUT/mbb.stl"
 
 echo "== vdpg: field-aligned plan and rectilinear baseline (default printer profile)"
-"$VDPG" plan --case mbb -o "$OUT/vdpg.gcode" --baseline-gcode "$OUT/baseline.gcode" \
+"$VDPG" plan --case "$CASE" -o "$OUT/vdpg.gcode" --baseline-gcode "$OUT/baseline.gcode" \
   --no-metrics --quiet
 
 echo "== PrusaSlicer $SLICER_VERSION: width $WIDTH mm, layers $LAYER mm, 100 % rectilinear, 1 perimeter"
@@ -56,9 +59,9 @@ echo "== vdpg metrics on the three G-code files"
 # vdpg's files record their bed placement; the slicer's does not: --offset
 # fit centres its extrusions on the solid and puts its first layer on the
 # solid's bottom face.
-"$VDPG" metrics --case mbb --gcode "$OUT/vdpg.gcode" --json >"$OUT/vdpg.json"
-"$VDPG" metrics --case mbb --gcode "$OUT/baseline.gcode" --json >"$OUT/baseline.json"
-"$VDPG" metrics --case mbb --gcode "$OUT/slicer.gcode" --offset fit --json >"$OUT/slicer.json"
+"$VDPG" metrics --case "$CASE" --gcode "$OUT/vdpg.gcode" --json >"$OUT/vdpg.json"
+"$VDPG" metrics --case "$CASE" --gcode "$OUT/baseline.gcode" --json >"$OUT/baseline.json"
+"$VDPG" metrics --case "$CASE" --gcode "$OUT/slicer.gcode" --offset fit --json >"$OUT/slicer.json"
 
 python3 - "$OUT" "$SLICER_VERSION" <<'PY'
 import json, sys, re

@@ -1,15 +1,28 @@
-//! Built-in orientation fields: the paper's MBB beam, a uniform block and a
-//! genuinely 3-D benchmark field.
+//! Built-in orientation fields: the paper's MBB beam designed by the built-in
+//! topology optimiser (the default case), the same beam built from beam
+//! theory, a uniform block and a genuinely 3-D benchmark field.
 //!
-//! Every field here is *constructed* from formulas, never drawn by hand, so
-//! it is reproducible bit for bit and its shape can be reasoned about.
+//! Every field here is *computed* (by the optimiser or from formulas), never
+//! drawn by hand, so it is reproducible bit for bit and its shape can be
+//! reasoned about.
 //!
-//! # The MBB beam ([`mbb`])
+//! # The MBB beam ([`mbb`], case `mbb`)
 //!
-//! The grid is the paper's (section 4.2): 60 × 8 × 1 elements of edge
-//! `e = 4`, so the beam is `L = 240` long, `h = 32` deep and 4 thick, with its
-//! minimum corner at the origin. Until a real topology optimiser lands, the
-//! geometry and orientations come from elementary beam theory for a simply
+//! The paper's grid (section 4.2): 60 × 8 × 1 elements of edge `e = 4`, so
+//! the beam is 240 long, 32 deep and 4 thick, minimum corner at the origin,
+//! designed by the built-in topology optimiser ([`crate::topopt`],
+//! `vdpg optimize --case mbb` with default options: SIMP, volume fraction
+//! 208/480, the paper's solid volume): its physical densities and, per
+//! element, the principal stress direction of largest magnitude. Computed
+//! once per process (about 0.2 s) and cached; deterministic (the same bits
+//! whatever the thread count).
+//!
+//! # The beam-theory MBB beam ([`mbb_beam`], case `mbb-beam`)
+//!
+//! The built-in case before the optimiser existed, kept because its
+//! orientations are known in closed form (tests and benchmarks compare
+//! against it). Same grid, `L = 240`, `h = 32`; the geometry and
+//! orientations come from elementary beam theory for a simply
 //! supported beam with supports at the bottom corners (`x = 0` and `x = L`,
 //! `y = 0`) and a point load `P` at mid-span on the top (`x = L/2`, `y = h`).
 //!
@@ -70,7 +83,7 @@
 //!    largest stress of the solid (respectively void) elements. So at the
 //!    default threshold 0.5 exactly the 208 chosen elements are solid, and the
 //!    "densest neighbour" rule of node mapping sees real variety. A higher
-//!    threshold passed to [`mbb`] keeps fewer elements (the least stressed
+//!    threshold passed to [`mbb_beam`] keeps fewer elements (the least stressed
 //!    solid ones go first); a lower one turns the most stressed void elements
 //!    solid.
 //!
@@ -98,14 +111,6 @@
 //!
 //! The benches use [`BENCH3D_DIMS`] with element size 1.
 //!
-//! # The optimised MBB beam ([`mbb_optimized`], case `mbb-opt`)
-//!
-//! The same 60 × 8 × 1 grid of edge 4 and the same supports and load as
-//! [`mbb`], but designed by the built-in topology optimiser
-//! ([`crate::topopt`], default options, volume fraction 208/480): physical
-//! densities and the principal stress direction of largest magnitude per
-//! element. Computed on demand (well under a second), deterministic.
-//!
 //! # The block ([`block`])
 //!
 //! A fully solid box (density 1 everywhere) with one uniform orientation,
@@ -117,7 +122,7 @@ use crate::{Real, Vec3};
 use thiserror::Error;
 
 /// Names accepted by [`by_name`].
-pub const CASE_NAMES: &[&str] = &["mbb", "block", "bench3d", "mbb-opt"];
+pub const CASE_NAMES: &[&str] = &["mbb", "mbb-beam", "block", "bench3d"];
 
 /// Elements of the MBB beam along x, y and z (the paper's mesh).
 pub const MBB_DIMS: [usize; 3] = [60, 8, 1];
@@ -125,8 +130,9 @@ pub const MBB_DIMS: [usize; 3] = [60, 8, 1];
 /// Element edge length of the MBB beam.
 pub const MBB_ELEMENT_SIZE: Real = 4.0;
 
-/// Solid elements of the MBB beam at the default threshold; times `e³` this
-/// is the paper's solid volume, 13312.
+/// Solid elements of the beam-theory MBB beam ([`mbb_beam`]) at the default
+/// threshold; times `e³` this is the paper's solid volume, 13312. The
+/// optimiser's beam ([`mbb`]) has this volume fraction on average.
 pub const MBB_SOLID_ELEMENTS: usize = 208;
 
 /// Default size of [`bench3d`] used by the benches and by [`by_name`].
@@ -157,15 +163,15 @@ pub enum CaseError {
     },
 }
 
-/// A built-in case by name, for the command line: `mbb` ([`mbb`]), `block`
-/// ([`block`] of [`BLOCK_DIMS`], element size 1, orientation +x), `bench3d`
-/// ([`bench3d`] of [`BENCH3D_DIMS`], element size 1) or `mbb-opt`
-/// ([`mbb_optimized`]). Names are matched
+/// A built-in case by name, for the command line: `mbb` ([`mbb`], the
+/// optimiser's beam), `mbb-beam` ([`mbb_beam`]), `block` ([`block`] of
+/// [`BLOCK_DIMS`], element size 1, orientation +x) or `bench3d`
+/// ([`bench3d`] of [`BENCH3D_DIMS`], element size 1). Names are matched
 /// exactly. Every case is built with `solid_threshold`.
 pub fn by_name(name: &str, solid_threshold: Real) -> Result<OrientationField, CaseError> {
     let (case, result): (&'static str, _) = match name {
         "mbb" => ("mbb", mbb(solid_threshold)),
-        "mbb-opt" => ("mbb-opt", mbb_optimized(solid_threshold)),
+        "mbb-beam" => ("mbb-beam", mbb_beam(solid_threshold)),
         "block" => {
             let [nx, ny, nz] = BLOCK_DIMS;
             (
@@ -278,7 +284,7 @@ fn bench3d_with(
 /// The paper's MBB beam (60 × 8 × 1 elements of edge 4), built from beam
 /// theory as described in the [module documentation](self). At the default
 /// threshold 0.5 exactly [`MBB_SOLID_ELEMENTS`] elements are solid.
-pub fn mbb(solid_threshold: Real) -> Result<OrientationField, FieldError> {
+pub fn mbb_beam(solid_threshold: Real) -> Result<OrientationField, FieldError> {
     let [nx, ny, nz] = MBB_DIMS;
     let grid = Grid::new(nx, ny, nz, MBB_ELEMENT_SIZE, Vec3::ZERO)?;
     let model = MbbModel::new(nx, ny, MBB_ELEMENT_SIZE);
@@ -316,26 +322,40 @@ pub fn mbb(solid_threshold: Real) -> Result<OrientationField, FieldError> {
     OrientationField::new(grid, densities, orientations, solid_threshold)
 }
 
-/// The MBB beam designed by the built-in topology optimiser, as described
-/// in the [module documentation](self): `vdpg optimize --case mbb` run in
-/// place, its field built with `solid_threshold`.
+/// The paper's MBB beam (60 × 8 × 1 elements of edge 4) designed by the
+/// built-in topology optimiser, as described in the
+/// [module documentation](self): `vdpg optimize --case mbb` run in place
+/// (once per process, then cached), its field built with `solid_threshold`.
 ///
 /// # Panics
 ///
 /// Only if the optimiser refuses its own fixed, valid problem (a bug).
-pub fn mbb_optimized(solid_threshold: Real) -> Result<OrientationField, FieldError> {
+pub fn mbb(solid_threshold: Real) -> Result<OrientationField, FieldError> {
     use crate::topopt::{optimize, Options, Problem};
-    let [nx, ny, nz] = MBB_DIMS;
-    let problem = Problem::mbb(nx, ny, nz).expect("the MBB mesh is valid");
-    let outcome = optimize(&problem, &Options::default(), &mut |_| {})
-        .expect("the built-in MBB problem is valid and supported");
-    outcome.field(MBB_ELEMENT_SIZE, solid_threshold)
+    use std::sync::OnceLock;
+    // The densities and orientations do not depend on the threshold.
+    static DESIGN: OnceLock<OrientationField> = OnceLock::new();
+    let design = DESIGN.get_or_init(|| {
+        let [nx, ny, nz] = MBB_DIMS;
+        let problem = Problem::mbb(nx, ny, nz).expect("the MBB mesh is valid");
+        let outcome = optimize(&problem, &Options::default(), &mut |_| {})
+            .expect("the built-in MBB problem is valid and supported");
+        outcome
+            .field(MBB_ELEMENT_SIZE, DEFAULT_SOLID_THRESHOLD)
+            .expect("the optimiser's MBB field is valid")
+    });
+    OrientationField::new(
+        *design.grid(),
+        design.densities().to_vec(),
+        design.orientations().to_vec(),
+        solid_threshold,
+    )
 }
 
 /// Plane stress `[σx, σy, τxy]`.
 type Stress = [Real; 3];
 
-/// The beam-theory model behind [`mbb`], on an `nx × ny` layer of elements.
+/// The beam-theory model behind [`mbb_beam`], on an `nx × ny` layer of elements.
 struct MbbModel {
     nx: usize,
     ny: usize,
@@ -567,8 +587,8 @@ mod tests {
     }
 
     #[test]
-    fn mbb_matches_the_paper() {
-        let f = mbb(DEFAULT_SOLID_THRESHOLD).unwrap();
+    fn mbb_beam_matches_the_paper() {
+        let f = mbb_beam(DEFAULT_SOLID_THRESHOLD).unwrap();
         assert_eq!(f.grid().dims(), MBB_DIMS);
         assert_eq!(f.grid().element_count(), 480);
         assert_eq!(f.grid().element_size(), 4.0);
@@ -597,8 +617,8 @@ mod tests {
     }
 
     #[test]
-    fn mbb_load_path_is_connected_and_in_one_piece() {
-        let f = mbb(DEFAULT_SOLID_THRESHOLD).unwrap();
+    fn mbb_beam_load_path_is_connected_and_in_one_piece() {
+        let f = mbb_beam(DEFAULT_SOLID_THRESHOLD).unwrap();
         let solid = solid_mask(&f);
         let model = MbbModel::new(60, 8, 4.0);
         for i in model.supports().into_iter().chain(model.load()) {
@@ -619,8 +639,8 @@ mod tests {
     }
 
     #[test]
-    fn mbb_is_symmetric_and_has_holes() {
-        let f = mbb(DEFAULT_SOLID_THRESHOLD).unwrap();
+    fn mbb_beam_is_symmetric_and_has_holes() {
+        let f = mbb_beam(DEFAULT_SOLID_THRESHOLD).unwrap();
         let g = *f.grid();
         for iy in 0..8 {
             for ix in 0..60 {
@@ -644,8 +664,8 @@ mod tests {
     }
 
     #[test]
-    fn mbb_orientations_follow_beam_theory() {
-        let f = mbb(DEFAULT_SOLID_THRESHOLD).unwrap();
+    fn mbb_beam_orientations_follow_beam_theory() {
+        let f = mbb_beam(DEFAULT_SOLID_THRESHOLD).unwrap();
         let g = *f.grid();
         // Outer fibres at mid-span: bending dominates, direction along x.
         let o = f.orientations()[g.element_index(29, 7, 0)];
@@ -656,11 +676,11 @@ mod tests {
     }
 
     #[test]
-    fn mbb_is_deterministic_and_threshold_matters() {
-        assert_eq!(mbb(0.5).unwrap(), mbb(0.5).unwrap());
-        assert!(mbb(0.8).unwrap().solid_count() < 208);
-        assert!(mbb(0.2).unwrap().solid_count() > 208);
-        assert!(matches!(mbb(0.0), Err(FieldError::BadThreshold(_))));
+    fn mbb_beam_is_deterministic_and_threshold_matters() {
+        assert_eq!(mbb_beam(0.5).unwrap(), mbb_beam(0.5).unwrap());
+        assert!(mbb_beam(0.8).unwrap().solid_count() < 208);
+        assert!(mbb_beam(0.2).unwrap().solid_count() > 208);
+        assert!(matches!(mbb_beam(0.0), Err(FieldError::BadThreshold(_))));
     }
 
     #[test]
@@ -675,8 +695,8 @@ mod tests {
     }
 
     #[test]
-    fn optimized_mbb_is_the_papers_grid_with_a_symmetric_design() {
-        let f = by_name("mbb-opt", 0.5).unwrap();
+    fn mbb_is_the_papers_grid_with_a_symmetric_optimised_design() {
+        let f = mbb(0.5).unwrap();
         assert_eq!(f.grid().dims(), MBB_DIMS);
         assert_eq!(f.grid().element_size(), MBB_ELEMENT_SIZE);
         // Close to the paper's 208 solid elements (the volume constraint is
@@ -744,10 +764,14 @@ mod tests {
             assert!(f.solid_count() > 0, "{name}");
         }
         assert_eq!(by_name("mbb", 0.5).unwrap(), mbb(0.5).unwrap());
+        assert_eq!(by_name("mbb-beam", 0.5).unwrap(), mbb_beam(0.5).unwrap());
+        // The cached design is rebuilt with the threshold asked for.
+        assert!(mbb(0.9).unwrap().solid_count() < mbb(0.5).unwrap().solid_count());
+        assert!(matches!(mbb(0.0), Err(FieldError::BadThreshold(_))));
         let e = by_name("mmb", 0.5).unwrap_err();
         let msg = e.to_string();
         assert!(
-            msg.contains("mmb") && msg.contains("mbb, block, bench3d, mbb-opt"),
+            msg.contains("mmb") && msg.contains("mbb, mbb-beam, block, bench3d"),
             "{msg}"
         );
         let e = by_name("block", 1.5).unwrap_err();

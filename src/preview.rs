@@ -648,9 +648,11 @@ mod tests {
         let s = svg(&f, &[], &PreviewOptions::default());
         let (counts, text) = parse(&s);
         // Background, outline and one square per solid element.
-        assert_eq!(counts["rect"], 2 + 208);
+        let solid = f.solid_count();
+        assert_eq!(solid, 218, "the optimiser's MBB at threshold 0.5");
+        assert_eq!(counts["rect"], 2 + solid);
         assert_eq!(counts.get("polyline"), None);
-        assert!(text.contains("60\u{d7}8\u{d7}1 elements") && text.contains("208 solid"));
+        assert!(text.contains("60\u{d7}8\u{d7}1 elements") && text.contains("218 solid"));
         assert!(s.contains(r#"width="1600.00""#));
         assert!(s.len() < 60_000, "{} bytes", s.len());
         // Every number has at most two decimals.

@@ -78,7 +78,8 @@ fn the_mbb_solid_is_closed_with_the_solid_volume() {
     assert_eq!(r.unmatched, 0, "{r:?}");
     assert_eq!(r.manifold + r.non_manifold, r.edges);
     assert!((m.volume() - field.solid_volume()).abs() < 1e-6 * field.solid_volume());
-    assert_eq!(field.solid_volume(), 13312.0);
+    // The optimiser's MBB: 218 solid elements of edge 4.
+    assert_eq!(field.solid_volume(), 218.0 * 64.0);
     assert_outward(&field, &m);
     // Translating the field translates the mesh.
     let shift = Vec3::new(100.0, -50.0, 7.0);

@@ -178,11 +178,12 @@ fn export_stl_writes_the_closed_solid() {
     let out = vdpg(&dir, &["export-stl", "--case", "mbb", "-o", "out/mbb.stl"]);
     assert!(out.status.success(), "{}", text(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("enclosed volume 13312.0 mm³"), "{stdout}");
+    // The optimiser's MBB: 218 solid elements of edge 4.
+    assert!(stdout.contains("enclosed volume 13952.0 mm³"), "{stdout}");
     let bytes = std::fs::read(dir.join("out/mbb.stl")).unwrap();
     let n = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
     assert_eq!(bytes.len(), 84 + 50 * n);
-    assert_eq!(n, 1352);
+    assert_eq!(n, 1544);
 }
 
 #[test]

@@ -1,17 +1,29 @@
-//! Golden figures of the built-in MBB case with the paper's Table 1
-//! parameters and the shipped defaults (docs/results.md). A change in the
+//! Golden figures of the built-in MBB cases — the optimiser's beam (`mbb`,
+//! the default case) and the beam-theory one (`mbb-beam`) — with the
+//! paper's Table 1 parameters and the shipped defaults (docs/results.md). A change in the
 //! planner that moves these is a change in behaviour: update the figures
 //! (and docs/results.md) deliberately, in the same commit, saying why.
 
+use vdpg::field::OrientationField;
 use vdpg::metrics::{self, MetricsConfig};
 use vdpg::{cases, plan, PlanParams};
 
-#[test]
-fn mbb_table_1_figures() {
-    let field = cases::mbb(0.5).unwrap();
+/// What a golden test pins: path count, integration steps, total length,
+/// coverage, overlap, over-deposition and alignment error (degrees).
+struct Golden {
+    paths: usize,
+    steps: usize,
+    length: f64,
+    coverage: f64,
+    overlap: f64,
+    over_deposition: f64,
+    alignment_deg: f64,
+}
+
+fn check(field: &OrientationField, want: Golden) {
     let params = PlanParams::default();
-    let result = plan::plan(&field, &params);
-    let m = metrics::compute(&field, &result.paths, &MetricsConfig::default()).unwrap();
+    let result = plan::plan(field, &params);
+    let m = metrics::compute(field, &result.paths, &MetricsConfig::default()).unwrap();
     let raw = metrics::spacing(&result.streamlines, 0.7).unwrap();
 
     // The guarantee, exactly.
@@ -24,22 +36,64 @@ fn mbb_table_1_figures() {
 
     // The golden figures (deterministic planner; the estimator's own error
     // is far below these tolerances, see docs/metrics.md).
-    assert_eq!(m.path_count, 1536, "path count");
-    assert_eq!(result.stats.integration_steps, 36157, "integration steps");
+    assert_eq!(m.path_count, want.paths, "path count");
+    assert_eq!(
+        result.stats.integration_steps, want.steps,
+        "integration steps"
+    );
     let close = |name: &str, got: f64, want: f64, tol: f64| {
         assert!(
             (got - want).abs() <= tol,
             "{name}: {got} vs golden {want} (±{tol})"
         );
     };
-    close("total length", m.total_length, 32753.8, 0.5);
-    close("coverage", m.coverage, 0.8270, 0.0005);
-    close("overlap", m.overlap, 0.0542, 0.0005);
-    close("over-deposition", m.over_deposition, -0.0531, 0.0005);
+    close("total length", m.total_length, want.length, 0.5);
+    close("coverage", m.coverage, want.coverage, 0.0005);
+    close("overlap", m.overlap, want.overlap, 0.0005);
+    close(
+        "over-deposition",
+        m.over_deposition,
+        want.over_deposition,
+        0.0005,
+    );
     close(
         "alignment error",
         m.alignment_error_deg.unwrap(),
-        1.72,
+        want.alignment_deg,
         0.01,
+    );
+}
+
+/// The default case: the MBB beam designed by `vdpg optimize --case mbb`.
+#[test]
+fn mbb_table_1_figures() {
+    check(
+        &cases::mbb(0.5).unwrap(),
+        Golden {
+            paths: 2697,
+            steps: 45019,
+            length: 37394.0,
+            coverage: 0.8568,
+            overlap: 0.0949,
+            over_deposition: 0.0315,
+            alignment_deg: 5.44,
+        },
+    );
+}
+
+/// The beam-theory MBB beam (the default case of the planner-core issue).
+#[test]
+fn mbb_beam_table_1_figures() {
+    check(
+        &cases::mbb_beam(0.5).unwrap(),
+        Golden {
+            paths: 1536,
+            steps: 36157,
+            length: 32753.8,
+            coverage: 0.8270,
+            overlap: 0.0542,
+            over_deposition: -0.0531,
+            alignment_deg: 1.72,
+        },
     );
 }

@@ -243,6 +243,18 @@ fn vtk_reads_the_files_vdpg_writes_exactly() {
     assert!(out.status.success(), "{}", text(&out));
 }
 
+/// `vti` (ASCII) with its first density value replaced by `nan`.
+fn first_density_nan(vti: &str) -> String {
+    let array = vti.find("Name=\"density\"").expect("a density array");
+    let start = array + vti[array..].find('>').expect("the array's tag ends") + 1;
+    let from = start + vti[start..].find(|c: char| !c.is_whitespace()).unwrap();
+    let to = from
+        + vti[from..]
+            .find(char::is_whitespace)
+            .unwrap_or(vti.len() - from);
+    format!("{}nan{}", &vti[..from], &vti[to..])
+}
+
 #[test]
 fn bad_field_files_fail_with_code_3_and_say_what_is_wrong() {
     let dir = scratch_dir("vtk_bad_inputs");
@@ -287,7 +299,7 @@ fn bad_field_files_fail_with_code_3_and_say_what_is_wrong() {
         ),
         (
             "nan.vti",
-            vti.replacen("0.5", "nan", 1).into_bytes(),
+            first_density_nan(&vti).into_bytes(),
             &[],
             "is not finite",
         ),
