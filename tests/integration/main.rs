@@ -7,5 +7,7 @@ mod golden;
 mod invariance;
 mod pipeline;
 mod properties;
+mod python_producer;
 mod util;
 mod vtk_python;
+mod wire_layout;

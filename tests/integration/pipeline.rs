@@ -19,16 +19,16 @@ const WATCHDOG: Duration = Duration::from_secs(60);
 
 /// The children of one test, killed (and the prefix's files removed) on
 /// drop, and by the watchdog if the test hangs.
-struct Pipeline {
-    prefix: String,
-    dir: PathBuf,
+pub(crate) struct Pipeline {
+    pub(crate) prefix: String,
+    pub(crate) dir: PathBuf,
     children: Vec<(String, Child)>,
     pids: Arc<Mutex<Vec<u32>>>,
     done: Arc<AtomicBool>,
 }
 
 impl Pipeline {
-    fn new(test: &str) -> Self {
+    pub(crate) fn new(test: &str) -> Self {
         let prefix = format!("t{}{}", std::process::id() % 100_000, test);
         let dir = scratch_dir(&format!("pipeline_{test}"));
         remove_ipc_files(&prefix);
@@ -58,30 +58,36 @@ impl Pipeline {
     }
 
     /// Starts `vdpg ARGS --prefix P`, output to `NAME.out` / `NAME.err`.
-    fn spawn(&mut self, name: &str, args: &[&str]) {
+    pub(crate) fn spawn(&mut self, name: &str, args: &[&str]) {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_vdpg"));
+        cmd.args(args).args(["--prefix", &self.prefix]);
+        self.spawn_command(name, cmd);
+    }
+
+    /// Starts `cmd` in the test's folder under the watchdog, output to
+    /// `NAME.out` / `NAME.err`.
+    pub(crate) fn spawn_command(&mut self, name: &str, mut cmd: Command) {
         let out = std::fs::File::create(self.dir.join(format!("{name}.out"))).unwrap();
         let err = std::fs::File::create(self.dir.join(format!("{name}.err"))).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_vdpg"))
-            .args(args)
-            .args(["--prefix", &self.prefix])
+        let child = cmd
             .current_dir(&self.dir)
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)
             .spawn()
-            .expect("spawn vdpg");
+            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
         self.pids.lock().unwrap().push(child.id());
         self.children.push((name.to_owned(), child));
     }
 
     /// Runs `vdpg ARGS --prefix P` to completion (under the watchdog).
-    fn run(&mut self, name: &str, args: &[&str]) -> ExitStatus {
+    pub(crate) fn run(&mut self, name: &str, args: &[&str]) -> ExitStatus {
         self.spawn(name, args);
         self.wait(name)
     }
 
     /// Waits for the child `name` to exit.
-    fn wait(&mut self, name: &str) -> ExitStatus {
+    pub(crate) fn wait(&mut self, name: &str) -> ExitStatus {
         let (_, child) = self
             .children
             .iter_mut()
@@ -90,7 +96,7 @@ impl Pipeline {
         child.wait().expect("wait")
     }
 
-    fn pid(&self, name: &str) -> u32 {
+    pub(crate) fn pid(&self, name: &str) -> u32 {
         self.children
             .iter()
             .find(|(n, _)| n == name)
@@ -100,7 +106,7 @@ impl Pipeline {
     }
 
     /// A child's stderr, for assertion messages.
-    fn log(&self, name: &str) -> String {
+    pub(crate) fn log(&self, name: &str) -> String {
         let read = |ext| std::fs::read_to_string(self.dir.join(format!("{name}.{ext}")));
         format!(
             "--- {name} stdout\n{}\n--- {name} stderr\n{}",
@@ -109,7 +115,7 @@ impl Pipeline {
         )
     }
 
-    fn logs(&self) -> String {
+    pub(crate) fn logs(&self) -> String {
         self.children
             .iter()
             .map(|(n, _)| self.log(n))
@@ -129,14 +135,14 @@ impl Drop for Pipeline {
     }
 }
 
-fn signal(pid: u32, sig: &str) {
+pub(crate) fn signal(pid: u32, sig: &str) {
     let _ = Command::new("kill")
         .args([&format!("-{sig}"), &pid.to_string()])
         .status();
 }
 
 /// The prefix's shared-memory files (the transport's own listing).
-fn ipc_files(prefix: &str) -> Vec<PathBuf> {
+pub(crate) fn ipc_files(prefix: &str) -> Vec<PathBuf> {
     vdpg_ipc::transport::files_of_prefix(prefix)
 }
 
@@ -149,7 +155,7 @@ fn remove_ipc_files(prefix: &str) {
 /// The MBB field with every value rounded to `f32` (what the wire carries),
 /// written with exact decimal forms, so that `vdpg plan --field` and the
 /// daemon plan bit-identical fields.
-fn write_wire_exact_mbb(path: &Path) {
+pub(crate) fn write_wire_exact_mbb(path: &Path) {
     let f = vdpg::cases::mbb(0.5).expect("mbb");
     let g = f.grid();
     let [nx, ny, nz] = g.dims();
