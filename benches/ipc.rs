@@ -324,6 +324,15 @@ fn main() {
         full.push(client.generation(&wire, generation, &full_blocks));
     }
 
+    // The same field in one block per row (8 blocks): the per-block cost,
+    // beside the Python producer's figures (docs/ipc.md, "Publish rate").
+    let row_blocks = blocks_of(&wire, wire.dims[0] as usize);
+    let mut rows = Vec::new();
+    for _ in 0..iters {
+        generation += 1;
+        rows.push(client.generation(&wire, generation, &row_blocks));
+    }
+
     // Small updates: one element of a solid cell, turned a little each
     // time, as a one-element delta block.
     let solid = wire
@@ -388,6 +397,7 @@ fn main() {
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for (name, v, blocks, cells) in [
         ("MBB full field", &full, full_blocks.len(), wire.cells.len()),
+        ("MBB full field, a block per row", &rows, row_blocks.len(), wire.cells.len()),
         ("MBB one element", &small, 1, 1),
         ("1 M void + cube", &bulk, big_blocks.len(), big.cells.len()),
     ] {

@@ -125,6 +125,8 @@ class Producer:
         self.block_elements = int(block_elements)
         self.timeout = float(timeout)
         self.rejected_seen = 0
+        #: Sends retried because the daemon's block buffer was full.
+        self.retries = 0
         cfg = iox2.config.default()
         cfg.global_cfg.prefix = iox2.FileName.new(self.names.file_prefix)
         self.node = (
@@ -251,7 +253,8 @@ class Producer:
                     "block %d of generation %d was not delivered within %.0f s: the daemon is not connected or stuck"
                     % (header.block_index, header.generation, w.BACKPRESSURE_TIMEOUT)
                 )
-            time.sleep(0.001)
+            self.retries += 1
+            os.sched_yield()  # as the Rust handler: yield, then retry
 
     def send_generation(self, field, generation, final=False):
         """Sends every block of `field` as `generation`; returns the block count."""
@@ -311,6 +314,7 @@ def bench(producer, field, generations):
     planned (untimed) before the next, as a producer of a series does."""
     nbytes = field.cells.nbytes
     send_s, accept_s, blocks = [], [], 0
+    retries_before = producer.retries
     for _ in range(generations):
         ready = producer.hello()
         g = ready.accepted_generation + 1 if ready.accepted_field_id == producer.field_id else 1
@@ -329,8 +333,10 @@ def bench(producer, field, generations):
         % (generations, field.cells.size // 4, nbytes, blocks, producer.block_elements)
     )
     print(
-        "bench: median send %.3f ms (%.0f blocks/s, %.1f MB/s), median to accepted %.3f ms; min send %.3f ms, max %.3f ms"
-        % (s * 1e3, blocks / s, nbytes / s / 1e6, a * 1e3, min(send_s) * 1e3, max(send_s) * 1e3)
+        "bench: median send %.3f ms (%.0f blocks/s, %.2f MB/s), median to accepted %.3f ms; min send %.3f ms, max %.3f ms; "
+        "%d sends retried on a full daemon buffer"
+        % (s * 1e3, blocks / s, nbytes / s / 1e6, a * 1e3, min(send_s) * 1e3, max(send_s) * 1e3,
+           producer.retries - retries_before)
     )
 
 
