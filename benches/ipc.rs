@@ -397,7 +397,12 @@ fn main() {
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for (name, v, blocks, cells) in [
         ("MBB full field", &full, full_blocks.len(), wire.cells.len()),
-        ("MBB full field, a block per row", &rows, row_blocks.len(), wire.cells.len()),
+        (
+            "MBB full field, a block per row",
+            &rows,
+            row_blocks.len(),
+            wire.cells.len(),
+        ),
         ("MBB one element", &small, 1, 1),
         ("1 M void + cube", &bulk, big_blocks.len(), big.cells.len()),
     ] {

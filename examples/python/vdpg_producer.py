@@ -19,6 +19,7 @@ import argparse
 import ctypes
 import json
 import os
+import signal
 import sys
 import time
 
@@ -43,6 +44,22 @@ class RejectedError(Exception):
 
 class FieldError(Exception):
     """A field file or array is invalid; the message names what and where."""
+
+
+_TERMINATION = []
+
+
+def _on_termination(signum, _frame):
+    _TERMINATION.append(signum)
+
+
+def install_signal_handlers():
+    """SIGINT and SIGTERM only set a flag that the producer's loops check, so
+    the process ends through its normal exit and the iceoryx2 ports remove
+    their shared memory (the default action would kill it and leave the
+    files to the next peer's dead-node cleanup)."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _on_termination)
 
 
 class Field:
@@ -120,6 +137,7 @@ class Producer:
     def __init__(self, prefix, field_id=1, block_elements=4096, timeout=30.0, name="vdpg-py-producer"):
         if iox2 is None:
             raise PipelineError("the iceoryx2 package is not installed (%s)" % _IOX2_ERROR)
+        install_signal_handlers()
         self.names = w.ServiceNames(prefix)
         self.field_id = int(field_id)
         self.block_elements = int(block_elements)
@@ -193,14 +211,15 @@ class Producer:
         )
 
     def _check_signals(self):
-        try:
-            self.node.wait(iox2.Duration.from_secs(0))
-        except Exception:
-            raise PipelineError("interrupted (SIGINT/SIGTERM)")
+        if _TERMINATION:
+            raise PipelineError("interrupted (signal %d)" % _TERMINATION[0])
 
     def _statuses(self, wait_s):
         """Waits up to wait_s for the daemon's event, then yields every status."""
-        self.listener.timed_wait(iox2.Duration.from_secs_f64(wait_s))
+        try:
+            self.listener.timed_wait(iox2.Duration.from_secs_f64(wait_s))
+        except iox2.ListenerWaitError:
+            pass  # a signal interrupted the wait: the caller checks for it
         while True:
             s = self.status.receive()
             if s is None:
