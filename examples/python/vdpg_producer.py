@@ -142,6 +142,7 @@ class Producer:
         self.field_id = int(field_id)
         self.block_elements = int(block_elements)
         self.timeout = float(timeout)
+        #: The daemon's rejection count at the last handshake.
         self.rejected_seen = 0
         #: Sends retried because the daemon's block buffer was full.
         self.retries = 0
@@ -320,6 +321,7 @@ class Producer:
         """Handshake, send `field` as the next generation (or `generation`),
         wait for the verdict. Returns (generation, blocks, status)."""
         ready = self.hello()
+        self.rejected_seen = ready.rejected_count
         if generation is None:
             generation = ready.accepted_generation + 1 if ready.accepted_field_id == self.field_id else 1
         blocks = self.send_generation(field, generation, final)

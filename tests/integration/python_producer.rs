@@ -131,3 +131,98 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
         .collect();
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
+
+/// `(iteration, compliance)` of every `it N compliance C …` line.
+fn iterations(out: &str) -> Vec<(u32, f64)> {
+    out.lines()
+        .filter_map(|l| {
+            let t: Vec<&str> = l.split_whitespace().collect();
+            match t[..] {
+                ["it", n, "compliance", c, ..] => Some((n.parse().ok()?, c.parse().ok()?)),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+/// The numpy SIMP (`examples/python/simp_mbb.py`) is an oracle of the Rust
+/// optimiser on the MBB: the first iterations' compliances agree to 1e-9
+/// (relative) and the fields after them to `f32` rounding.
+#[test]
+fn the_numpy_simp_reproduces_vdpg_optimize_on_the_mbb() {
+    let ok = Command::new("python3")
+        .args(["-c", "import numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            !std::env::var("CI").is_ok_and(|v| v == "true"),
+            "CI=true but python3 cannot import numpy"
+        );
+        eprintln!("python3 with numpy not available: skipped");
+        return;
+    }
+    let dir = crate::util::scratch_dir("python_simp");
+    let rust = vdpg(
+        &dir,
+        &[
+            "optimize",
+            "--case",
+            "mbb",
+            "--max-iter",
+            "4",
+            "-o",
+            "rust.json",
+        ],
+    );
+    assert!(rust.status.success(), "{}", text(&rust));
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python/simp_mbb.py");
+    let py = Command::new("python3")
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .arg(script)
+        .args(["--max-iter", "4", "-o", "py.json", "--compare", "rust.json"])
+        .current_dir(&dir)
+        .output()
+        .expect("run python3");
+    assert!(py.status.success(), "{}", text(&py));
+    let (r, p) = (
+        iterations(&String::from_utf8_lossy(&rust.stdout)),
+        iterations(&String::from_utf8_lossy(&py.stdout)),
+    );
+    assert_eq!(r.len(), 4, "{}", text(&rust));
+    assert_eq!(p.len(), 4, "{}", text(&py));
+    for ((ri, rc), (pi, pc)) in r.iter().zip(&p) {
+        assert_eq!(ri, pi);
+        assert!(
+            (rc - pc).abs() <= 1e-9 * rc.abs(),
+            "iteration {ri}: Rust compliance {rc}, numpy {pc}"
+        );
+    }
+    // Both fields as the wire carries them (f32).
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap()
+    };
+    let (a, b) = (read("rust.json"), read("py.json"));
+    for key in ["nx", "ny", "nz", "element_size"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    let f32s = |v: &serde_json::Value| -> Vec<f32> {
+        let mut out = Vec::new();
+        let mut push = |x: &serde_json::Value| out.push(x.as_f64().unwrap() as f32);
+        for d in v["densities"].as_array().unwrap() {
+            push(d);
+        }
+        for o in v["orientations"].as_array().unwrap() {
+            o.as_array().unwrap().iter().for_each(&mut push);
+        }
+        out
+    };
+    let (fa, fb) = (f32s(&a), f32s(&b));
+    assert_eq!(fa.len(), 480 * 4);
+    let worst = fa
+        .iter()
+        .zip(&fb)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst <= 1e-6, "fields differ by up to {worst}");
+}
