@@ -55,6 +55,7 @@ pub mod fieldio;
 pub mod gcode;
 pub mod geometry;
 pub mod grid;
+pub mod host;
 pub mod integrate;
 pub mod interpolate;
 pub mod io;
