@@ -498,7 +498,7 @@ impl Session {
                 self.stats.errors += 1;
                 Event::Error(m.to_owned())
             }
-            Response::Other(t) if t.is_empty() => Event::None,
+            Response::Other("") => Event::None,
             Response::Other(t) => Event::Message(t.to_owned()),
         })
     }

@@ -16,7 +16,10 @@ fn prepare_strips_comments_and_refuses_what_cannot_be_framed() {
     assert_eq!(prepare(t).unwrap(), ["G28", "G1 X1 Y2", "M104 S200"]);
     let e = prepare("G28\nG1 X1*5\n").unwrap_err();
     assert!(e.to_string().contains("line 2"), "{e}");
-    assert!(prepare("N5 G28\n").unwrap_err().to_string().contains("line number"));
+    assert!(prepare("N5 G28\n")
+        .unwrap_err()
+        .to_string()
+        .contains("line number"));
     assert!(prepare("G1 X1\u{e9}\n").is_err());
     // `N` as a command word that is not a line number is fine.
     assert!(prepare("M117 Nozzle\n").is_ok());
@@ -31,7 +34,10 @@ fn responses_are_classified() {
     assert_eq!(parse_response("Resend:N12"), Response::Resend(12));
     assert_eq!(parse_response("rs N7"), Response::Resend(7));
     assert_eq!(parse_response("rs 7"), Response::Resend(7));
-    assert!(matches!(parse_response("Resend: x"), Response::Malformed(_)));
+    assert!(matches!(
+        parse_response("Resend: x"),
+        Response::Malformed(_)
+    ));
     assert_eq!(parse_response("echo:busy: processing"), Response::Busy);
     assert_eq!(parse_response("busy: paused for user"), Response::Busy);
     assert_eq!(parse_response("wait"), Response::Wait);
@@ -45,7 +51,10 @@ fn responses_are_classified() {
     assert!(!e.is_fatal());
     assert!(parse_response("Error:Printer halted. kill() called!").is_fatal());
     assert!(parse_response("!! Thermal runaway").is_fatal());
-    assert_eq!(parse_response("echo:SD card ok"), Response::Other("echo:SD card ok"));
+    assert_eq!(
+        parse_response("echo:SD card ok"),
+        Response::Other("echo:SD card ok")
+    );
 }
 
 /// Runs a session against the firmware model in one thread: the printer
@@ -93,7 +102,8 @@ fn assert_executed(p: &VirtualPrinter, prog: &[String], ctx: &str) {
     assert_eq!(ex.last().map(String::as_str), Some("M105"), "{ctx}");
     let body = &ex[1..ex.len() - 1];
     let body: Vec<&String> = body.iter().filter(|c| *c != "M105").collect();
-    if let Some(i) = (0..body.len().max(prog.len())).find(|&i| body.get(i).copied() != prog.get(i)) {
+    if let Some(i) = (0..body.len().max(prog.len())).find(|&i| body.get(i).copied() != prog.get(i))
+    {
         panic!(
             "{ctx}: executed line {i} is {:?}, the program's is {:?} ({} executed, {} in the program)",
             body.get(i),

@@ -281,7 +281,11 @@ impl VirtualPrinter {
                 let target = word_value(cmd, 'S')
                     .or_else(|| word_value(cmd, 'R'))
                     .unwrap_or(0.0);
-                let start = if word == "M109" { self.nozzle } else { self.bed };
+                let start = if word == "M109" {
+                    self.nozzle
+                } else {
+                    self.bed
+                };
                 let mut out = Vec::new();
                 let n = self.opts.heat_reports.max(1);
                 for i in 1..=n {
@@ -436,7 +440,10 @@ mod tests {
                     .iter()
                     .map(|s| s.to_string())
                     .collect::<Vec<_>>();
-                if !r.iter().any(|s| s.starts_with("Resend") || s.starts_with("rs")) {
+                if !r
+                    .iter()
+                    .any(|s| s.starts_with("Resend") || s.starts_with("rs"))
+                {
                     n += 1;
                 }
                 log.push(r);
