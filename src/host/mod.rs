@@ -485,7 +485,7 @@ impl Session {
                     // Rebooted on connect (DTR reset): say hello again.
                     self.next = 0;
                     self.in_flight = 0;
-                    Event::Message("printer started".into())
+                    Event::Message("start (firmware booted)".into())
                 } else {
                     return Err(SessionError::PrinterReset {
                         line: self.program_sent,

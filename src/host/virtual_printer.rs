@@ -236,7 +236,7 @@ impl VirtualPrinter {
         match fault {
             Some(Fault::DropOk) => {
                 self.count("drop-ok");
-                out.retain(|r| r != &Reply::Say("ok".into()));
+                out.retain(|r| !matches!(r, Reply::Say(t) if t.starts_with("ok")));
             }
             Some(Fault::Busy) => {
                 self.count("busy");

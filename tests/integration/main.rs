@@ -7,5 +7,6 @@ mod golden;
 mod invariance;
 mod pipeline;
 mod properties;
+mod serial;
 mod util;
 mod vtk_python;

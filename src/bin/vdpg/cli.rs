@@ -64,6 +64,12 @@ enum Command {
     Publish(crate::publish::PublishArgs),
     /// Mirror the daemon's plan and write G-code per committed generation.
     Stream(crate::stream::StreamArgs),
+    /// Send a G-code file to a printer (serial port) or print host
+    /// (OctoPrint, Moonraker).
+    Send(crate::send::SendArgs),
+    /// A Marlin-like virtual printer on a pseudo-terminal (tests, benches).
+    #[command(hide = true)]
+    VirtualPrinter(crate::virtual_printer::VirtualPrinterArgs),
     /// Print the daemon's status.
     Status(crate::status::StatusArgs),
     /// Write the field's solid as a closed STL mesh (for slicers).
@@ -215,6 +221,8 @@ pub fn run() -> std::result::Result<(), Failure> {
         Command::Serve(a) => crate::serve::run(a),
         Command::Publish(a) => crate::publish::run(a),
         Command::Stream(a) => crate::stream::run(a),
+        Command::Send(a) => crate::send::run(a),
+        Command::VirtualPrinter(a) => crate::virtual_printer::run(a),
         Command::Status(a) => crate::status::run(a),
         Command::ExportStl(a) => crate::export_stl::run(a),
         Command::Demo(a) => crate::demo::run(a),

@@ -12,9 +12,12 @@ mod export_stl;
 mod optimize;
 mod png;
 mod publish;
+mod send;
 mod serve;
+mod sink;
 mod status;
 mod stream;
+mod virtual_printer;
 
 use std::process::ExitCode;
 

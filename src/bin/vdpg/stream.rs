@@ -1,6 +1,11 @@
 //! `vdpg stream`: mirror the daemon's plan from the segment stream and
 //! write the G-code of every committed generation.
 //!
+//! With `--to` a printer or print host (`serial:`, `octoprint:`,
+//! `moonraker:`), the first committed generation is printed and the
+//! streamer exits: a print cannot be replanned half-way, and a later
+//! generation would start a second print on a bed that holds the first.
+//!
 //! The mirror is only trusted after a reset (the daemon's answer to a
 //! resync request): on start, on a sequence gap, on a heartbeat announcing
 //! messages it never received (the tail of a burst it missed), on a new
@@ -8,14 +13,12 @@
 //! clears it and asks again, so a streamer that starts late, is stopped,
 //! or misses a message still ends up with the whole plan.
 
-use crate::cli::{
-    gcode_text, load_config, load_printer, write_atomic, Code, Failure, PipelineArgs,
-};
+use crate::cli::{gcode_text, load_config, load_printer, Code, Failure, PipelineArgs};
 use crate::cli::{EXIT_FAILURE, EXIT_INPUT};
-use anyhow::{anyhow, bail, Context, Result};
+use crate::sink::{deliver, Sink, SinkArgs};
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vdpg::printer::PrinterProfile;
@@ -33,9 +36,17 @@ pub(crate) struct StreamArgs {
     #[command(flatten)]
     pipeline: PipelineArgs,
     /// Where to write the G-code (`-` for standard output); rewritten
-    /// atomically on every committed generation.
-    #[arg(long, short)]
-    output: PathBuf,
+    /// atomically on every committed generation. Same as `--to file:PATH`.
+    #[arg(long, short, required_unless_present = "to", conflicts_with = "to")]
+    output: Option<PathBuf>,
+    /// Where the G-code goes: `file:PATH` (every generation, as `-o`), or
+    /// a printer — `serial:PATH[@BAUD]`, `octoprint:URL`, `moonraker:URL` —
+    /// which gets the first committed generation only, after which the
+    /// streamer exits (docs/streaming.md).
+    #[arg(long, value_name = "SINK")]
+    to: Option<String>,
+    #[command(flatten)]
+    sink: SinkArgs,
     /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
     /// file (docs/gcode.md), as for `vdpg plan`.
     #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
@@ -52,7 +63,12 @@ pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
-    stream(&args, &params, &printer).code(EXIT_FAILURE)
+    let sink = match (&args.to, &args.output) {
+        (Some(t), _) => Sink::parse(t).code(EXIT_INPUT)?,
+        (None, Some(o)) => Sink::File(o.clone()),
+        (None, None) => unreachable!("clap requires -o or --to"),
+    };
+    stream(&args, &sink, &params, &printer).code(EXIT_FAILURE)
 }
 
 /// The mirrored plan.
@@ -67,7 +83,12 @@ struct Mirror {
     paths: BTreeMap<u64, Vec<Vec3>>,
 }
 
-fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> Result<()> {
+fn stream(
+    args: &StreamArgs,
+    sink: &Sink,
+    params: &PlanParams,
+    printer: &PrinterProfile,
+) -> Result<()> {
     let quiet = args.pipeline.quiet;
     let log = |t: &str| {
         if !quiet {
@@ -199,22 +220,29 @@ fn stream(args: &StreamArgs, params: &PlanParams, printer: &PrinterProfile) -> R
                             continue;
                         }
                     };
-                    if args.output.as_os_str() == "-" {
-                        let mut out = std::io::stdout().lock();
-                        out.write_all(text.as_bytes())
-                            .and_then(|()| out.flush())
-                            .context("writing G-code to standard output")?;
-                    } else {
-                        write_atomic(&args.output, text.as_bytes())?;
+                    if sink.is_printer() {
+                        log(&format!(
+                            "plan generation {} (field {} generation {}): {} paths; printing it (later generations are not printed)",
+                            h.plan_generation,
+                            h.field_id,
+                            h.field_generation,
+                            paths.len(),
+                        ));
+                        let name = format!("vdpg-plan-{}.gcode", h.plan_generation);
+                        return deliver(sink, &text, &args.sink, printer, &name, quiet);
                     }
+                    deliver(sink, &text, &args.sink, printer, "", quiet)?;
                     written += 1;
+                    let Sink::File(out) = sink else {
+                        unreachable!("printers returned above")
+                    };
                     log(&format!(
                         "plan generation {} (field {} generation {}): {} paths written to {}",
                         h.plan_generation,
                         h.field_id,
                         h.field_generation,
                         paths.len(),
-                        args.output.display()
+                        out.display()
                     ));
                     if args.once {
                         return Ok(());

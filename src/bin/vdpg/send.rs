@@ -1,0 +1,41 @@
+//! `vdpg send FILE --to SINK`: a G-code file straight to a printer or print
+//! host, without the pipeline.
+
+use crate::cli::{load_printer, Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::sink::{deliver, Sink, SinkArgs};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+
+/// Flags of `vdpg send`.
+#[derive(Args)]
+pub(crate) struct SendArgs {
+    /// The G-code file.
+    file: PathBuf,
+    /// Where to: `serial:PATH[@BAUD]` (default baud 250000),
+    /// `octoprint:URL`, `moonraker:URL` or `file:PATH` (docs/streaming.md).
+    #[arg(long, value_name = "SINK")]
+    to: String,
+    #[command(flatten)]
+    sink: SinkArgs,
+    /// Printer profile for the default cancel sequence (its `end`
+    /// template): a built-in name or a TOML file.
+    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
+    printer: String,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+pub(crate) fn run(args: SendArgs) -> std::result::Result<(), Failure> {
+    let sink = Sink::parse(&args.to).code(EXIT_INPUT)?;
+    let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
+    let text = std::fs::read_to_string(&args.file)
+        .with_context(|| format!("reading {}", args.file.display()))
+        .code(EXIT_INPUT)?;
+    let name = args.file.file_name().map_or_else(
+        || "vdpg.gcode".to_owned(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    deliver(&sink, &text, &args.sink, &printer, &name, args.quiet).code(EXIT_FAILURE)
+}
