@@ -14,7 +14,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV="${VDPG_OCTOPRINT_VENV:-target/octoprint-venv}"
-PORT="${VDPG_OCTOPRINT_PORT:-5077}"
+# A free loopback port unless one is given.
+PORT="${VDPG_OCTOPRINT_PORT:-$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}"
 step() { printf '== %s (%s)\n' "$1" "$(date -u +%H:%M:%S)"; }
 
 step "OctoPrint in $VENV"
@@ -31,6 +32,10 @@ VDPG="$PWD/target/release/vdpg"
 BASE="$(mktemp -d)"
 SERVER_PID=""
 cleanup() {
+  local rc=$?
+  if [ "$rc" -ne 0 ] && [ -f "$BASE/server.out" ]; then
+    echo "--- OctoPrint output (last 30 lines)"; tail -30 "$BASE/server.out"
+  fi
   if [ -n "$SERVER_PID" ] && kill -0 "$SERVER_PID" 2>/dev/null; then
     kill -TERM "$SERVER_PID"
     wait "$SERVER_PID" || true
@@ -61,13 +66,9 @@ YAML
 python3 - "$BASE/users.yaml" "$KEY" <<'PY'
 import sys
 path, key = sys.argv[1], sys.argv[2]
-lines = open(path).read().splitlines()
-out = []
-for l in lines:
-    out.append(l)
-    if l.startswith("vdpg:"):
-        out.append(f"  apikey: {key}")
-open(path, "w").write("\n".join(out) + "\n")
+text = open(path).read()
+assert "  apikey: null\n" in text, text
+open(path, "w").write(text.replace("  apikey: null\n", f"  apikey: {key}\n", 1))
 PY
 
 step "server on 127.0.0.1:$PORT"
@@ -91,7 +92,7 @@ GCODE="$BASE/e2e.gcode"
 
 export OCTOPRINT_API_KEY="$KEY"
 python3 - "$PORT" "$KEY" "$VDPG" "$GCODE" "$BASE" <<'PY'
-import json, subprocess, sys, time, urllib.request, urllib.error
+import http.client, json, subprocess, sys, time, urllib.request, urllib.error
 port, key, vdpg, gcode, base = sys.argv[1:6]
 url = f"http://127.0.0.1:{port}"
 
@@ -108,19 +109,22 @@ while True:
     try:
         if call("GET", "/api/version")[0] == 200:
             break
-    except (urllib.error.URLError, ConnectionError):
+    except (urllib.error.URLError, ConnectionError, http.client.HTTPException):
         pass
     if time.time() - t0 > 60:
         sys.exit("OctoPrint did not come up within 60 s")
     time.sleep(0.2)
 print(f"server up after {time.time() - t0:.1f} s")
 
-# A wrong key is refused (the sink reports the host's answer).
+# A wrong key is refused, and the sink reports the host's answer. (For a
+# multipart POST, OctoPrint 1.11.8 answers a wrong key with 400 "CSRF
+# validation failed": without a valid key it treats the request as a
+# browser's.)
 bad = subprocess.run([vdpg, "send", gcode, "--to", url.replace("http", "octoprint:http", 1)],
                      env={"OCTOPRINT_API_KEY": "wrong", "PATH": "/usr/bin:/bin"},
                      capture_output=True, text=True)
-assert bad.returncode != 0 and "403" in bad.stderr, bad.stderr
-print("wrong API key refused:", bad.stderr.strip().splitlines()[-1])
+assert bad.returncode == 1 and ("403" in bad.stderr or "CSRF" in bad.stderr), bad.stderr
+print("wrong API key refused:", " ".join(bad.stderr.split()))
 
 call("POST", "/api/connection", {"command": "connect", "port": "VIRTUAL"})
 t0 = time.time()
@@ -154,13 +158,17 @@ assert info["prints"]["success"] >= 1, info
 log = open(f"{base}/logs/plugin_virtual_printer_serial.log").read().splitlines()
 sent = []
 for l in log:
-    # Lines as the virtual printer logged them: "... | N12 G1 X1 Y2*34"
-    # (format differs by version: take the text after the last "| ").
-    t = l.rsplit("| ", 1)[-1].strip()
+    # What the virtual printer received: "<date> <<< N12 G1 X1 Y2*34"
+    # (">>>" lines are its answers).
+    if "<<< " not in l:
+        continue
+    t = l.split("<<< ", 1)[1].strip()
     if t.startswith("N") and "*" in t:
         body = t.split("*", 1)[0]
         n, _, cmd = body.partition(" ")
         sent.append((int(n[1:]), cmd.strip()))
+if not any(c.startswith("M110") for _, c in sent):
+    sys.exit("no M110 in the serial log; its first lines:\n" + "\n".join(log[:15]))
 start = max(i for i, (_, c) in enumerate(sent) if c.startswith("M110"))
 cmds = [c for n, c in sent[start + 1:]]
 want = []

@@ -67,6 +67,8 @@ pub struct VirtualPrinterOptions {
     pub random_rate: f64,
     /// Seed of the random faults.
     pub seed: u64,
+    /// The kinds random faults are drawn from (all if empty).
+    pub random_kinds: Vec<Fault>,
     /// Answer the first line after connecting with `start` and drop it, as
     /// a board that resets when the port opens.
     pub reset_on_connect: bool,
@@ -82,6 +84,7 @@ impl Default for VirtualPrinterOptions {
             faults_at: BTreeMap::new(),
             random_rate: 0.0,
             seed: 1,
+            random_kinds: Vec::new(),
             reset_on_connect: true,
             heat_reports: 3,
             report_interval: Duration::from_millis(20),
@@ -201,8 +204,13 @@ impl VirtualPrinter {
                 if fault.is_none() && self.opts.random_rate > 0.0 {
                     let u = (self.next_random() >> 11) as f64 / (1u64 << 53) as f64;
                     if u < self.opts.random_rate {
-                        let k = (self.next_random() % Fault::ALL.len() as u64) as usize;
-                        fault = Some(Fault::ALL[k]);
+                        let r = self.next_random();
+                        let kinds: &[Fault] = if self.opts.random_kinds.is_empty() {
+                            &Fault::ALL
+                        } else {
+                            &self.opts.random_kinds
+                        };
+                        fault = Some(kinds[(r % kinds.len() as u64) as usize]);
                     }
                 }
             }

@@ -8,5 +8,6 @@ mod invariance;
 mod pipeline;
 mod properties;
 mod serial;
+mod upload;
 mod util;
 mod vtk_python;

@@ -29,6 +29,9 @@ pub(crate) struct VirtualPrinterArgs {
     /// Seed of the random faults.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Kinds of random faults, comma-separated (default: all).
+    #[arg(long, default_value = "")]
+    random_kinds: String,
     /// Do not answer the first line with `start` (no reset on connect).
     #[arg(long)]
     no_reset: bool,
@@ -69,8 +72,17 @@ pub(crate) fn run(args: VirtualPrinterArgs) -> std::result::Result<(), Failure> 
         ))
         .code(EXIT_INPUT);
     }
+    let kinds = args
+        .random_kinds
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|k| Fault::from_name(k).with_context(|| format!("--random-kinds: unknown kind {k:?}")))
+        .collect::<Result<Vec<_>>>()
+        .code(EXIT_INPUT)?;
     let opts = VirtualPrinterOptions {
         faults_at: faults,
+        random_kinds: kinds,
         random_rate: args.random_rate,
         seed: args.seed,
         reset_on_connect: !args.no_reset,
