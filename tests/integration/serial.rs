@@ -417,3 +417,60 @@ fn a_silent_printer_is_an_error_after_the_give_up_time() {
         rig.logs()
     );
 }
+
+/// The pipeline to a printer: daemon, producer and `vdpg stream --to
+/// serial:` as processes. The printer executes the G-code of the first
+/// committed generation — `vdpg plan`'s G-code of the same field — every
+/// line once, in order, and the streamer exits by itself.
+#[test]
+fn stream_prints_the_first_generation_on_the_printer() {
+    let mut rig = Rig::new("stream", &[]);
+    let prefix = format!("t{}serial", std::process::id() % 100_000);
+    let remove_ipc = |p: &str| {
+        for f in vdpg_ipc::transport::files_of_prefix(p) {
+            let _ = std::fs::remove_file(f);
+        }
+    };
+    remove_ipc(&prefix);
+    std::fs::write(
+        rig.dir.join("field.json"),
+        crate::util::block_json(12, 4, 2, 2.0, None),
+    )
+    .unwrap();
+    let reference = crate::util::vdpg(
+        &rig.dir,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(
+        reference.status.success(),
+        "{}",
+        crate::util::text(&reference)
+    );
+    let want = vdpg::host::prepare(&rig.read("ref.gcode")).unwrap();
+    assert!(want.len() > 20, "reference G-code is too short");
+    let to = format!("serial:{}", rig.tty);
+    rig.spawn("serve", &["serve", "--prefix", &prefix]);
+    rig.spawn("stream", &["stream", "--prefix", &prefix, "--to", &to]);
+    rig.spawn(
+        "publish",
+        &["publish", "--prefix", &prefix, "--field", "field.json"],
+    );
+    let streamed = rig.wait("stream");
+    let published = rig.wait("publish");
+    signal(rig.pid("serve"), "TERM");
+    let served = rig.wait("serve");
+    remove_ipc(&prefix);
+    assert!(published.success(), "{}", rig.logs());
+    assert!(streamed.success(), "{}", rig.logs());
+    assert!(served.success(), "{}", rig.logs());
+    assert!(rig.wait_printer().success(), "{}", rig.logs());
+    assert_executed_exactly(&rig.executed(), &want, &rig.logs());
+}
