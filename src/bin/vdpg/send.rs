@@ -33,6 +33,12 @@ pub(crate) fn run(args: SendArgs) -> std::result::Result<(), Failure> {
     let text = std::fs::read_to_string(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))
         .code(EXIT_INPUT)?;
+    if matches!(sink, Sink::Serial { .. }) {
+        // Refused lines are bad input (exit 3), found before the port opens.
+        vdpg::host::prepare(&text)
+            .with_context(|| format!("{}", args.file.display()))
+            .code(EXIT_INPUT)?;
+    }
     let name = args.file.file_name().map_or_else(
         || "vdpg.gcode".to_owned(),
         |n| n.to_string_lossy().into_owned(),
