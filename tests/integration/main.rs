@@ -8,6 +8,8 @@ mod invariance;
 mod pipeline;
 mod properties;
 mod python_producer;
+mod serial;
+mod upload;
 mod util;
 mod vtk_python;
 mod wire_layout;
