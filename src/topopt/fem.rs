@@ -1,6 +1,8 @@
 //! Assembly of the global stiffness matrix and its solution, by faer's
-//! supernodal sparse Cholesky factorisation or, for large 3-D meshes, by a
-//! Jacobi-preconditioned conjugate gradient method ([`LinearSolver`]).
+//! supernodal sparse Cholesky factorisation, a Jacobi-preconditioned
+//! conjugate gradient method, or, for large meshes, conjugate gradients
+//! preconditioned by a geometric multigrid V-cycle
+//! ([`multigrid`](super::multigrid); [`LinearSolver`]).
 //!
 //! The sparsity pattern of a structured grid never changes, so it is built
 //! once, with, per element, the slot of each of its `KE` entries in the
@@ -13,12 +15,13 @@
 //! side it is told). Fixed degrees of freedom are removed, not penalised.
 
 use super::element::Element;
+use super::multigrid::Hierarchy;
 use super::problem::{Analysis, Problem};
 use crate::Real;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, Side};
@@ -64,7 +67,46 @@ pub enum LinearSolver {
         /// Iterations at most, at least 1.
         max_iterations: usize,
     },
+    /// Conjugate gradients preconditioned by one geometric multigrid
+    /// V-cycle (docs/topopt.md), started from the previous iteration's
+    /// displacements, stopping as [`Pcg`](Self::Pcg) does.
+    Multigrid {
+        /// Relative residual tolerance, in (0, 1).
+        rel_tol: Real,
+        /// Iterations at most, at least 1.
+        max_iterations: usize,
+        /// The smoother on every level but the coarsest.
+        smoother: Smoother,
+        /// Pre- and post-smoothing steps (each), at least 1.
+        sweeps: usize,
+    },
 }
+
+/// The multigrid smoother.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Smoother {
+    /// Damped Jacobi, `ω =` [`JACOBI_SCALE`](super::multigrid::JACOBI_SCALE)` / λ_max(D⁻¹·A)` per level.
+    Jacobi,
+    /// Chebyshev polynomial in `D⁻¹·A` over the upper part of its spectrum
+    /// (degree = sweeps).
+    Chebyshev,
+}
+
+impl LinearSolver {
+    /// The multigrid solver with its default settings.
+    pub const MULTIGRID: Self = Self::Multigrid {
+        rel_tol: DEFAULT_PCG_TOLERANCE,
+        max_iterations: DEFAULT_MG_ITERATIONS,
+        smoother: Smoother::Jacobi,
+        sweeps: DEFAULT_MG_SWEEPS,
+    };
+}
+
+/// Default iteration cap of [`LinearSolver::Multigrid`].
+pub const DEFAULT_MG_ITERATIONS: usize = 500;
+
+/// Default smoothing steps of [`LinearSolver::Multigrid`].
+pub const DEFAULT_MG_SWEEPS: usize = 2;
 
 /// Free degrees of freedom up to which [`LinearSolver::Auto`] factorises.
 pub const AUTO_CHOLESKY_MAX_DOFS: usize = 60_000;
@@ -108,6 +150,8 @@ pub(crate) struct System {
     /// Full (both triangles) pattern for CG: per row, its columns and the
     /// upper-triangle slot holding each value (PCG solver only).
     full: Option<FullPattern>,
+    /// The multigrid hierarchy (multigrid solver only).
+    mg: Option<Hierarchy>,
     solver: LinearSolver,
     /// Load vector on the free degrees of freedom.
     rhs: Vec<Real>,
@@ -205,8 +249,18 @@ impl System {
             .iter()
             .map(|&(a, b)| element.ke[a * ndof + b])
             .collect();
-        let mut slots = Vec::with_capacity(nel * pairs.len());
-        for e in 0..nel {
+        let solver = match solver {
+            LinearSolver::Auto if nfree <= AUTO_CHOLESKY_MAX_DOFS => LinearSolver::Cholesky,
+            LinearSolver::Auto => LinearSolver::Pcg {
+                rel_tol: DEFAULT_PCG_TOLERANCE,
+                max_iterations: DEFAULT_PCG_ITERATIONS,
+            },
+            s => s,
+        };
+        let is_mg = matches!(solver, LinearSolver::Multigrid { .. });
+        // The multigrid solver assembles its own levels: no slots.
+        let mut slots = Vec::with_capacity(if is_mg { 0 } else { nel * pairs.len() });
+        for e in (0..nel).filter(|_| !is_mg) {
             let ed = &edofs[e * ndof..(e + 1) * ndof];
             for &(a, b) in &pairs {
                 let (fa, fb) = (free_index[ed[a] as usize], free_index[ed[b] as usize]);
@@ -226,21 +280,33 @@ impl System {
             }
         }
 
-        let solver = match solver {
-            LinearSolver::Auto if nfree <= AUTO_CHOLESKY_MAX_DOFS => LinearSolver::Cholesky,
-            LinearSolver::Auto => LinearSolver::Pcg {
-                rel_tol: DEFAULT_PCG_TOLERANCE,
-                max_iterations: DEFAULT_PCG_ITERATIONS,
-            },
-            s => s,
-        };
-        let (symbolic, full) = if solver == LinearSolver::Cholesky {
-            let symbolic =
-                Self::symbolic(&free_index, nfree, dim, [sx, sy, sz], &col_ptr, &row_idx)?;
-            (Some(symbolic), None)
-        } else {
-            (None, Some(FullPattern::new(nfree, &col_ptr, &row_idx)))
-        };
+        let (mut symbolic, mut full, mut mg) = (None, None, None);
+        match solver {
+            LinearSolver::Cholesky => {
+                symbolic = Some(symbolic_cholesky(
+                    &free_index,
+                    nfree,
+                    dim,
+                    [sx, sy, sz],
+                    &col_ptr,
+                    &row_idx,
+                )?)
+            }
+            LinearSolver::Multigrid {
+                smoother, sweeps, ..
+            } => {
+                let elems = if dim == 2 { [nx, ny, 1] } else { [nx, ny, nz] };
+                mg = Some(Hierarchy::new(
+                    dim,
+                    elems,
+                    is_fixed,
+                    smoother,
+                    sweeps,
+                    super::multigrid::COARSE_MAX_DOFS,
+                )?);
+            }
+            _ => full = Some(FullPattern::new(nfree, &col_ptr, &row_idx)),
+        }
 
         let mut rhs = vec![0.0; nfree];
         for &(d, v) in &problem.loads {
@@ -260,44 +326,51 @@ impl System {
             ke_upper,
             symbolic,
             full,
+            mg,
             solver,
             rhs,
         })
     }
+}
 
-    fn symbolic(
-        free_index: &[u32],
-        nfree: usize,
-        dim: usize,
-        [sx, sy, sz]: [usize; 3],
-        col_ptr: &[u32],
-        row_idx: &[u32],
-    ) -> Result<SymbolicCholesky<u32>, SolveError> {
-        // Nested dissection of the node box: far less fill than AMD on 3-D
-        // grids (measured in docs/topopt.md).
-        let mut fwd = Vec::with_capacity(nfree);
-        for n in nested_dissection([sx, sy, sz]) {
-            for c in 0..dim {
-                let f = free_index[dim * n + c];
-                if f != NO_SLOT {
-                    fwd.push(f);
-                }
+/// The symbolic Cholesky factorisation of the upper-triangle pattern
+/// `col_ptr`/`row_idx` over the free degrees of freedom (`free_index` of
+/// each global one) of a `dim`-component field on an `sx × sy × sz` node
+/// box, in nested-dissection order.
+pub(super) fn symbolic_cholesky(
+    free_index: &[u32],
+    nfree: usize,
+    dim: usize,
+    [sx, sy, sz]: [usize; 3],
+    col_ptr: &[u32],
+    row_idx: &[u32],
+) -> Result<SymbolicCholesky<u32>, SolveError> {
+    // Nested dissection of the node box: far less fill than AMD on 3-D
+    // grids (measured in docs/topopt.md).
+    let mut fwd = Vec::with_capacity(nfree);
+    for n in nested_dissection([sx, sy, sz]) {
+        for c in 0..dim {
+            let f = free_index[dim * n + c];
+            if f != NO_SLOT {
+                fwd.push(f);
             }
         }
-        let mut inv = vec![0u32; nfree];
-        for (new, &old) in fwd.iter().enumerate() {
-            inv[old as usize] = new as u32;
-        }
-        let pattern = SymbolicSparseColMatRef::new_checked(nfree, nfree, col_ptr, None, row_idx);
-        factorize_symbolic_cholesky(
-            pattern,
-            Side::Upper,
-            SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, nfree)),
-            Default::default(),
-        )
-        .map_err(SolveError::Symbolic)
     }
+    let mut inv = vec![0u32; nfree];
+    for (new, &old) in fwd.iter().enumerate() {
+        inv[old as usize] = new as u32;
+    }
+    let pattern = SymbolicSparseColMatRef::new_checked(nfree, nfree, col_ptr, None, row_idx);
+    factorize_symbolic_cholesky(
+        pattern,
+        Side::Upper,
+        SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, nfree)),
+        Default::default(),
+    )
+    .map_err(SolveError::Symbolic)
+}
 
+impl System {
     /// The solver in use (`Auto` resolved).
     pub fn solver(&self) -> LinearSolver {
         self.solver
@@ -341,6 +414,36 @@ impl System {
         moduli: &[Real],
         guess: Option<&[Real]>,
     ) -> Result<(Vec<Real>, SolveStats), SolveError> {
+        if let (
+            Some(mg),
+            LinearSolver::Multigrid {
+                rel_tol,
+                max_iterations,
+                ..
+            },
+        ) = (&self.mg, self.solver)
+        {
+            let ops = mg.operators(&self.element.ke, moduli)?;
+            let b = self.load_vector();
+            // Fixed entries of the guess are zero already (its solve wrote
+            // them so); zero them anyway, CG keeps them so.
+            let x0 = match guess {
+                Some(g) => self
+                    .free_index
+                    .iter()
+                    .zip(g)
+                    .map(|(&f, &v)| if f == NO_SLOT { 0.0 } else { v })
+                    .collect(),
+                None => vec![0.0; b.len()],
+            };
+            let (mut x, stats) = ops.cg(&b, x0, rel_tol, max_iterations)?;
+            for (v, &f) in x.iter_mut().zip(&self.free_index) {
+                if f == NO_SLOT {
+                    *v = 0.0;
+                }
+            }
+            return Ok((x, stats));
+        }
         let values = self.assemble(moduli);
         let (x, stats) = match (&self.symbolic, &self.full, self.solver) {
             (Some(symbolic), _, _) => (
@@ -393,35 +496,42 @@ impl System {
         symbolic: &SymbolicCholesky<u32>,
         values: &[Real],
     ) -> Result<Vec<Real>, SolveError> {
-        let pattern = SymbolicSparseColMatRef::new_checked(
-            self.nfree,
-            self.nfree,
-            &self.col_ptr,
-            None,
-            &self.row_idx,
-        );
-        let k = SparseColMatRef::new(pattern, values);
-        let par = faer::get_global_parallelism();
-        let mut factor = vec![0.0; symbolic.len_val()];
-        let mut work = MemBuffer::new(
-            symbolic
-                .factorize_numeric_llt_scratch::<Real>(par, Default::default())
-                .or(symbolic.solve_in_place_scratch::<Real>(1, par)),
-        );
-        let llt = symbolic
-            .factorize_numeric_llt(
-                &mut factor,
-                k,
-                Side::Upper,
-                Default::default(),
-                par,
-                MemStack::new(&mut work),
-                Default::default(),
-            )
-            .map_err(SolveError::NotPositiveDefinite)?;
-        let mut x = faer::Col::<Real>::from_fn(self.nfree, |i| self.rhs[i]);
-        llt.solve_in_place_with_conj(Conj::No, x.as_mat_mut(), par, MemStack::new(&mut work));
-        Ok((0..self.nfree).map(|i| x[i]).collect())
+        let factor = llt_factor(symbolic, &self.col_ptr, &self.row_idx, values)?;
+        let mut x = self.rhs.clone();
+        llt_solve(symbolic, &factor, &mut x);
+        Ok(x)
+    }
+
+    /// The Cholesky solution improved by `steps` rounds of iterative
+    /// refinement, on all global degrees of freedom: an accurate oracle for
+    /// the badly conditioned high-contrast matrices of the solver tests.
+    #[cfg(test)]
+    #[allow(clippy::needless_range_loop)] // CSC index form
+    pub fn refined_cholesky(&self, moduli: &[Real], steps: usize) -> Vec<Real> {
+        let symbolic = self.symbolic.as_ref().expect("a Cholesky system");
+        let values = self.assemble(moduli);
+        let factor = llt_factor(symbolic, &self.col_ptr, &self.row_idx, &values).unwrap();
+        let mut x = self.rhs.clone();
+        llt_solve(symbolic, &factor, &mut x);
+        for _ in 0..steps {
+            // r = b − K·x from the upper triangle.
+            let mut r = self.rhs.clone();
+            for j in 0..self.nfree {
+                for k in self.col_ptr[j] as usize..self.col_ptr[j + 1] as usize {
+                    let i = self.row_idx[k] as usize;
+                    r[i] -= values[k] * x[j];
+                    if i != j {
+                        r[j] -= values[k] * x[i];
+                    }
+                }
+            }
+            llt_solve(symbolic, &factor, &mut r);
+            x.iter_mut().zip(&r).for_each(|(a, b)| *a += b);
+        }
+        self.free_index
+            .iter()
+            .map(|&f| if f == NO_SLOT { 0.0 } else { x[f as usize] })
+            .collect()
     }
 
     /// Degrees of freedom of element `e`.
@@ -452,8 +562,8 @@ impl System {
             .collect()
     }
 
-    /// The load vector on all global degrees of freedom.
-    #[cfg(test)]
+    /// The load vector on all global degrees of freedom (zero on fixed
+    /// ones).
     pub fn load_vector(&self) -> Vec<Real> {
         self.free_index
             .iter()
@@ -465,6 +575,47 @@ impl System {
                 }
             })
             .collect()
+    }
+}
+
+/// The numeric Cholesky factor of the matrix with upper-triangle pattern
+/// `col_ptr`/`row_idx` (that of `symbolic`) and `values`.
+pub(super) fn llt_factor(
+    symbolic: &SymbolicCholesky<u32>,
+    col_ptr: &[u32],
+    row_idx: &[u32],
+    values: &[Real],
+) -> Result<Vec<Real>, SolveError> {
+    let n = col_ptr.len() - 1;
+    let pattern = SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx);
+    let k = SparseColMatRef::new(pattern, values);
+    let par = faer::get_global_parallelism();
+    let mut factor = vec![0.0; symbolic.len_val()];
+    let mut work =
+        MemBuffer::new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()));
+    symbolic
+        .factorize_numeric_llt(
+            &mut factor,
+            k,
+            Side::Upper,
+            Default::default(),
+            par,
+            MemStack::new(&mut work),
+            Default::default(),
+        )
+        .map_err(SolveError::NotPositiveDefinite)?;
+    Ok(factor)
+}
+
+/// Solves in place with a factor from [`llt_factor`].
+pub(super) fn llt_solve(symbolic: &SymbolicCholesky<u32>, factor: &[Real], x: &mut [Real]) {
+    let par = faer::get_global_parallelism();
+    let mut work = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(1, par));
+    let llt = LltRef::new(symbolic, factor);
+    let mut col = faer::Col::<Real>::from_fn(x.len(), |i| x[i]);
+    llt.solve_in_place_with_conj(Conj::No, col.as_mat_mut(), par, MemStack::new(&mut work));
+    for (i, v) in x.iter_mut().enumerate() {
+        *v = col[i];
     }
 }
 
@@ -736,7 +887,13 @@ mod tests {
             rel_tol: 1e-14,
             max_iterations: 10_000,
         };
-        for solver in [LinearSolver::Cholesky, pcg, LinearSolver::Auto] {
+        let mg = LinearSolver::Multigrid {
+            rel_tol: 1e-14,
+            max_iterations: 100,
+            smoother: Smoother::Chebyshev,
+            sweeps: 2,
+        };
+        for solver in [LinearSolver::Cholesky, pcg, LinearSolver::Auto, mg] {
             check_against_dense(&Problem::mbb(6, 3, 1).unwrap(), solver);
             check_against_dense(&Problem::lbracket(6, 6, 1).unwrap(), solver);
             check_against_dense(&Problem::cantilever_3d(4, 2, 3).unwrap(), solver);

@@ -41,10 +41,11 @@
 
 mod element;
 pub mod fem;
+pub mod multigrid;
 pub mod principal;
 mod problem;
 
-pub use fem::{LinearSolver, SolveError, SolveStats};
+pub use fem::{LinearSolver, Smoother, SolveError, SolveStats};
 pub use problem::{default_dims, Analysis, Problem, ProblemError, PROBLEM_NAMES};
 
 use crate::field::{FieldError, OrientationField};
@@ -287,6 +288,11 @@ pub fn optimize(
     if let LinearSolver::Pcg {
         rel_tol,
         max_iterations,
+    }
+    | LinearSolver::Multigrid {
+        rel_tol,
+        max_iterations,
+        ..
     } = o.solver
     {
         check(
@@ -301,6 +307,9 @@ pub fn optimize(
             max_iterations >= 1,
             "at least 1",
         )?;
+    }
+    if let LinearSolver::Multigrid { sweeps, .. } = o.solver {
+        check("solver sweeps", sweeps as Real, sweeps >= 1, "at least 1")?;
     }
     let nel = problem.element_count();
     if problem.passive_void.len() != nel {

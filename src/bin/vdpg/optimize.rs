@@ -10,7 +10,7 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::io::RawField;
-use vdpg::topopt::{self, LinearSolver, Options, Problem};
+use vdpg::topopt::{self, LinearSolver, Options, Problem, Smoother};
 use vdpg::OrientationField;
 
 /// Flags of `vdpg optimize`.
@@ -91,16 +91,22 @@ pub(crate) struct OptimizeArgs {
     /// Stop when the largest density change falls below this.
     #[arg(long, default_value_t = Options::default().tolerance)]
     tol: f64,
-    /// Linear solver: auto (Cholesky up to 60000 free dofs, else pcg),
-    /// cholesky or pcg.
-    #[arg(long, default_value = "auto", value_parser = ["auto", "cholesky", "pcg"])]
+    /// Linear solver: auto (see docs/topopt.md), cholesky, pcg (Jacobi
+    /// preconditioner) or mg (multigrid preconditioner).
+    #[arg(long, default_value = "auto", value_parser = ["auto", "cholesky", "pcg", "mg"])]
     solver: String,
-    /// Relative residual at which PCG stops.
+    /// Multigrid smoother (with --solver mg): jacobi or chebyshev.
+    #[arg(long, default_value = "jacobi", value_parser = ["jacobi", "chebyshev"])]
+    smoother: String,
+    /// Multigrid pre- and post-smoothing steps (with --solver mg).
+    #[arg(long, default_value_t = topopt::fem::DEFAULT_MG_SWEEPS)]
+    mg_sweeps: usize,
+    /// Relative residual at which PCG (or multigrid CG) stops.
     #[arg(long, default_value_t = topopt::fem::DEFAULT_PCG_TOLERANCE)]
     cg_tol: f64,
-    /// PCG iterations at most per solve.
-    #[arg(long, default_value_t = topopt::fem::DEFAULT_PCG_ITERATIONS)]
-    cg_max_iter: usize,
+    /// PCG iterations at most per solve (multigrid CG: default 500).
+    #[arg(long)]
+    cg_max_iter: Option<usize>,
     /// Density at or above which an element of the field is solid
     /// (default: the configuration's, `--config` / `--set`).
     #[arg(long)]
@@ -242,13 +248,26 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
             "cholesky" => LinearSolver::Cholesky,
             "pcg" => LinearSolver::Pcg {
                 rel_tol: a.cg_tol,
-                max_iterations: a.cg_max_iter,
+                max_iterations: a.cg_max_iter.unwrap_or(topopt::fem::DEFAULT_PCG_ITERATIONS),
             },
-            _ if a.cg_tol != topopt::fem::DEFAULT_PCG_TOLERANCE
-                || a.cg_max_iter != topopt::fem::DEFAULT_PCG_ITERATIONS =>
-            {
-                return Err(anyhow!("--cg-tol and --cg-max-iter need --solver pcg"))
-                    .code(EXIT_INPUT)
+            "mg" => LinearSolver::Multigrid {
+                rel_tol: a.cg_tol,
+                max_iterations: a.cg_max_iter.unwrap_or(topopt::fem::DEFAULT_MG_ITERATIONS),
+                smoother: if a.smoother == "chebyshev" {
+                    Smoother::Chebyshev
+                } else {
+                    Smoother::Jacobi
+                },
+                sweeps: a.mg_sweeps,
+            },
+            _ if a.cg_tol != topopt::fem::DEFAULT_PCG_TOLERANCE || a.cg_max_iter.is_some() => {
+                return Err(anyhow!(
+                    "--cg-tol and --cg-max-iter need --solver pcg or mg"
+                ))
+                .code(EXIT_INPUT)
+            }
+            _ if a.smoother != "jacobi" || a.mg_sweeps != topopt::fem::DEFAULT_MG_SWEEPS => {
+                return Err(anyhow!("--smoother and --mg-sweeps need --solver mg")).code(EXIT_INPUT)
             }
             _ => LinearSolver::Auto,
         },
