@@ -520,21 +520,21 @@ impl Level {
         y.par_chunks_mut(dim * CHUNK_NODES)
             .enumerate()
             .for_each(|(chunk, ys)| {
+                // The neighbours' values gathered once per node (zero
+                // outside the grid, where the stored values are zero too),
+                // then one contiguous dot product per component.
+                let mut xg = [0.0; 81];
                 for (o, yn) in ys.chunks_mut(dim).enumerate() {
                     let n = chunk * CHUNK_NODES + o;
                     let p = m.node_xyz(n);
+                    xg[..rl].iter_mut().for_each(|v| *v = 0.0);
+                    for_neighbours(m, p, |k, q| {
+                        xg[k * dim..k * dim + dim].copy_from_slice(&x[dim * q..dim * q + dim]);
+                    });
                     let base = n * dim * rl;
                     for (c, yv) in yn.iter_mut().enumerate() {
                         let row = &self.values[base + c * rl..base + (c + 1) * rl];
-                        let mut s = 0.0;
-                        for_neighbours(m, p, |k, q| {
-                            let xs = &x[dim * q..dim * q + dim];
-                            let vs = &row[k * dim..k * dim + dim];
-                            for (a, b) in xs.iter().zip(vs) {
-                                s += a * b;
-                            }
-                        });
-                        *yv = s;
+                        *yv = row.iter().zip(&xg[..rl]).map(|(a, b)| a * b).sum();
                     }
                 }
             });
