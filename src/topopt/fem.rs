@@ -51,8 +51,8 @@ pub enum SolveError {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LinearSolver {
     /// [`Cholesky`](Self::Cholesky) up to [`AUTO_CHOLESKY_MAX_DOFS`] free
-    /// degrees of freedom, [`Pcg`](Self::Pcg) with its default settings
-    /// above.
+    /// degrees of freedom, [`Multigrid`](Self::Multigrid) with its default
+    /// settings ([`MULTIGRID`](Self::MULTIGRID)) above.
     Auto,
     /// faer's supernodal sparse Cholesky factorisation (exact to rounding).
     /// Its fill grows quickly on 3-D meshes (docs/topopt.md).
@@ -111,10 +111,11 @@ pub const DEFAULT_MG_SWEEPS: usize = 2;
 /// Free degrees of freedom up to which [`LinearSolver::Auto`] factorises.
 pub const AUTO_CHOLESKY_MAX_DOFS: usize = 60_000;
 
-/// Default relative residual of [`LinearSolver::Pcg`] under `Auto`.
+/// Default relative residual of [`LinearSolver::Pcg`] and
+/// [`LinearSolver::Multigrid`].
 pub const DEFAULT_PCG_TOLERANCE: Real = 1e-8;
 
-/// Default iteration cap of [`LinearSolver::Pcg`] under `Auto`.
+/// Default iteration cap of [`LinearSolver::Pcg`].
 pub const DEFAULT_PCG_ITERATIONS: usize = 20_000;
 
 /// What one solve did.
@@ -251,10 +252,7 @@ impl System {
             .collect();
         let solver = match solver {
             LinearSolver::Auto if nfree <= AUTO_CHOLESKY_MAX_DOFS => LinearSolver::Cholesky,
-            LinearSolver::Auto => LinearSolver::Pcg {
-                rel_tol: DEFAULT_PCG_TOLERANCE,
-                max_iterations: DEFAULT_PCG_ITERATIONS,
-            },
+            LinearSolver::Auto => LinearSolver::MULTIGRID,
             s => s,
         };
         let is_mg = matches!(solver, LinearSolver::Multigrid { .. });
@@ -576,6 +574,19 @@ impl System {
             })
             .collect()
     }
+}
+
+/// One linear analysis `K(moduli)·u = f` of `problem` from a zero start,
+/// setup (pattern, symbolic factorisation or multigrid hierarchy)
+/// included: `u` on every degree of freedom. For benchmarks and one-off
+/// solves; [`optimize`](super::optimize) keeps the setup across iterations.
+pub fn analyse(
+    problem: &Problem,
+    poisson: Real,
+    solver: LinearSolver,
+    moduli: &[Real],
+) -> Result<(Vec<Real>, SolveStats), SolveError> {
+    System::new(problem, poisson, solver)?.solve(moduli, None)
 }
 
 /// The numeric Cholesky factor of the matrix with upper-triangle pattern

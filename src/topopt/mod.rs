@@ -19,7 +19,8 @@
 //! Analyses: plane stress on `nx × ny` squares (the field is extruded through
 //! `nz` identical layers) and full 3-D elasticity on `nx × ny × nz`
 //! hexahedra. The linear solves use faer's supernodal sparse Cholesky with
-//! the symbolic factorisation reused across iterations ([`fem`]).
+//! the symbolic factorisation reused across iterations, or on large meshes
+//! geometric multigrid–preconditioned CG ([`fem`], [`multigrid`]).
 //!
 //! After each iteration the [`Iteration`] passed to the progress callback can
 //! build an [`OrientationField`]: the physical densities, and per element
@@ -82,8 +83,8 @@ pub struct Options {
     /// Stop when the largest density change of an iteration is below this,
     /// positive; 0.01 as in top88.
     pub tolerance: Real,
-    /// Linear solver; [`LinearSolver::Auto`] (sparse Cholesky, or PCG on
-    /// large meshes).
+    /// Linear solver; [`LinearSolver::Auto`] (sparse Cholesky, or
+    /// multigrid CG on large meshes).
     pub solver: LinearSolver,
 }
 
