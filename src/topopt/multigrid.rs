@@ -20,8 +20,9 @@
 //! * **Storage**: every level stores each row as the full node-neighbour
 //!   stencil (27 nodes in 3-D, 9 in 2-D, times the components), so no
 //!   column indices are kept; products run over rows in parallel (rayon).
-//! * **Smoother**: damped Jacobi or Chebyshev (the spectrum of `D⁻¹·A`
-//!   bounded by a few power iterations); pre- and post-smoothing are the
+//! * **Smoother**: damped Jacobi (`λ_max(D⁻¹·A)` estimated by a few power
+//!   iterations) or Chebyshev (on Gershgorin's bound of the spectrum of
+//!   `D⁻¹·A`); pre- and post-smoothing are the
 //!   same self-adjoint polynomial, so the V-cycle is a symmetric positive
 //!   definite preconditioner, as CG needs.
 //!
@@ -46,9 +47,9 @@ pub const COARSE_MAX_DOFS: usize = 6_000;
 /// fixed 0.6 makes the V-cycle indefinite.
 pub const JACOBI_SCALE: Real = 4.0 / 3.0;
 
-/// The Chebyshev smoother targets `[λ_max / CHEBYSHEV_RATIO, 1.1·λ_max]`
-/// of `D⁻¹·A`, the upper third-or-so of the spectrum a coarse grid cannot
-/// represent (30 as in ML / MueLu's default eigenvalue ratio).
+/// The Chebyshev smoother targets `[b / CHEBYSHEV_RATIO, b]` of `D⁻¹·A`,
+/// `b` Gershgorin's bound on its spectrum: the upper part a coarse grid
+/// cannot represent (30 as in ML / MueLu's default eigenvalue ratio).
 pub const CHEBYSHEV_RATIO: Real = 30.0;
 
 /// Power iterations estimating `λ_max(D⁻¹·A)` per level for Chebyshev.
@@ -170,9 +171,13 @@ struct Level {
     /// Degrees of freedom whose row is the identity (fixed, or empty on a
     /// coarse level): interpolation and restriction skip them.
     inactive: Vec<bool>,
-    /// `[λ_max / CHEBYSHEV_RATIO, λ_max]` of `D⁻¹·A`, λ_max estimated
-    /// (with a 10 % margin).
-    eig: (Real, Real),
+    /// `1.1 ×` the power-iteration estimate of `λ_max(D⁻¹·A)` (Jacobi's).
+    eig: Real,
+    /// Gershgorin's bound `max_i Σ_j |a_ij| / a_ii ≥ λ_max(D⁻¹·A)`
+    /// (Chebyshev's: a guaranteed bound, since a Chebyshev polynomial grows
+    /// fast beyond its interval and the power estimate made the V-cycle
+    /// indefinite on the 80 × 36 × 36 mesh).
+    gershgorin: Real,
 }
 
 /// The coarsest level's sparse Cholesky.
@@ -304,8 +309,9 @@ impl Hierarchy {
         // The coarsest level is solved directly and needs no smoother.
         let smoothed = levels.len() - 1;
         for level in levels.iter_mut().take(smoothed) {
-            let hi = 1.1 * level.max_eigenvalue();
-            level.eig = (hi / CHEBYSHEV_RATIO, hi);
+            if self.smoother == Smoother::Jacobi {
+                level.eig = 1.1 * level.max_eigenvalue();
+            }
         }
         let last = levels.last().expect("at least the fine level");
         let c = &self.coarse;
@@ -393,6 +399,7 @@ fn assemble_level<'m>(
         });
     let mut inactive = vec![false; m.dofs()];
     let mut inv_diag = vec![0.0; m.dofs()];
+    let mut gershgorin: Real = 0.0;
     for (i, (row, inact)) in values.chunks_mut(rl).zip(&mut inactive).enumerate() {
         let d = centre * dim + i % dim;
         if row[d] == 0.0 {
@@ -401,13 +408,15 @@ fn assemble_level<'m>(
             *inact = true;
         }
         inv_diag[i] = 1.0 / row[d];
+        gershgorin = gershgorin.max(row.iter().map(|v| v.abs()).sum::<Real>() * inv_diag[i]);
     }
     Level {
         mesh: m,
         values,
         inv_diag,
         inactive,
-        eig: (0.0, 0.0),
+        eig: 0.0,
+        gershgorin,
     }
 }
 
@@ -546,7 +555,8 @@ impl Level {
         r.par_iter_mut().zip(b).for_each(|(ri, bi)| *ri = bi - *ri);
     }
 
-    /// `λ_max(D⁻¹·A)` by power iteration from a fixed non-smooth start.
+    /// `λ_max(D⁻¹·A)` by power iteration from a fixed pseudo-random start
+    /// (an estimate from below).
     fn max_eigenvalue(&self) -> Real {
         let n = self.inv_diag.len();
         let mut v: Vec<Real> = (0..n)
@@ -554,7 +564,9 @@ impl Level {
                 if self.inactive[i] {
                     0.0
                 } else {
-                    1.0 + ((i * 7919) % 13) as Real
+                    // A multiplicative hash: every frequency present.
+                    let h = (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
+                    h as Real / (1u64 << 24) as Real - 0.5
                 }
             })
             .collect();
@@ -582,7 +594,7 @@ impl Level {
         let mut r = vec![0.0; n];
         match smoother {
             Smoother::Jacobi => {
-                let omega = JACOBI_SCALE / self.eig.1;
+                let omega = JACOBI_SCALE / self.eig;
                 for _ in 0..steps {
                     self.residual(b, x, &mut r);
                     x.par_iter_mut()
@@ -594,7 +606,8 @@ impl Level {
             Smoother::Chebyshev => {
                 // Saad, Iterative Methods, Alg. 12.1 with the diagonal
                 // preconditioner.
-                let (lo, hi) = self.eig;
+                let hi = self.gershgorin;
+                let lo = hi / CHEBYSHEV_RATIO;
                 let theta = 0.5 * (hi + lo);
                 let delta = 0.5 * (hi - lo);
                 let sigma = theta / delta;
