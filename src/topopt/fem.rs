@@ -108,8 +108,10 @@ pub const DEFAULT_MG_ITERATIONS: usize = 500;
 /// Default smoothing steps of [`LinearSolver::Multigrid`].
 pub const DEFAULT_MG_SWEEPS: usize = 2;
 
-/// Free degrees of freedom up to which [`LinearSolver::Auto`] factorises.
-pub const AUTO_CHOLESKY_MAX_DOFS: usize = 60_000;
+/// Free degrees of freedom up to which [`LinearSolver::Auto`] factorises:
+/// Cholesky and multigrid CG took about the same time at 14 520 and
+/// 23 040 free dofs, multigrid 4–5 times less at 52 920 (docs/topopt.md).
+pub const AUTO_CHOLESKY_MAX_DOFS: usize = 25_000;
 
 /// Default relative residual of [`LinearSolver::Pcg`] and
 /// [`LinearSolver::Multigrid`].
