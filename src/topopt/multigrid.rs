@@ -7,7 +7,7 @@
 //!   element (a direction of one element stays one). Coarsening stops when
 //!   a level has at most [`COARSE_MAX_DOFS`] degrees of freedom or cannot
 //!   shrink; that level is factorised by faer's sparse Cholesky with the
-//!   nested-dissection ordering of [`fem`](super::fem).
+//!   nested-dissection ordering of [`super::fem`].
 //! * **Prolongation** `P`: trilinear (bilinear in plane stress)
 //!   interpolation of the coarse nodal values inside each coarse cell,
 //!   component by component; rows of inactive fine degrees of freedom (fixed
