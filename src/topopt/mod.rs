@@ -19,7 +19,8 @@
 //! Analyses: plane stress on `nx × ny` squares (the field is extruded through
 //! `nz` identical layers) and full 3-D elasticity on `nx × ny × nz`
 //! hexahedra. The linear solves use faer's supernodal sparse Cholesky with
-//! the symbolic factorisation reused across iterations ([`fem`]).
+//! the symbolic factorisation reused across iterations, or on large meshes
+//! geometric multigrid–preconditioned CG ([`fem`], [`multigrid`]).
 //!
 //! After each iteration the [`Iteration`] passed to the progress callback can
 //! build an [`OrientationField`]: the physical densities, and per element
@@ -41,10 +42,11 @@
 
 mod element;
 pub mod fem;
+pub mod multigrid;
 pub mod principal;
 mod problem;
 
-pub use fem::{LinearSolver, SolveError, SolveStats};
+pub use fem::{LinearSolver, Smoother, SolveError, SolveStats};
 pub use problem::{default_dims, Analysis, Problem, ProblemError, PROBLEM_NAMES};
 
 use crate::field::{FieldError, OrientationField};
@@ -81,8 +83,8 @@ pub struct Options {
     /// Stop when the largest density change of an iteration is below this,
     /// positive; 0.01 as in top88.
     pub tolerance: Real,
-    /// Linear solver; [`LinearSolver::Auto`] (sparse Cholesky, or PCG on
-    /// large meshes).
+    /// Linear solver; [`LinearSolver::Auto`] (sparse Cholesky, or
+    /// multigrid CG on large meshes).
     pub solver: LinearSolver,
 }
 
@@ -287,6 +289,11 @@ pub fn optimize(
     if let LinearSolver::Pcg {
         rel_tol,
         max_iterations,
+    }
+    | LinearSolver::Multigrid {
+        rel_tol,
+        max_iterations,
+        ..
     } = o.solver
     {
         check(
@@ -301,6 +308,9 @@ pub fn optimize(
             max_iterations >= 1,
             "at least 1",
         )?;
+    }
+    if let LinearSolver::Multigrid { sweeps, .. } = o.solver {
+        check("solver sweeps", sweeps as Real, sweeps >= 1, "at least 1")?;
     }
     let nel = problem.element_count();
     if problem.passive_void.len() != nel {
