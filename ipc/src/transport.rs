@@ -170,6 +170,143 @@ pub enum TransportError {
     },
 }
 
+/// How long opening a service rides out the windows in which another
+/// process creates, cleans up or removes it (each attempt itself waits up
+/// to iceoryx2's creation timeout, 500 ms).
+pub const SERVICE_OPEN_RETRY: Duration = Duration::from_secs(5);
+
+/// A static storage file (service config, node details, service or port
+/// tag) still locked (owner-writable) this long after its last change
+/// belongs to a process that died between creating and finalising it (a
+/// live one finalises it within microseconds; iceoryx2 itself gives up on
+/// a service "hanging in creation" after 500 ms).
+pub const ORPHAN_AGE: Duration = Duration::from_secs(1);
+
+/// An open-or-create failure that another process's creation, cleanup or
+/// removal of the same service can cause, and that a retry can overcome.
+trait OpenFailure: Debug {
+    fn transient(&self) -> bool;
+}
+
+impl OpenFailure
+    for iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError
+{
+    fn transient(&self) -> bool {
+        use iceoryx2::service::builder::publish_subscribe::{
+            PublishSubscribeCreateError as C, PublishSubscribeOpenError as O,
+        };
+        matches!(
+            self,
+            Self::SystemInFlux
+                | Self::PublishSubscribeOpenError(
+                    O::DoesNotExist
+                        | O::HangsInCreation
+                        | O::IsMarkedForDestruction
+                        | O::ServiceInCorruptedState
+                )
+                | Self::PublishSubscribeCreateError(
+                    C::AlreadyExists
+                        | C::IsBeingCreatedByAnotherInstance
+                        | C::HangsInCreation
+                        | C::ServiceInCorruptedState
+                )
+        )
+    }
+}
+
+impl OpenFailure for iceoryx2::service::builder::event::EventOpenOrCreateError {
+    fn transient(&self) -> bool {
+        use iceoryx2::service::builder::event::{EventCreateError as C, EventOpenError as O};
+        matches!(
+            self,
+            Self::SystemInFlux
+                | Self::EventOpenError(
+                    O::DoesNotExist
+                        | O::HangsInCreation
+                        | O::IsMarkedForDestruction
+                        | O::ServiceInCorruptedState
+                )
+                | Self::EventCreateError(
+                    C::AlreadyExists
+                        | C::IsBeingCreatedByAnotherInstance
+                        | C::ServiceInCorruptedState
+                )
+        )
+    }
+}
+
+/// Removes the static storage files of `prefix` that a process killed
+/// while creating them left locked (see [`ORPHAN_AGE`]); returns how many.
+///
+/// iceoryx2 0.10 creates every static storage (a service's static config
+/// under `services/`, a node's details and its service and port tags
+/// under `nodes/<id>/`) locked (mode 0600), writes it and only then makes
+/// it read-only (0400). A process SIGKILLed in between leaves a file that
+/// stays locked for ever:
+/// - a locked service config makes every later `open_or_create` of that
+///   service fail with `HangsInCreation`, and the cleanup of the dead node
+///   fail (it cannot read the config);
+/// - a locked tag is skipped by the dead-node cleanup, whose removal of
+///   the node's folder then fails, so the node's files (monitor, tag) stay
+///   and the node counts as dead — and "cleaned" — at every cleanup.
+///
+/// Nothing else refers to a file in that state, so removing it is the
+/// whole repair; the next dead-node cleanup then completes. (iceoryx2 0.10
+/// has no public call for this; see iceoryx2 issue #1584.)
+pub fn remove_orphaned_static_storage(prefix: &str) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    const SUFFIXES: [&str; 4] = [".service", ".service_tag", ".port_tag", ".details"];
+    let root = std::env::temp_dir().join("iceoryx2");
+    let mut dirs = vec![root.join("services")];
+    if let Ok(nodes) = std::fs::read_dir(root.join("nodes")) {
+        dirs.extend(nodes.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+    }
+    let needle = format!("vdpg_{prefix}_");
+    let mut removed = 0;
+    for dir in dirs {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !(name.starts_with(&needle) && SUFFIXES.iter().any(|s| name.ends_with(s))) {
+                continue;
+            }
+            let Ok(meta) = e.metadata() else { continue };
+            let locked = meta.is_file() && meta.permissions().mode() & 0o200 != 0;
+            let old = meta
+                .modified()
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age >= ORPHAN_AGE);
+            if locked && old && std::fs::remove_file(e.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
+/// Removes what iceoryx2 keeps of the dead node `id` of `prefix` that has
+/// no details: its monitor files and its (then empty) folder.
+fn remove_detailless_node(prefix: &str, id: u128) {
+    let nodes = std::env::temp_dir().join("iceoryx2").join("nodes");
+    let dir = nodes.join(id.to_string());
+    // Only an empty folder goes: a node with files left is iceoryx2's job.
+    let empty = std::fs::read_dir(&dir).map_or(true, |mut d| d.next().is_none());
+    if !empty {
+        return;
+    }
+    let _ = std::fs::remove_dir(&dir);
+    for suffix in [
+        ".node_monitor",
+        ".node_monitor_owner_lock",
+        ".node_monitor_context",
+    ] {
+        let _ = std::fs::remove_file(nodes.join(format!("vdpg_{prefix}_{id}{suffix}")));
+    }
+}
+
 fn setup(what: impl Into<String>) -> impl FnOnce(&dyn Debug) -> TransportError {
     let what = what.into();
     move |e| TransportError::Setup {
@@ -272,9 +409,31 @@ impl Endpoint {
 
     /// Removes the resources of dead nodes of this prefix (a peer killed
     /// with SIGKILL still counts as connected until then); returns how many
-    /// were cleaned.
+    /// were cleaned. Files a peer killed mid-creation left locked are
+    /// removed first ([`remove_orphaned_static_storage`]), else the cleanup
+    /// of that peer cannot complete.
     pub fn cleanup_dead_nodes(&self) -> u64 {
-        self.node.try_cleanup_dead_nodes().cleanups
+        let prefix = self.names.prefix();
+        remove_orphaned_static_storage(prefix);
+        let cleaned = self.node.try_cleanup_dead_nodes().cleanups;
+        // A dead node without readable details (killed while creating
+        // them) is "cleaned" by iceoryx2 0.10 with its global config, that
+        // is under another prefix than ours, which finds nothing: its
+        // monitor files stay for ever. They are removed here.
+        let mut detailless = Vec::new();
+        use iceoryx2::node::NodeView;
+        let _ = IpcNode::list(self.node.config(), |state| {
+            if let NodeState::Dead(view) = &state {
+                if view.details().is_none() {
+                    detailless.push(view.id().value());
+                }
+            }
+            CallbackProgression::Continue
+        });
+        for id in detailless {
+            remove_detailless_node(prefix, id);
+        }
+        cleaned
     }
 
     /// Whether SIGINT or SIGTERM arrived.
@@ -284,6 +443,29 @@ impl Endpoint {
 
     fn service_name(&self, name: &str) -> Result<ServiceName, TransportError> {
         ServiceName::new(name).map_err(|e| setup(name)(&e))
+    }
+
+    /// Runs `open` (an `open_or_create`) until it succeeds, fails for a
+    /// reason a retry cannot change, or [`SERVICE_OPEN_RETRY`] passes.
+    /// Between attempts it removes orphaned configs and dead nodes: a peer
+    /// SIGKILLed while it created a service, or one being cleaned up by
+    /// another process, otherwise fails every process that starts then.
+    fn open_service<T, E: OpenFailure>(
+        &self,
+        name: &str,
+        mut open: impl FnMut() -> Result<T, E>,
+    ) -> Result<T, TransportError> {
+        let started = std::time::Instant::now();
+        loop {
+            match open() {
+                Ok(service) => return Ok(service),
+                Err(e) if e.transient() && started.elapsed() < SERVICE_OPEN_RETRY => {
+                    self.cleanup_dead_nodes();
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                Err(e) => return Err(setup(name)(&e)),
+            }
+        }
     }
 
     /// Publisher of field blocks; `initial_cells` sizes the first segment
@@ -322,18 +504,20 @@ impl Endpoint {
         TransportError,
     > {
         let n = self.names.field();
-        self.node
-            .service_builder(&self.service_name(&n)?)
-            .publish_subscribe::<[Cell]>()
-            .user_header::<FieldBlockHeader>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(BLOCK_BUFFER)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(&n)?;
+        self.open_service(&n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<[Cell]>()
+                .user_header::<FieldBlockHeader>()
+                .enable_safe_overflow(false)
+                .subscriber_max_buffer_size(BLOCK_BUFFER)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(MAX_PUBLISHERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     fn segment_service(
@@ -347,18 +531,20 @@ impl Endpoint {
         TransportError,
     > {
         let n = self.names.segments();
-        self.node
-            .service_builder(&self.service_name(&n)?)
-            .publish_subscribe::<[Point]>()
-            .user_header::<SegmentHeader>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(SEGMENT_BUFFER)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(2)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(&n)?;
+        self.open_service(&n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<[Point]>()
+                .user_header::<SegmentHeader>()
+                .enable_safe_overflow(false)
+                .subscriber_max_buffer_size(SEGMENT_BUFFER)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(2)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// Publisher of path segments; `stuck` is the handle on the subscribers
@@ -398,17 +584,19 @@ impl Endpoint {
         let n = self.names.heartbeat();
         // Latest value: safe overflow on (the oldest heartbeat is replaced,
         // a send never blocks), one sample per subscriber.
-        self.node
-            .service_builder(&self.service_name(&n)?)
-            .publish_subscribe::<Heartbeat>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(1)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(2)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(&n)?;
+        self.open_service(&n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<Heartbeat>()
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(1)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(2)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// Publisher of heartbeats (never blocks: safe overflow).
@@ -437,17 +625,19 @@ impl Endpoint {
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
         TransportError,
     > {
-        self.node
-            .service_builder(&self.service_name(n)?)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(SMALL_BUFFER)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(n)?;
+        self.open_service(n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .enable_safe_overflow(false)
+                .subscriber_max_buffer_size(SMALL_BUFFER)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(MAX_PUBLISHERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// A no-loss publisher on a small service (control, status).
@@ -499,14 +689,16 @@ impl Endpoint {
         &self,
         n: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
-        self.node
-            .service_builder(&self.service_name(n)?)
-            .event()
-            .max_notifiers(MAX_PUBLISHERS * 2)
-            .max_listeners(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(n)?;
+        self.open_service(n, || {
+            self.node
+                .service_builder(&name)
+                .event()
+                .max_notifiers(MAX_PUBLISHERS * 2)
+                .max_listeners(MAX_SUBSCRIBERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// Notifier that wakes the daemon.

@@ -2,7 +2,7 @@
 //!
 //! Every type is `#[repr(C)]`, holds only fixed-size primitives and arrays,
 //! and carries an explicit, versioned iceoryx2 type name. Changing a layout
-//! means new type names (`…v3`) **and** a new [`PROTOCOL_VERSION`]: iceoryx2
+//! means new type names (`…v4`) **and** a new [`PROTOCOL_VERSION`]: iceoryx2
 //! refuses a peer with a different type name or size, but reordered fields of
 //! equal size would corrupt silently.
 
@@ -20,8 +20,9 @@ use iceoryx2::prelude::ZeroCopySend;
 /// a peer of another version is refused by iceoryx2 already when it opens a
 /// service (`IncompatibleTypes`).
 ///
-/// Version 2 added the [`Heartbeat`] service and [`SegmentHeader::daemon_id`].
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Version 2 added the [`Heartbeat`] service and [`SegmentHeader::daemon_id`];
+/// version 3 the overload counters of [`StatusMessage`] (368 bytes, was 344).
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// [`FieldBlockHeader::flags`]: the last block the producer sends for this
 /// generation (informative; completeness is decided by the block count).
@@ -33,7 +34,7 @@ pub const FLAGS_KNOWN: u32 = FLAG_END_OF_GENERATION | FLAG_FINAL;
 
 /// One element of a field block: density and orientation.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Cell.v2")]
+#[type_name("vdpg.Cell.v3")]
 #[repr(C)]
 pub struct Cell {
     /// Element density in `[0, 1]`.
@@ -45,7 +46,7 @@ pub struct Cell {
 /// User header of a field block (producer → daemon); the payload is
 /// `block_dims[0]·block_dims[1]·block_dims[2]` [`Cell`]s, `x` fastest.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.FieldBlockHeader.v2")]
+#[type_name("vdpg.FieldBlockHeader.v3")]
 #[repr(C)]
 pub struct FieldBlockHeader {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -79,7 +80,7 @@ pub struct FieldBlockHeader {
 /// lengths, and `f32` would change those digits, so the streamer's G-code
 /// would no longer equal the in-process plan's.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Point.v2")]
+#[type_name("vdpg.Point.v3")]
 #[repr(C)]
 pub struct Point {
     /// x (mm).
@@ -104,7 +105,7 @@ pub const OP_RESET: u32 = 4;
 /// User header of a segment message (daemon → streamers); the payload is
 /// the path's points for [`OP_PATH_ADDED`], empty otherwise.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.SegmentHeader.v2")]
+#[type_name("vdpg.SegmentHeader.v3")]
 #[repr(C)]
 pub struct SegmentHeader {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -143,7 +144,7 @@ pub struct SegmentHeader {
 /// while the daemon skipped it) and resyncs. A new `daemon_id` means the
 /// daemon was restarted.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Heartbeat.v2")]
+#[type_name("vdpg.Heartbeat.v3")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -170,7 +171,7 @@ pub const CONTROL_RESYNC: u32 = 2;
 
 /// A request to the daemon (any client → daemon).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.ControlMessage.v2")]
+#[type_name("vdpg.ControlMessage.v3")]
 #[repr(C)]
 pub struct ControlMessage {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -192,6 +193,9 @@ pub const STATUS_PLANNED: u32 = 3;
 pub const STATUS_REJECTED: u32 = 4;
 /// [`StatusMessage::kind`]: the daemon is shutting down.
 pub const STATUS_SHUTDOWN: u32 = 5;
+/// [`StatusMessage::kind`]: an incomplete generation was abandoned (no
+/// block of it for the daemon's assembly timeout); see `message`.
+pub const STATUS_ABANDONED: u32 = 6;
 
 /// Capacity of [`StatusMessage::message`] in bytes.
 pub const STATUS_MESSAGE_BYTES: usize = 240;
@@ -199,7 +203,7 @@ pub const STATUS_MESSAGE_BYTES: usize = 240;
 /// The daemon's state after an event (daemon → anyone). Every message holds
 /// the whole state, so a lost status message loses no information.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("vdpg.StatusMessage.v2")]
+#[type_name("vdpg.StatusMessage.v3")]
 #[repr(C)]
 pub struct StatusMessage {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -234,6 +238,15 @@ pub struct StatusMessage {
     pub reserved: u32,
     /// The last error (UTF-8, `message_len` bytes, rest zero).
     pub message: [u8; STATUS_MESSAGE_BYTES],
+    /// Complete generations accepted but never planned because a newer one
+    /// was already complete when the planner became free (coalesced).
+    pub coalesced_count: u64,
+    /// Incomplete generations given up (their producer vanished or another
+    /// producer took over, or no block came for the assembly timeout).
+    pub abandoned_count: u64,
+    /// Blocks rejected for exceeding the daemon's size limits (also counted
+    /// in `rejected_count`).
+    pub oversize_count: u64,
 }
 
 impl Default for StatusMessage {
@@ -255,6 +268,9 @@ impl Default for StatusMessage {
             message_len: 0,
             reserved: 0,
             message: [0; STATUS_MESSAGE_BYTES],
+            coalesced_count: 0,
+            abandoned_count: 0,
+            oversize_count: 0,
         }
     }
 }
@@ -317,7 +333,10 @@ mod tests {
         assert_eq!(offset_of!(SegmentHeader, path_id), 40);
         assert_eq!(offset_of!(SegmentHeader, layer), 48);
         assert_eq!(size_of::<ControlMessage>(), 16);
-        assert_eq!(size_of::<StatusMessage>(), 344);
+        assert_eq!(size_of::<StatusMessage>(), 368);
+        assert_eq!(offset_of!(StatusMessage, coalesced_count), 344);
+        assert_eq!(offset_of!(StatusMessage, abandoned_count), 352);
+        assert_eq!(offset_of!(StatusMessage, oversize_count), 360);
         assert_eq!(offset_of!(StatusMessage, message_len), 96);
         assert_eq!(offset_of!(StatusMessage, message), 104);
     }

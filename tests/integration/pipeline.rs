@@ -15,20 +15,20 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Children still running after this are killed.
-const WATCHDOG: Duration = Duration::from_secs(60);
+pub(crate) const WATCHDOG: Duration = Duration::from_secs(60);
 
 /// The children of one test, killed (and the prefix's files removed) on
 /// drop, and by the watchdog if the test hangs.
-struct Pipeline {
-    prefix: String,
-    dir: PathBuf,
+pub(crate) struct Pipeline {
+    pub(crate) prefix: String,
+    pub(crate) dir: PathBuf,
     children: Vec<(String, Child)>,
     pids: Arc<Mutex<Vec<u32>>>,
     done: Arc<AtomicBool>,
 }
 
 impl Pipeline {
-    fn new(test: &str) -> Self {
+    pub(crate) fn new(test: &str) -> Self {
         let prefix = format!("t{}{}", std::process::id() % 100_000, test);
         let dir = scratch_dir(&format!("pipeline_{test}"));
         remove_ipc_files(&prefix);
@@ -58,7 +58,7 @@ impl Pipeline {
     }
 
     /// Starts `vdpg ARGS --prefix P`, output to `NAME.out` / `NAME.err`.
-    fn spawn(&mut self, name: &str, args: &[&str]) {
+    pub(crate) fn spawn(&mut self, name: &str, args: &[&str]) {
         let out = std::fs::File::create(self.dir.join(format!("{name}.out"))).unwrap();
         let err = std::fs::File::create(self.dir.join(format!("{name}.err"))).unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_vdpg"))
@@ -75,13 +75,13 @@ impl Pipeline {
     }
 
     /// Runs `vdpg ARGS --prefix P` to completion (under the watchdog).
-    fn run(&mut self, name: &str, args: &[&str]) -> ExitStatus {
+    pub(crate) fn run(&mut self, name: &str, args: &[&str]) -> ExitStatus {
         self.spawn(name, args);
         self.wait(name)
     }
 
     /// Waits for the child `name` to exit.
-    fn wait(&mut self, name: &str) -> ExitStatus {
+    pub(crate) fn wait(&mut self, name: &str) -> ExitStatus {
         let (_, child) = self
             .children
             .iter_mut()
@@ -90,7 +90,17 @@ impl Pipeline {
         child.wait().expect("wait")
     }
 
-    fn pid(&self, name: &str) -> u32 {
+    /// The exit status of the child `name` if it has exited.
+    pub(crate) fn try_wait(&mut self, name: &str) -> Option<ExitStatus> {
+        let (_, child) = self
+            .children
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .expect("no such child");
+        child.try_wait().expect("try_wait")
+    }
+
+    pub(crate) fn pid(&self, name: &str) -> u32 {
         self.children
             .iter()
             .find(|(n, _)| n == name)
@@ -100,7 +110,7 @@ impl Pipeline {
     }
 
     /// A child's stderr, for assertion messages.
-    fn log(&self, name: &str) -> String {
+    pub(crate) fn log(&self, name: &str) -> String {
         let read = |ext| std::fs::read_to_string(self.dir.join(format!("{name}.{ext}")));
         format!(
             "--- {name} stdout\n{}\n--- {name} stderr\n{}",
@@ -109,7 +119,7 @@ impl Pipeline {
         )
     }
 
-    fn logs(&self) -> String {
+    pub(crate) fn logs(&self) -> String {
         self.children
             .iter()
             .map(|(n, _)| self.log(n))
@@ -129,14 +139,14 @@ impl Drop for Pipeline {
     }
 }
 
-fn signal(pid: u32, sig: &str) {
+pub(crate) fn signal(pid: u32, sig: &str) {
     let _ = Command::new("kill")
         .args([&format!("-{sig}"), &pid.to_string()])
         .status();
 }
 
 /// The prefix's shared-memory files (the transport's own listing).
-fn ipc_files(prefix: &str) -> Vec<PathBuf> {
+pub(crate) fn ipc_files(prefix: &str) -> Vec<PathBuf> {
     vdpg_ipc::transport::files_of_prefix(prefix)
 }
 
@@ -149,7 +159,7 @@ fn remove_ipc_files(prefix: &str) {
 /// The MBB field with every value rounded to `f32` (what the wire carries),
 /// written with exact decimal forms, so that `vdpg plan --field` and the
 /// daemon plan bit-identical fields.
-fn write_wire_exact_mbb(path: &Path) {
+pub(crate) fn write_wire_exact_mbb(path: &Path) {
     let f = vdpg::cases::mbb(0.5).expect("mbb");
     let g = f.grid();
     let [nx, ny, nz] = g.dims();
@@ -243,7 +253,7 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
 
 /// A producer inside the test process, speaking the wire protocol directly
 /// so it can send malformed blocks.
-struct RawProducer {
+pub(crate) struct RawProducer {
     // Kept alive with the ports.
     _ep: vdpg_ipc::transport::Endpoint,
     listener: vdpg_ipc::transport::Listener,
@@ -254,7 +264,7 @@ struct RawProducer {
 }
 
 impl RawProducer {
-    fn connect(prefix: &str) -> (Self, vdpg_ipc::wire::StatusMessage) {
+    pub(crate) fn connect(prefix: &str) -> (Self, vdpg_ipc::wire::StatusMessage) {
         use vdpg_ipc::transport::*;
         let ep = Endpoint::open(prefix, "test-producer").expect("endpoint");
         let listener = ep.client_listener().unwrap();
@@ -291,7 +301,19 @@ impl RawProducer {
         (me, ready)
     }
 
-    fn send(&self, h: vdpg_ipc::wire::FieldBlockHeader, cells: &[vdpg_ipc::wire::Cell]) {
+    /// Sends one block; `Err` when the daemon's buffer stayed full for the
+    /// backpressure timeout (the block was not delivered).
+    pub(crate) fn try_send(
+        &self,
+        h: vdpg_ipc::wire::FieldBlockHeader,
+        cells: &[vdpg_ipc::wire::Cell],
+    ) -> Result<usize, vdpg_ipc::transport::TransportError> {
+        let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells)?;
+        vdpg_ipc::transport::notify(&self.daemon);
+        Ok(n)
+    }
+
+    pub(crate) fn send(&self, h: vdpg_ipc::wire::FieldBlockHeader, cells: &[vdpg_ipc::wire::Cell]) {
         let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells).expect("send");
         assert_eq!(n, 1, "block not delivered to the daemon");
         vdpg_ipc::transport::notify(&self.daemon);
@@ -299,7 +321,7 @@ impl RawProducer {
 
     /// The next status message satisfying `want` (panics after 30 s: the
     /// watchdog of an in-process wait).
-    fn status_until(
+    pub(crate) fn status_until(
         &self,
         want: impl Fn(&vdpg_ipc::wire::StatusMessage) -> bool,
     ) -> vdpg_ipc::wire::StatusMessage {
@@ -456,7 +478,12 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
 
 /// Polls `ready` every 100 ms until it holds; panics (with the logs) after
 /// `limit`, so a wait that never ends fails instead of hanging.
-fn wait_until(p: &Pipeline, what: &str, limit: Duration, mut ready: impl FnMut() -> bool) {
+pub(crate) fn wait_until(
+    p: &Pipeline,
+    what: &str,
+    limit: Duration,
+    mut ready: impl FnMut() -> bool,
+) {
     let start = Instant::now();
     while !ready() {
         assert!(
@@ -469,7 +496,7 @@ fn wait_until(p: &Pipeline, what: &str, limit: Duration, mut ready: impl FnMut()
 }
 
 /// `vdpg status --json` run as the child `name`.
-fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
+pub(crate) fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
     // The daemon may stall up to the backpressure timeout (5 s) on a
     // stopped streamer, on top of planning: wait longer than that.
     assert!(

@@ -9,6 +9,15 @@
 //! missed the tail of a burst notices. With `--checkpoint` every accepted
 //! generation is saved, and a restarted daemon plans it again at once.
 //! Runs until SIGINT or SIGTERM.
+//!
+//! Overload rules (docs/reliability.md, "Overload"): blocks beyond
+//! `--max-block-elements` or grids beyond `--max-grid-elements` are
+//! rejected from their header alone; when several generations are complete
+//! by the time the planner is free, only the newest is planned (the others
+//! are *coalesced*: accepted and checkpointed, not planned); an incomplete
+//! generation is *abandoned* when a block of another generation, field or
+//! publisher arrives, or when none of its blocks came for
+//! `--assembly-timeout` seconds. Each is counted in the status.
 
 use crate::cli::{load_config, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
 use anyhow::{Context, Result};
@@ -24,7 +33,8 @@ use vdpg_ipc::validate::{validate_block, validate_control};
 use vdpg_ipc::wire::{
     Cell, FieldBlockHeader, Heartbeat, Point, SegmentHeader, StatusMessage, CONTROL_RESYNC,
     FLAG_FINAL, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET, PROTOCOL_VERSION,
-    STATUS_ACCEPTED, STATUS_PLANNED, STATUS_READY, STATUS_REJECTED, STATUS_SHUTDOWN,
+    STATUS_ABANDONED, STATUS_ACCEPTED, STATUS_PLANNED, STATUS_READY, STATUS_REJECTED,
+    STATUS_SHUTDOWN,
 };
 
 /// Flags of `vdpg serve`.
@@ -37,6 +47,92 @@ pub(crate) struct ServeArgs {
     /// restarted with the same file serves the same plan again.
     #[arg(long, value_name = "FILE")]
     checkpoint: Option<PathBuf>,
+    /// Largest field block accepted, in elements; a larger block is
+    /// rejected from its header (its payload is never read).
+    #[arg(long, default_value_t = 1 << 20, value_name = "N")]
+    max_block_elements: u64,
+    /// Largest grid accepted, in elements (at most 2^24, the protocol's
+    /// limit); the daemon allocates the assembled field from the grid.
+    #[arg(long, default_value_t = vdpg_ipc::validate::MAX_ELEMENTS, value_name = "N")]
+    max_grid_elements: u64,
+    /// Seconds without a block after which an incomplete generation is
+    /// abandoned (its producer is gone).
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    assembly_timeout: f64,
+}
+
+/// Most blocks taken in one pass of the loop before the newest complete
+/// generation is planned: a producer that never pauses cannot starve the
+/// planner.
+const MAX_BLOCKS_PER_PASS: usize = 4096;
+
+/// The daemon's limits (from the flags, validated).
+#[derive(Debug, Clone, Copy)]
+struct Limits {
+    max_block_elements: u64,
+    max_grid_elements: u64,
+    assembly_timeout: Duration,
+}
+
+impl Limits {
+    fn of(args: &ServeArgs) -> Result<Self> {
+        let max = vdpg_ipc::validate::MAX_ELEMENTS;
+        anyhow::ensure!(
+            (1..=max).contains(&args.max_grid_elements),
+            "--max-grid-elements {} is outside 1 ..= {max}",
+            args.max_grid_elements
+        );
+        anyhow::ensure!(
+            args.max_block_elements >= 1,
+            "--max-block-elements must be at least 1"
+        );
+        anyhow::ensure!(
+            args.assembly_timeout.is_finite() && args.assembly_timeout > 0.0,
+            "--assembly-timeout {} must be a positive number of seconds",
+            args.assembly_timeout
+        );
+        Ok(Self {
+            max_block_elements: args.max_block_elements,
+            max_grid_elements: args.max_grid_elements,
+            assembly_timeout: Duration::from_secs_f64(args.assembly_timeout.min(1e6)),
+        })
+    }
+
+    /// Refuses a block from its header alone when it or its grid exceeds
+    /// the limits.
+    fn check(&self, h: &FieldBlockHeader) -> std::result::Result<(), String> {
+        let n = |d: [u32; 3]| d.iter().map(|&v| u64::from(v)).product::<u64>();
+        let (block, grid) = (n(h.block_dims), n(h.grid_dims));
+        if block > self.max_block_elements {
+            return Err(format!(
+                "block rejected: block {} of generation {} has {block} elements, more than the limit of {} (--max-block-elements)",
+                h.block_index, h.generation, self.max_block_elements
+            ));
+        }
+        if grid > self.max_grid_elements {
+            return Err(format!(
+                "block rejected: grid {:?} of generation {} has {grid} elements, more than the limit of {} (--max-grid-elements)",
+                h.grid_dims, h.generation, self.max_grid_elements
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a block was refused.
+struct Refusal {
+    text: String,
+    /// Over a size limit (counted apart in the status).
+    oversize: bool,
+}
+
+impl From<String> for Refusal {
+    fn from(text: String) -> Self {
+        Self {
+            text,
+            oversize: false,
+        }
+    }
 }
 
 /// The grid part of a block header; blocks of one generation must agree.
@@ -91,6 +187,10 @@ struct Assembly {
     remaining: u32,
     cells: Vec<Cell>,
     final_flag: bool,
+    /// The iceoryx2 publisher its blocks came from.
+    publisher: u128,
+    /// When its last block arrived.
+    last_block: Instant,
 }
 
 /// The accepted field.
@@ -111,6 +211,7 @@ struct PlannedPath {
 struct Daemon {
     params: PlanParams,
     quiet: bool,
+    limits: Limits,
     /// Random, chosen at start: tells streamers which daemon's sequence
     /// numbers they hold.
     daemon_id: u64,
@@ -141,12 +242,31 @@ impl Daemon {
         }
     }
 
-    /// Takes one block; `Ok(Some)` when it completed a valid generation.
+    /// Gives up the incomplete generation (if any), counted in the status.
+    fn abandon(&mut self, why: &str) {
+        if let Some(a) = self.assembly.take() {
+            self.status.abandoned_count += 1;
+            let text = format!(
+                "generation {} of field {} abandoned with {} of {} blocks missing ({why})",
+                a.generation, a.field_id, a.remaining, a.block_count
+            );
+            eprintln!("vdpg serve: {text}");
+            self.status.set_message(&text);
+        }
+    }
+
+    /// Takes one block from `publisher`; `Ok(Some)` when it completed a
+    /// valid generation.
     fn take_block(
         &mut self,
         h: &FieldBlockHeader,
         cells: &[Cell],
-    ) -> std::result::Result<Option<Completed>, String> {
+        publisher: u128,
+    ) -> std::result::Result<Option<Completed>, Refusal> {
+        self.limits.check(h).map_err(|text| Refusal {
+            text,
+            oversize: true,
+        })?;
         validate_block(h, cells).map_err(|e| format!("block rejected: {e}"))?;
         let key = GridKey::of(h);
         if let Some(c) = &self.current {
@@ -154,37 +274,49 @@ impl Daemon {
                 return Err(format!(
                     "block rejected: generation {} of field {} is not newer than the accepted {}",
                     h.generation, h.field_id, c.generation
-                ));
+                )
+                .into());
             }
         }
-        let same = |a: &Assembly| a.field_id == h.field_id && a.generation == h.generation;
+        let same = |a: &Assembly| {
+            a.field_id == h.field_id && a.generation == h.generation && a.publisher == publisher
+        };
         match &self.assembly {
             Some(a) if same(a) => {
                 if a.grid != key || a.block_count != h.block_count {
                     return Err(format!(
                         "block rejected: grid or block count differs from earlier blocks of generation {}",
                         h.generation
-                    ));
+                    )
+                    .into());
                 }
                 if a.received[h.block_index as usize] {
                     return Err(format!(
                         "block rejected: block {} of generation {} arrived twice",
                         h.block_index, h.generation
-                    ));
+                    )
+                    .into());
                 }
             }
-            Some(a) if a.field_id == h.field_id && h.generation < a.generation => {
+            Some(a)
+                if a.field_id == h.field_id
+                    && a.publisher == publisher
+                    && h.generation < a.generation =>
+            {
                 return Err(format!(
                     "block rejected: generation {} is older than the one being assembled ({})",
                     h.generation, a.generation
-                ));
+                )
+                .into());
             }
             other => {
                 if let Some(a) = other {
-                    self.log(&format!(
-                        "generation {} of field {} abandoned with {} of {} blocks missing",
-                        a.generation, a.field_id, a.remaining, a.block_count
-                    ));
+                    let why = if a.publisher != publisher {
+                        "a block from another producer arrived"
+                    } else {
+                        "a block of another generation arrived"
+                    };
+                    self.abandon(why);
                 }
                 // Unsent blocks keep the accepted field's values when the
                 // grid is the same (a delta), else they are void.
@@ -201,12 +333,15 @@ impl Daemon {
                     remaining: h.block_count,
                     cells,
                     final_flag: false,
+                    publisher,
+                    last_block: Instant::now(),
                 });
             }
         }
         let Some(a) = self.assembly.as_mut() else {
-            return Err("internal: no assembly".into());
+            return Err(String::from("internal: no assembly").into());
         };
+        a.last_block = Instant::now();
         let [nx, ny, _] = a.grid.dims.map(|d| d as usize);
         let [ox, oy, oz] = h.block_origin.map(|d| d as usize);
         let [bx, by, _] = h.block_dims.map(|d| d as usize);
@@ -221,13 +356,13 @@ impl Daemon {
             return Ok(None);
         }
         let Some(a) = self.assembly.take() else {
-            return Err("internal: no assembly".into());
+            return Err(String::from("internal: no assembly").into());
         };
         let field = build_field(&a.grid, &a.cells, self.params.solid_threshold()).map_err(|e| {
-            format!(
+            Refusal::from(format!(
                 "generation {} of field {} rejected: {e:#}",
                 a.generation, a.field_id
-            )
+            ))
         })?;
         let done = Completed {
             field_id: a.field_id,
@@ -299,11 +434,15 @@ impl Daemon {
         }
     }
 
-    fn reject(&mut self, out: &Out<'_>, h: &FieldBlockHeader, text: &str) {
+    fn reject(&mut self, out: &Out<'_>, h: &FieldBlockHeader, refusal: &Refusal) {
+        let text = &refusal.text;
         eprintln!("vdpg serve: {text}");
         self.status.rejected_field_id = h.field_id;
         self.status.rejected_generation = h.generation;
         self.status.rejected_count += 1;
+        if refusal.oversize {
+            self.status.oversize_count += 1;
+        }
         self.status.set_message(text);
         self.send_status(out, STATUS_REJECTED, 0);
     }
@@ -382,12 +521,28 @@ impl Daemon {
         let _ = out.segments.update_connections();
     }
 
-    /// Plans the completed generation and publishes the delta.
-    fn plan_and_publish(&mut self, out: &Out<'_>, done: Completed) {
+    /// Accepts a completed generation: status and checkpoint. It is
+    /// planned unless a newer one completes before the planner is free.
+    fn accept(&mut self, out: &Out<'_>, done: &Completed) {
         self.status.accepted_field_id = done.field_id;
         self.status.accepted_generation = done.generation;
         self.save_checkpoint();
         self.send_status(out, STATUS_ACCEPTED, 0);
+    }
+
+    /// An accepted generation that will not be planned: a newer one is
+    /// complete.
+    fn coalesce(&mut self, old: &Completed, newer: &Completed) {
+        self.status.coalesced_count += 1;
+        self.log(&format!(
+            "field {} generation {} not planned: generation {} is already complete (coalesced)",
+            old.field_id, old.generation, newer.generation
+        ));
+    }
+
+    /// Plans the completed (and accepted) generation and publishes the
+    /// delta.
+    fn plan_and_publish(&mut self, out: &Out<'_>, done: Completed) {
         let started = Instant::now();
         let result = plan::plan(&done.field, &self.params);
         let micros = started.elapsed().as_micros() as u64;
@@ -492,10 +647,16 @@ impl Daemon {
 pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
-    serve(p, params, args.checkpoint.clone()).code(EXIT_FAILURE)
+    let limits = Limits::of(&args).code(EXIT_INPUT)?;
+    serve(p, params, limits, args.checkpoint.clone()).code(EXIT_FAILURE)
 }
 
-fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> Result<()> {
+fn serve(
+    p: &PipelineArgs,
+    params: PlanParams,
+    limits: Limits,
+    checkpoint: Option<PathBuf>,
+) -> Result<()> {
     let ep = Endpoint::open(&p.prefix, "vdpg-serve").context("opening the pipeline")?;
     // Listener first: a notification sent before it exists is lost.
     let listener = ep.daemon_listener()?;
@@ -517,6 +678,7 @@ fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> R
     let mut d = Daemon {
         params,
         quiet: p.quiet,
+        limits,
         daemon_id: fresh_nonce(),
         beats: 0,
         checkpoint,
@@ -532,6 +694,7 @@ fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> R
     if let Some(done) = d.restore_checkpoint() {
         // Streamers of the previous daemon see the new daemon id and
         // resync; new ones get this plan in their first snapshot.
+        d.accept(&out, &done);
         d.plan_and_publish(&out, done);
     }
     let mut last_cleanup = Instant::now();
@@ -574,12 +737,19 @@ fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> R
                 d.send_status(&out, STATUS_READY, m.nonce);
             }
         }
-        loop {
+        // Every block waiting, then one plan of the newest complete
+        // generation: a producer faster than the planner is coalesced to
+        // its newest generation instead of being planned generation by
+        // generation (the queue itself is bounded by the subscriber
+        // buffer and the producer's backpressure).
+        let mut newest: Option<Completed> = None;
+        for _ in 0..MAX_BLOCKS_PER_PASS {
             let taken = match blocks.receive() {
                 Ok(Some(s)) => {
                     d.status.blocks_received += 1;
                     let h = *s.user_header();
-                    (h, d.take_block(&h, s.payload()))
+                    let publisher = s.header().publisher_id().value();
+                    (h, d.take_block(&h, s.payload(), publisher))
                 }
                 Ok(None) => break,
                 Err(e) => {
@@ -589,9 +759,25 @@ fn serve(p: &PipelineArgs, params: PlanParams, checkpoint: Option<PathBuf>) -> R
             };
             match taken {
                 (_, Ok(None)) => {}
-                (_, Ok(Some(done))) => d.plan_and_publish(&out, done),
-                (h, Err(text)) => d.reject(&out, &h, &text),
+                (_, Ok(Some(done))) => {
+                    d.accept(&out, &done);
+                    if let Some(old) = newest.take() {
+                        d.coalesce(&old, &done);
+                    }
+                    newest = Some(done);
+                }
+                (h, Err(refusal)) => d.reject(&out, &h, &refusal),
             }
+        }
+        if let Some(done) = newest {
+            d.plan_and_publish(&out, done);
+        }
+        if d.assembly
+            .as_ref()
+            .is_some_and(|a| a.last_block.elapsed() > d.limits.assembly_timeout)
+        {
+            d.abandon("no block for the assembly timeout");
+            d.send_status(&out, STATUS_ABANDONED, 0);
         }
         if last_cleanup.elapsed() > Duration::from_secs(1) {
             let n = ep.cleanup_dead_nodes();

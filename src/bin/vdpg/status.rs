@@ -35,6 +35,9 @@ pub(crate) fn run(args: StatusArgs) -> std::result::Result<(), Failure> {
             "rejected_field_id": s.rejected_field_id,
             "rejected_generation": s.rejected_generation,
             "last_sequence": s.last_sequence,
+            "coalesced_count": s.coalesced_count,
+            "abandoned_count": s.abandoned_count,
+            "oversize_count": s.oversize_count,
             "last_error": s.message_text(),
         });
         println!("{v}");
@@ -48,8 +51,12 @@ pub(crate) fn run(args: StatusArgs) -> std::result::Result<(), Failure> {
             s.plan_micros as f64 / 1e6
         );
         println!(
-            "{} blocks received, {} rejected; last segment sequence {}",
-            s.blocks_received, s.rejected_count, s.last_sequence
+            "{} blocks received, {} rejected ({} over the size limits); last segment sequence {}",
+            s.blocks_received, s.rejected_count, s.oversize_count, s.last_sequence
+        );
+        println!(
+            "{} generation(s) coalesced (accepted, not planned: a newer one was complete), {} incomplete generation(s) abandoned",
+            s.coalesced_count, s.abandoned_count
         );
         let e = s.message_text();
         if !e.is_empty() {

@@ -1,0 +1,344 @@
+//! Overload of the daemon (issue 8, part 3): a producer far faster than the
+//! planner, blocks over the daemon's size limits, thousands of tiny blocks,
+//! a producer that vanishes mid-generation. Each case checks the daemon's
+//! status counters (`vdpg status --json`) and that the next good generation
+//! plans exactly as `vdpg plan` does.
+//!
+//! The fast-producer test prints the daemon's peak resident memory
+//! (`VmHWM`); `VDPG_OVERLOAD_GENERATIONS` sets how many generations it
+//! sends (docs/reliability.md has the figures for 10 and 100).
+
+use crate::pipeline::{signal, status_json, wait_until, Pipeline, RawProducer};
+use crate::util::{block_json, text, vdpg};
+use std::time::{Duration, Instant};
+use vdpg_ipc::wire::{Cell, FieldBlockHeader, FLAG_END_OF_GENERATION, PROTOCOL_VERSION};
+
+/// `vdpg plan --gcode` of `field` (a file in the pipeline's folder).
+fn reference_gcode(p: &Pipeline, field: &str) -> String {
+    let out = vdpg(
+        &p.dir,
+        &[
+            "plan",
+            "--field",
+            field,
+            "--gcode",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap()
+}
+
+/// A field as one block covering its grid: header and cells (`f32`, as
+/// the wire carries it).
+fn whole_block(f: &vdpg::OrientationField, field_id: u64) -> (FieldBlockHeader, Vec<Cell>) {
+    let g = f.grid();
+    let dims = g.dims().map(|d| d as u32);
+    let cells = f
+        .densities()
+        .iter()
+        .zip(f.orientations())
+        .map(|(&d, o)| Cell {
+            density: d as f32,
+            orientation: [o.x as f32, o.y as f32, o.z as f32],
+        })
+        .collect();
+    let h = FieldBlockHeader {
+        protocol_version: PROTOCOL_VERSION,
+        flags: FLAG_END_OF_GENERATION,
+        field_id,
+        generation: 1,
+        grid_dims: dims,
+        block_index: 0,
+        element_size: g.element_size(),
+        origin: g.origin().to_array(),
+        block_origin: [0; 3],
+        block_dims: dims,
+        block_count: 1,
+        reserved: 0,
+    };
+    (h, cells)
+}
+
+/// Sends a block, retrying while the daemon's buffer stays full (it is
+/// planning): a producer that never waits for the planner.
+fn send_eagerly(producer: &RawProducer, h: FieldBlockHeader, cells: &[Cell]) {
+    let start = Instant::now();
+    loop {
+        match producer.try_send(h, cells) {
+            Ok(1) => return,
+            Ok(n) => panic!("block delivered to {n} daemons"),
+            Err(e) => assert!(
+                start.elapsed() < Duration::from_secs(40),
+                "block of generation {} never delivered: {e}",
+                h.generation
+            ),
+        }
+    }
+}
+
+/// Peak resident set of process `pid` (kB), from `/proc/PID/status`.
+fn peak_rss_kb(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// A producer sending generation after generation without waiting for
+/// plans (the MBB field, which plans in about a second, then a small last
+/// field): the daemon plans the first, coalesces what completed meanwhile
+/// to the newest, and ends with the plan of the last generation; every
+/// generation is either planned or counted as coalesced.
+#[test]
+fn a_producer_faster_than_the_planner_is_coalesced_to_the_newest_generation() {
+    let n: u64 = std::env::var("VDPG_OVERLOAD_GENERATIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(12)
+        .max(3);
+    let mut p = Pipeline::new("coalesce");
+    std::fs::write(p.dir.join("last.json"), block_json(24, 8, 4, 2.0, None)).unwrap();
+    let want = reference_gcode(&p, "last.json");
+    p.spawn("serve", &["serve"]);
+    p.spawn("stream", &["stream", "-o", "out.gcode"]);
+    let (producer, _) = RawProducer::connect(&p.prefix);
+    let mbb = vdpg::cases::mbb(0.5).expect("mbb");
+    let (h, cells) = whole_block(&mbb, 3);
+    for generation in 1..n {
+        send_eagerly(&producer, FieldBlockHeader { generation, ..h }, &cells);
+    }
+    let text = std::fs::read_to_string(p.dir.join("last.json")).unwrap();
+    let last = vdpg::io::field_from_json(&text, 0.5).expect("last field");
+    let (hl, cl) = whole_block(&last, 3);
+    send_eagerly(
+        &producer,
+        FieldBlockHeader {
+            generation: n,
+            ..hl
+        },
+        &cl,
+    );
+    let out = p.dir.join("out.gcode");
+    wait_until(
+        &p,
+        "the last generation's G-code",
+        Duration::from_secs(50),
+        || std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str()),
+    );
+    let s = status_json(&mut p, "status");
+    let planned = s["plan_generation"].as_u64().unwrap();
+    let coalesced = s["coalesced_count"].as_u64().unwrap();
+    assert_eq!(s["accepted_generation"], n, "{s}");
+    assert_eq!(s["rejected_count"], 0, "{s}");
+    assert_eq!(planned + coalesced, n, "{s}");
+    assert!(coalesced >= 1 && planned < n, "nothing coalesced: {s}");
+    assert!(p.log("serve").contains("(coalesced)"), "{}", p.logs());
+    println!(
+        "coalescing: {n} generations, {planned} planned, {coalesced} coalesced; daemon VmHWM {} kB",
+        peak_rss_kb(p.pid("serve")).unwrap_or(0)
+    );
+    drop(producer);
+}
+
+/// Blocks (and grids) over the daemon's limits are rejected from their
+/// header with a reason naming the limit; the daemon keeps its field and
+/// plan, counts them apart, and plans the next good generation.
+#[test]
+fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
+    let mut p = Pipeline::new("oversize");
+    std::fs::write(p.dir.join("field.json"), block_json(10, 4, 2, 4.0, None)).unwrap();
+    let want = reference_gcode(&p, "field.json");
+    p.spawn(
+        "serve",
+        &[
+            "serve",
+            "--max-block-elements",
+            "64",
+            "--max-grid-elements",
+            "100000",
+        ],
+    );
+    p.spawn("stream", &["stream", "-o", "out.gcode"]);
+    assert!(
+        p.run(
+            "publish",
+            &["publish", "--field", "field.json", "--block-elements", "40"]
+        )
+        .success(),
+        "{}",
+        p.logs()
+    );
+    let (producer, ready) = RawProducer::connect(&p.prefix);
+    assert_eq!(ready.plan_generation, 1);
+    let cell = Cell {
+        density: 1.0,
+        orientation: [1.0, 0.0, 0.0],
+    };
+    // A block of 4096 elements (64 × the limit) in a grid within limits.
+    let big = FieldBlockHeader {
+        protocol_version: PROTOCOL_VERSION,
+        flags: FLAG_END_OF_GENERATION,
+        field_id: 1,
+        generation: 2,
+        grid_dims: [64, 64, 1],
+        block_index: 0,
+        element_size: 1.0,
+        origin: [0.0; 3],
+        block_origin: [0; 3],
+        block_dims: [64, 64, 1],
+        block_count: 1,
+        reserved: 0,
+    };
+    producer.send(big, &vec![cell; 4096]);
+    let s = producer.status_until(|s| s.rejected_count == 1);
+    assert!(
+        s.message_text().contains("--max-block-elements"),
+        "{:?}",
+        s.message_text()
+    );
+    assert_eq!(s.oversize_count, 1);
+    // A small block of a grid over the limit (10^6 elements).
+    let huge_grid = FieldBlockHeader {
+        grid_dims: [1000, 1000, 1],
+        block_dims: [8, 8, 1],
+        block_count: 2,
+        ..big
+    };
+    producer.send(huge_grid, &vec![cell; 64]);
+    let s = producer.status_until(|s| s.rejected_count == 2);
+    assert!(
+        s.message_text().contains("--max-grid-elements"),
+        "{:?}",
+        s.message_text()
+    );
+    assert_eq!((s.oversize_count, s.plan_generation), (2, 1));
+    assert_eq!(s.accepted_generation, 1);
+    drop(producer);
+    // The daemon serves on: the next generation plans as `vdpg plan` does.
+    std::fs::remove_file(p.dir.join("out.gcode")).unwrap();
+    assert!(
+        p.run(
+            "publish2",
+            &["publish", "--field", "field.json", "--block-elements", "40"]
+        )
+        .success(),
+        "{}",
+        p.logs()
+    );
+    let out = p.dir.join("out.gcode");
+    wait_until(&p, "the G-code", Duration::from_secs(30), || {
+        std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
+    });
+    let s = status_json(&mut p, "status");
+    assert_eq!(s["accepted_generation"], 2, "{s}");
+    assert_eq!(s["oversize_count"], 2, "{s}");
+    assert_eq!(s["rejected_count"], 2, "{s}");
+}
+
+/// A generation sent as 2048 one-element blocks is assembled and planned
+/// exactly as the whole field.
+#[test]
+fn thousands_of_tiny_blocks_plan_like_one_field() {
+    let mut p = Pipeline::new("tiny");
+    std::fs::write(p.dir.join("field.json"), block_json(32, 16, 4, 2.0, None)).unwrap();
+    let want = reference_gcode(&p, "field.json");
+    p.spawn("serve", &["serve"]);
+    p.spawn(
+        "stream",
+        &["stream", "-o", "out.gcode", "--once", "--timeout", "50"],
+    );
+    let published = p.run(
+        "publish",
+        &["publish", "--field", "field.json", "--block-elements", "1"],
+    );
+    assert!(published.success(), "{}", p.logs());
+    assert!(p.wait("stream").success(), "{}", p.logs());
+    let got = std::fs::read_to_string(p.dir.join("out.gcode")).unwrap();
+    assert!(got == want, "G-code of 2048 blocks differs\n{}", p.logs());
+    let s = status_json(&mut p, "status");
+    assert_eq!(s["blocks_received"], 2048, "{s}");
+    assert_eq!(s["plan_generation"], 1, "{s}");
+    assert_eq!(s["rejected_count"], 0, "{s}");
+}
+
+/// A producer that disappears after the first of two blocks: the next
+/// producer's generation (the same number: nothing was accepted) abandons
+/// the incomplete one and plans correctly; an incomplete generation whose
+/// producer vanished with nobody taking over is abandoned after the
+/// assembly timeout. Both show in the status.
+#[test]
+fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
+    let mut p = Pipeline::new("vanish");
+    let (nx, ny, nz) = (10u32, 4u32, 2u32);
+    std::fs::write(p.dir.join("field.json"), block_json(10, 4, 2, 4.0, None)).unwrap();
+    let want = reference_gcode(&p, "field.json");
+    p.spawn("serve", &["serve", "--assembly-timeout", "1"]);
+    p.spawn("stream", &["stream", "-o", "out.gcode"]);
+    let half = |generation, dims: [u32; 3]| FieldBlockHeader {
+        protocol_version: PROTOCOL_VERSION,
+        flags: 0,
+        field_id: 1,
+        generation,
+        grid_dims: dims,
+        block_index: 0,
+        element_size: 4.0,
+        origin: [0.0; 3],
+        block_origin: [0; 3],
+        block_dims: [dims[0], dims[1], 1],
+        block_count: dims[2],
+        reserved: 0,
+    };
+    // Slightly different content than the field file: a mixture would show.
+    let cells = vec![
+        Cell {
+            density: 1.0,
+            orientation: [0.0, 1.0, 0.0],
+        };
+        (nx * ny) as usize
+    ];
+    let (producer, _) = RawProducer::connect(&p.prefix);
+    producer.send(half(1, [nx, ny, nz]), &cells);
+    // Gone only once the daemon holds the block (iceoryx2 drops the
+    // samples of a publisher that disappears before they are taken).
+    let start = Instant::now();
+    let mut k = 0;
+    while status_json(&mut p, &format!("s0-{k}"))["blocks_received"] != 1 {
+        assert!(start.elapsed() < Duration::from_secs(30), "{}", p.logs());
+        k += 1;
+    }
+    drop(producer);
+    assert!(
+        p.run("publish", &["publish", "--field", "field.json"])
+            .success(),
+        "{}",
+        p.logs()
+    );
+    assert!(
+        p.log("publish").contains("generation 1: accepted"),
+        "{}",
+        p.logs()
+    );
+    let out = p.dir.join("out.gcode");
+    wait_until(&p, "the G-code", Duration::from_secs(30), || {
+        std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
+    });
+    let s = status_json(&mut p, "s1");
+    assert_eq!(s["abandoned_count"], 1, "{s}");
+    assert_eq!(s["rejected_count"], 0, "{s}");
+    // Nobody takes over: abandoned after the timeout (1 s here).
+    let (producer, _) = RawProducer::connect(&p.prefix);
+    producer.send(half(2, [nx, ny, nz]), &cells);
+    let m = producer.status_until(|s| s.abandoned_count == 2);
+    assert!(
+        m.message_text().contains("assembly timeout"),
+        "{:?}",
+        m.message_text()
+    );
+    assert_eq!((m.accepted_generation, m.plan_generation), (1, 1));
+    drop(producer);
+    signal(p.pid("serve"), "TERM");
+    assert!(p.wait("serve").success(), "{}", p.logs());
+}
