@@ -175,11 +175,10 @@ pub enum TransportError {
 /// to iceoryx2's creation timeout, 500 ms).
 pub const SERVICE_OPEN_RETRY: Duration = Duration::from_secs(5);
 
-/// A static storage file (service config, node details, service or port
-/// tag) still locked (owner-writable) this long after its last change
-/// belongs to a process that died between creating and finalising it (a
-/// live one finalises it within microseconds; iceoryx2 itself gives up on
-/// a service "hanging in creation" after 500 ms).
+/// A service static config still locked (owner-writable) this long after
+/// its last change belongs to a creator that died between creating and
+/// finalising it (a live one finalises it within microseconds; iceoryx2
+/// itself gives up on a service "hanging in creation" after 500 ms).
 pub const ORPHAN_AGE: Duration = Duration::from_secs(1);
 
 /// An open-or-create failure that another process's creation, cleanup or
@@ -235,56 +234,63 @@ impl OpenFailure for iceoryx2::service::builder::event::EventOpenOrCreateError {
     }
 }
 
-/// Removes the static storage files of `prefix` that a process killed
-/// while creating them left locked (see [`ORPHAN_AGE`]); returns how many.
+/// Whether `meta` is a static storage file still locked for creation
+/// (owner-writable; finalised ones are read-only).
+fn locked(meta: &std::fs::Metadata) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    meta.is_file() && meta.permissions().mode() & 0o200 != 0
+}
+
+/// Removes the files of `prefix` in `dir` ending in one of `suffixes`
+/// that are still locked for creation and satisfy `stale`; returns how
+/// many.
+fn remove_locked(
+    dir: &std::path::Path,
+    prefix: &str,
+    suffixes: &[&str],
+    stale: impl Fn(&std::fs::Metadata) -> bool,
+) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let needle = format!("vdpg_{prefix}_");
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !(name.starts_with(&needle) && suffixes.iter().any(|s| name.ends_with(s))) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        if locked(&meta) && stale(&meta) && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Removes the service static configs of `prefix` that a process killed
+/// while creating the service left locked (older than [`ORPHAN_AGE`]);
+/// returns how many.
 ///
 /// iceoryx2 0.10 creates every static storage (a service's static config
 /// under `services/`, a node's details and its service and port tags
 /// under `nodes/<id>/`) locked (mode 0600), writes it and only then makes
-/// it read-only (0400). A process SIGKILLed in between leaves a file that
-/// stays locked for ever:
-/// - a locked service config makes every later `open_or_create` of that
-///   service fail with `HangsInCreation`, and the cleanup of the dead node
-///   fail (it cannot read the config);
-/// - a locked tag is skipped by the dead-node cleanup, whose removal of
-///   the node's folder then fails, so the node's files (monitor, tag) stay
-///   and the node counts as dead — and "cleaned" — at every cleanup.
-///
-/// Nothing else refers to a file in that state, so removing it is the
-/// whole repair; the next dead-node cleanup then completes. (iceoryx2 0.10
-/// has no public call for this; see iceoryx2 issue #1584.)
-pub fn remove_orphaned_static_storage(prefix: &str) -> usize {
-    use std::os::unix::fs::PermissionsExt;
-    const SUFFIXES: [&str; 4] = [".service", ".service_tag", ".port_tag", ".details"];
-    let root = std::env::temp_dir().join("iceoryx2");
-    let mut dirs = vec![root.join("services")];
-    if let Ok(nodes) = std::fs::read_dir(root.join("nodes")) {
-        dirs.extend(nodes.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
-    }
-    let needle = format!("vdpg_{prefix}_");
-    let mut removed = 0;
-    for dir in dirs {
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for e in entries.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if !(name.starts_with(&needle) && SUFFIXES.iter().any(|s| name.ends_with(s))) {
-                continue;
-            }
-            let Ok(meta) = e.metadata() else { continue };
-            let locked = meta.is_file() && meta.permissions().mode() & 0o200 != 0;
-            let old = meta
-                .modified()
-                .ok()
-                .and_then(|t| t.elapsed().ok())
-                .is_some_and(|age| age >= ORPHAN_AGE);
-            if locked && old && std::fs::remove_file(e.path()).is_ok() {
-                removed += 1;
-            }
-        }
-    }
-    removed
+/// it read-only (0400), before anything else refers to it. A process
+/// SIGKILLed in between leaves a file that stays locked for ever. A locked
+/// service config makes every later `open_or_create` of that service fail
+/// with `HangsInCreation`, and the cleanup of the dead node fail (it
+/// cannot read the config). Nothing else refers to such a file, so
+/// removing it is the whole repair. (iceoryx2 0.10 has no public call for
+/// this; see iceoryx2 issue #1584.) Locked files in a dead node's folder
+/// are removed by [`Endpoint::cleanup_dead_nodes`].
+pub fn remove_orphaned_service_configs(prefix: &str) -> usize {
+    let dir = std::env::temp_dir().join("iceoryx2").join("services");
+    remove_locked(&dir, prefix, &[".service"], |meta| {
+        meta.modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= ORPHAN_AGE)
+    })
 }
 
 /// Removes what iceoryx2 keeps of the dead node `id` of `prefix` that has
@@ -410,27 +416,40 @@ impl Endpoint {
     /// Removes the resources of dead nodes of this prefix (a peer killed
     /// with SIGKILL still counts as connected until then); returns how many
     /// were cleaned. Files a peer killed mid-creation left locked are
-    /// removed first ([`remove_orphaned_static_storage`]), else the cleanup
-    /// of that peer cannot complete.
+    /// removed first ([`remove_orphaned_service_configs`], and the locked
+    /// files in a dead node's folder), else the cleanup of that peer cannot
+    /// complete; so are the monitor files of a dead node without details.
     pub fn cleanup_dead_nodes(&self) -> u64 {
+        use iceoryx2::node::NodeView;
         let prefix = self.names.prefix();
-        remove_orphaned_static_storage(prefix);
+        remove_orphaned_service_configs(prefix);
+        let dead = |with_details: Option<bool>| {
+            let mut ids = Vec::new();
+            let _ = IpcNode::list(self.node.config(), |state| {
+                if let NodeState::Dead(view) = &state {
+                    if with_details.is_none_or(|w| w == view.details().is_some()) {
+                        ids.push(view.id().value());
+                    }
+                }
+                CallbackProgression::Continue
+            });
+            ids
+        };
+        // A tag or the details a dead node was creating when it was killed
+        // stay locked; iceoryx2's cleanup skips them and then fails to
+        // remove the node's folder, so the node stays (and counts as
+        // cleaned at every cleanup). Its own folder, so any age.
+        let nodes = std::env::temp_dir().join("iceoryx2").join("nodes");
+        for id in dead(None) {
+            let suffixes = [".service_tag", ".port_tag", ".details"];
+            remove_locked(&nodes.join(id.to_string()), prefix, &suffixes, |_| true);
+        }
         let cleaned = self.node.try_cleanup_dead_nodes().cleanups;
         // A dead node without readable details (killed while creating
         // them) is "cleaned" by iceoryx2 0.10 with its global config, that
         // is under another prefix than ours, which finds nothing: its
         // monitor files stay for ever. They are removed here.
-        let mut detailless = Vec::new();
-        use iceoryx2::node::NodeView;
-        let _ = IpcNode::list(self.node.config(), |state| {
-            if let NodeState::Dead(view) = &state {
-                if view.details().is_none() {
-                    detailless.push(view.id().value());
-                }
-            }
-            CallbackProgression::Continue
-        });
-        for id in detailless {
+        for id in dead(Some(false)) {
             remove_detailless_node(prefix, id);
         }
         cleaned

@@ -15,7 +15,7 @@
 //! `VDPG_SOAK_RUNS` (default 5) choose them; `scripts/soak.sh RUNS SEED`
 //! runs the long version (the `#[ignore]`d test below).
 
-use crate::pipeline::{ipc_files, signal, Pipeline};
+use crate::pipeline::{ipc_files, signal, status_json, Pipeline};
 use crate::util::{block_json, text, vdpg};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -183,7 +183,9 @@ fn soak_run(tag: &str, run: u32, rng: &mut Rng, want: &str) -> RunReport {
             None => false,
         };
         let got = std::fs::read_to_string(&out).unwrap_or_default();
-        if published && got == want {
+        // Written by the streamer running now (a restarted one too).
+        let wrote = p.log(&current["stream"]).contains("paths written to");
+        if published && wrote && got == want {
             break;
         }
         assert!(
@@ -200,6 +202,15 @@ fn soak_run(tag: &str, run: u32, rng: &mut Rng, want: &str) -> RunReport {
     }
     let got = std::fs::read_to_string(&out).unwrap();
     assert_eq!(path_set_difference(want, &got), None, "run {run}");
+    // The daemon now running (a restarted one: restored from its
+    // checkpoint, or given the generation again by the producer) serves
+    // the plan; the streamer's copy may be older than that daemon.
+    let s = status_json(&mut p, "status");
+    assert!(
+        s["plan_generation"].as_u64() >= Some(1) && s["path_count"].as_u64() >= Some(1),
+        "run {run}: the daemon serves no plan: {s}\n{}",
+        p.logs()
+    );
 
     // Clean stop: nothing of the prefix is left but the node counter.
     for role in ["stream", "serve"] {

@@ -788,6 +788,8 @@ fn serve(
         }
     }
     d.send_status(&out, STATUS_SHUTDOWN, 0);
+    // Whatever peers killed since the last periodic cleanup left.
+    ep.cleanup_dead_nodes();
     d.log("shutting down");
     Ok(())
 }
