@@ -637,9 +637,12 @@ impl Endpoint {
             .map_err(|e| setup(format!("subscriber {n}"))(&e))
     }
 
+    /// A small service; `latest` turns safe overflow on (a full buffer
+    /// drops its oldest sample instead of making the sender wait).
     fn small_service<T: Debug + ZeroCopySend + 'static>(
         &self,
         n: &str,
+        latest: bool,
     ) -> Result<
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
         TransportError,
@@ -649,7 +652,7 @@ impl Endpoint {
             self.node
                 .service_builder(&name)
                 .publish_subscribe::<T>()
-                .enable_safe_overflow(false)
+                .enable_safe_overflow(latest)
                 .subscriber_max_buffer_size(SMALL_BUFFER)
                 .history_size(0)
                 .max_subscribers(MAX_SUBSCRIBERS)
@@ -663,8 +666,9 @@ impl Endpoint {
     fn small_publisher<T: Debug + ZeroCopySend + 'static>(
         &self,
         n: &str,
+        latest: bool,
     ) -> Result<iceoryx2::port::publisher::Publisher<Svc, T, ()>, TransportError> {
-        self.small_service::<T>(n)?
+        self.small_service::<T>(n, latest)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
@@ -676,8 +680,9 @@ impl Endpoint {
     fn small_subscriber<T: Debug + ZeroCopySend + 'static>(
         &self,
         n: &str,
+        latest: bool,
     ) -> Result<iceoryx2::port::subscriber::Subscriber<Svc, T, ()>, TransportError> {
-        self.small_service::<T>(n)?
+        self.small_service::<T>(n, latest)?
             .subscriber_builder()
             .buffer_size(SMALL_BUFFER)
             .create()
@@ -686,22 +691,27 @@ impl Endpoint {
 
     /// Publisher of control messages.
     pub fn control_publisher(&self) -> Result<ControlPublisher, TransportError> {
-        self.small_publisher(&self.names.control())
+        self.small_publisher(&self.names.control(), false)
     }
 
     /// Subscriber of control messages.
     pub fn control_subscriber(&self) -> Result<ControlSubscriber, TransportError> {
-        self.small_subscriber(&self.names.control())
+        self.small_subscriber(&self.names.control(), false)
     }
 
-    /// Publisher of status messages.
+    /// Publisher of status messages. The status service has safe overflow
+    /// on: every status message carries the daemon's whole state, so a
+    /// client that does not read its status buffer loses only old states,
+    /// and never makes the daemon wait (with overflow off, one such client
+    /// stalled the daemon for the backpressure timeout every time its
+    /// buffer was full).
     pub fn status_publisher(&self) -> Result<StatusPublisher, TransportError> {
-        self.small_publisher(&self.names.status())
+        self.small_publisher(&self.names.status(), true)
     }
 
     /// Subscriber of status messages.
     pub fn status_subscriber(&self) -> Result<StatusSubscriber, TransportError> {
-        self.small_subscriber(&self.names.status())
+        self.small_subscriber(&self.names.status(), true)
     }
 
     fn event_service(

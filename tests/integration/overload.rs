@@ -236,6 +236,10 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
     assert_eq!(s["accepted_generation"], 2, "{s}");
     assert_eq!(s["oversize_count"], 2, "{s}");
     assert_eq!(s["rejected_count"], 2, "{s}");
+    println!(
+        "oversize: 2 blocks rejected; daemon VmHWM {} kB",
+        peak_rss_kb(p.pid("serve")).unwrap_or(0)
+    );
 }
 
 /// A generation sent as 2048 one-element blocks is assembled and planned
@@ -262,6 +266,10 @@ fn thousands_of_tiny_blocks_plan_like_one_field() {
     assert_eq!(s["blocks_received"], 2048, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
+    println!(
+        "tiny blocks: 2048 blocks; daemon VmHWM {} kB",
+        peak_rss_kb(p.pid("serve")).unwrap_or(0)
+    );
 }
 
 /// A producer that disappears after the first of two blocks: the next
@@ -338,6 +346,10 @@ fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
         m.message_text()
     );
     assert_eq!((m.accepted_generation, m.plan_generation), (1, 1));
+    println!(
+        "vanishing producers: 2 generations abandoned; daemon VmHWM {} kB",
+        peak_rss_kb(p.pid("serve")).unwrap_or(0)
+    );
     drop(producer);
     signal(p.pid("serve"), "TERM");
     assert!(p.wait("serve").success(), "{}", p.logs());
