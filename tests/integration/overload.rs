@@ -354,3 +354,32 @@ fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
     signal(p.pid("serve"), "TERM");
     assert!(p.wait("serve").success(), "{}", p.logs());
 }
+
+/// Least privilege: a prefix is the only name a peer chooses for shared
+/// memory, and one that could reach outside the pipeline's own files
+/// (`..`, `/`, spaces, too long) is refused before anything is created.
+#[test]
+fn a_prefix_that_could_leave_the_pipeline_files_is_refused() {
+    let dir = crate::util::scratch_dir("overload_prefix");
+    for bad in ["../etc", "a/b", "a b", "x234567890123456789012345"] {
+        for args in [
+            vec!["serve", "-q"],
+            vec!["stream", "-o", "out.gcode", "--once", "--timeout", "1"],
+            vec!["status", "--timeout", "1"],
+        ] {
+            let mut a = args.clone();
+            a.extend(["--prefix", bad]);
+            let out = vdpg(&dir, &a);
+            assert!(!out.status.success(), "{bad:?} {args:?}: {}", text(&out));
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(
+                err.contains(&format!(
+                    "service prefix {bad:?} must be 1 to 24 characters"
+                )),
+                "{bad:?} {args:?}: {err}"
+            );
+        }
+    }
+    let made: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().collect();
+    assert!(made.is_empty(), "files written: {made:?}");
+}

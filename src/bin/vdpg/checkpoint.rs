@@ -126,11 +126,17 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
         version == FORMAT_VERSION,
         "checkpoint format {version}, expected {FORMAT_VERSION}"
     );
-    ensure!(r.u32()? == 0, "reserved word set");
+    ensure!(
+        r.u32()? == 0,
+        "checkpoint reserved word at offset 12 is set"
+    );
     let field_id = r.u64()?;
     let generation = r.u64()?;
     let dims = [r.u32()?, r.u32()?, r.u32()?];
-    ensure!(r.u32()? == 0, "reserved word set");
+    ensure!(
+        r.u32()? == 0,
+        "checkpoint reserved word at offset 44 is set"
+    );
     let element_size = r.f64()?;
     let origin = [r.f64()?, r.f64()?, r.f64()?];
     let count = r.u64()?;
@@ -207,6 +213,51 @@ mod tests {
         assert_eq!((d.field_id, d.generation), (7, 42));
         assert_eq!(d.grid, c.grid);
         assert_eq!(d.cells, c.cells);
+    }
+
+    /// The reason of a refusal, as the daemon reports it.
+    fn refusal(bytes: &[u8]) -> String {
+        match decode(bytes) {
+            Ok(_) => panic!("accepted"),
+            Err(e) => format!("{e:#}"),
+        }
+    }
+
+    /// Re-sums a modified checkpoint, as a writer of another format or a
+    /// buggy writer would.
+    fn resum(mut bytes: Vec<u8>) -> Vec<u8> {
+        let n = bytes.len() - 8;
+        let sum = fnv1a(&bytes[..n]);
+        bytes[n..].copy_from_slice(&sum.to_le_bytes());
+        bytes
+    }
+
+    #[test]
+    fn truncated_corrupt_and_foreign_checkpoints_are_refused_with_the_reason() {
+        let good = encode(&sample());
+        assert!(refusal(&good[..good.len() - 1]).contains("checksum"));
+        assert!(refusal(&good[..40]).contains("truncated (40 bytes)"));
+        let mut flipped = good.clone();
+        flipped[100] ^= 1;
+        assert!(refusal(&flipped).contains("checksum mismatch"));
+        // Foreign files: a field file, G-code, nothing.
+        let json = br#"{"nx":1,"ny":1,"nz":1,"element_size":1,"origin":[0,0,0],"densities":[1],"orientations":[[1,0,0]],"padding":"0123456789012345678901234567890123456789012345678901234567890123456789012345678901234567890123456789"}"#;
+        assert!(refusal(json).contains("not a vdpg checkpoint"));
+        let gcode = "G28\nG1 X10 Y10 E1\n".repeat(10);
+        assert!(refusal(gcode.as_bytes()).contains("not a vdpg checkpoint"));
+        assert!(refusal(&[]).contains("truncated (0 bytes)"));
+        // A newer format with a consistent checksum.
+        let mut newer = good.clone();
+        newer[8..12].copy_from_slice(&2u32.to_le_bytes());
+        assert!(refusal(&resum(newer)).contains("checkpoint format 2, expected 1"));
+        let mut reserved = good.clone();
+        reserved[44] = 1;
+        assert!(refusal(&resum(reserved)).contains("offset 44"));
+        // More cells than the grid holds, consistently summed.
+        let mut longer = good[..good.len() - 8].to_vec();
+        longer.extend_from_slice(&[0u8; 16]);
+        longer.extend_from_slice(&[0u8; 8]);
+        assert!(refusal(&resum(longer)).contains("needs 24"));
     }
 
     #[test]
