@@ -566,7 +566,7 @@ mod tests {
             Err(ControlError::Kind(0))
         );
         assert!(validate_control(&ControlMessage {
-            protocol_version: 3,
+            protocol_version: PROTOCOL_VERSION + 1,
             ..m
         })
         .is_err());
