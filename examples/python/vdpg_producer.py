@@ -158,7 +158,7 @@ class Producer:
         self.node.try_cleanup_dead_nodes()
         # Listener first: a notification sent before it exists is lost.
         self.listener = self._event(self.names.from_daemon).listener_builder().create()
-        self.status = self._small(self.names.status, w.StatusMessage).subscriber_builder().buffer_size(w.SMALL_BUFFER).create()
+        self.status = self._small(self.names.status, w.StatusMessage, latest=True).subscriber_builder().buffer_size(w.SMALL_BUFFER).create()
         # No backpressure handler with a timeout in the Python bindings:
         # DiscardData and a send delivered to 0 subscribers retried by us
         # (see send_block) is the same rule with the same 5 s limit.
@@ -188,11 +188,12 @@ class Producer:
             .create()
         )
 
-    def _small(self, name, t):
+    def _small(self, name, t, latest=False):
+        # latest: safe overflow (P/status, docs/ipc.md service settings).
         return (
             self.node.service_builder(iox2.ServiceName.new(name))
             .publish_subscribe(t)
-            .enable_safe_overflow(False)
+            .enable_safe_overflow(latest)
             .subscriber_max_buffer_size(w.SMALL_BUFFER)
             .history_size(0)
             .max_subscribers(w.MAX_SUBSCRIBERS)

@@ -21,7 +21,7 @@ import re
 import sys
 
 #: Must be in every header; a message with another value is refused.
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 
 # FieldBlockHeader.flags
 FLAG_END_OF_GENERATION = 1
@@ -44,6 +44,7 @@ STATUS_ACCEPTED = 2
 STATUS_PLANNED = 3
 STATUS_REJECTED = 4
 STATUS_SHUTDOWN = 5
+STATUS_ABANDONED = 6
 
 #: Capacity of StatusMessage.message in bytes.
 STATUS_MESSAGE_BYTES = 240
@@ -82,7 +83,7 @@ def _named(name):
     return wrap
 
 
-@_named("vdpg.Cell.v2")
+@_named("vdpg.Cell.v3")
 class Cell(ctypes.Structure):
     """One element of a field block (16 bytes, align 4)."""
 
@@ -92,7 +93,7 @@ class Cell(ctypes.Structure):
     ]
 
 
-@_named("vdpg.FieldBlockHeader.v2")
+@_named("vdpg.FieldBlockHeader.v3")
 class FieldBlockHeader(ctypes.Structure):
     """User header of a field block, producer -> daemon (104 bytes, align 8)."""
 
@@ -112,7 +113,7 @@ class FieldBlockHeader(ctypes.Structure):
     ]
 
 
-@_named("vdpg.Point.v2")
+@_named("vdpg.Point.v3")
 class Point(ctypes.Structure):
     """One path point, mm (24 bytes, align 8)."""
 
@@ -123,7 +124,7 @@ class Point(ctypes.Structure):
     ]
 
 
-@_named("vdpg.SegmentHeader.v2")
+@_named("vdpg.SegmentHeader.v3")
 class SegmentHeader(ctypes.Structure):
     """User header of a segment message, daemon -> streamers (64 bytes)."""
 
@@ -141,7 +142,7 @@ class SegmentHeader(ctypes.Structure):
     ]
 
 
-@_named("vdpg.Heartbeat.v2")
+@_named("vdpg.Heartbeat.v3")
 class Heartbeat(ctypes.Structure):
     """The daemon's latest-value heartbeat, daemon -> streamers (40 bytes)."""
 
@@ -155,7 +156,7 @@ class Heartbeat(ctypes.Structure):
     ]
 
 
-@_named("vdpg.ControlMessage.v2")
+@_named("vdpg.ControlMessage.v3")
 class ControlMessage(ctypes.Structure):
     """A request to the daemon, any client -> daemon (16 bytes)."""
 
@@ -166,9 +167,9 @@ class ControlMessage(ctypes.Structure):
     ]
 
 
-@_named("vdpg.StatusMessage.v2")
+@_named("vdpg.StatusMessage.v3")
 class StatusMessage(ctypes.Structure):
-    """The daemon's whole state after an event, daemon -> anyone (344 bytes)."""
+    """The daemon's whole state after an event, daemon -> anyone (368 bytes)."""
 
     _fields_ = [
         ("protocol_version", ctypes.c_uint32),
@@ -187,6 +188,9 @@ class StatusMessage(ctypes.Structure):
         ("message_len", ctypes.c_uint32),
         ("reserved", ctypes.c_uint32),
         ("message", ctypes.c_uint8 * STATUS_MESSAGE_BYTES),
+        ("coalesced_count", ctypes.c_uint64),
+        ("abandoned_count", ctypes.c_uint64),
+        ("oversize_count", ctypes.c_uint64),
     ]
 
     def message_text(self):
@@ -265,6 +269,7 @@ CONSTANTS = [
     "STATUS_PLANNED",
     "STATUS_REJECTED",
     "STATUS_SHUTDOWN",
+    "STATUS_ABANDONED",
     "STATUS_MESSAGE_BYTES",
     "MAX_ELEMENTS",
     "MAX_SUBSCRIBERS",

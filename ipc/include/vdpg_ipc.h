@@ -20,7 +20,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define VDPG_PROTOCOL_VERSION 2u
+#define VDPG_PROTOCOL_VERSION 3u
 
 /* vdpg_FieldBlockHeader.flags */
 #define VDPG_FLAG_END_OF_GENERATION 1u
@@ -43,18 +43,19 @@
 #define VDPG_STATUS_PLANNED 3u
 #define VDPG_STATUS_REJECTED 4u
 #define VDPG_STATUS_SHUTDOWN 5u
+#define VDPG_STATUS_ABANDONED 6u /* an incomplete generation was given up */
 
 #define VDPG_STATUS_MESSAGE_BYTES 240u
 
 /* iceoryx2 type names (the Rust #[type_name]); a service opened with
  * another name is refused with IncompatibleTypes. */
-#define VDPG_TYPE_NAME_Cell "vdpg.Cell.v2"
-#define VDPG_TYPE_NAME_FieldBlockHeader "vdpg.FieldBlockHeader.v2"
-#define VDPG_TYPE_NAME_Point "vdpg.Point.v2"
-#define VDPG_TYPE_NAME_SegmentHeader "vdpg.SegmentHeader.v2"
-#define VDPG_TYPE_NAME_Heartbeat "vdpg.Heartbeat.v2"
-#define VDPG_TYPE_NAME_ControlMessage "vdpg.ControlMessage.v2"
-#define VDPG_TYPE_NAME_StatusMessage "vdpg.StatusMessage.v2"
+#define VDPG_TYPE_NAME_Cell "vdpg.Cell.v3"
+#define VDPG_TYPE_NAME_FieldBlockHeader "vdpg.FieldBlockHeader.v3"
+#define VDPG_TYPE_NAME_Point "vdpg.Point.v3"
+#define VDPG_TYPE_NAME_SegmentHeader "vdpg.SegmentHeader.v3"
+#define VDPG_TYPE_NAME_Heartbeat "vdpg.Heartbeat.v3"
+#define VDPG_TYPE_NAME_ControlMessage "vdpg.ControlMessage.v3"
+#define VDPG_TYPE_NAME_StatusMessage "vdpg.StatusMessage.v3"
 
 /* One element of a field block: density in [0, 1] and a bi-directional
  * orientation (any non-zero length; zero for void). */
@@ -136,6 +137,9 @@ typedef struct vdpg_StatusMessage {
     uint32_t message_len;      /* <= VDPG_STATUS_MESSAGE_BYTES */
     uint32_t reserved;         /* 0 */
     uint8_t message[VDPG_STATUS_MESSAGE_BYTES]; /* UTF-8, zero-padded */
+    uint64_t coalesced_count;  /* accepted, never planned (a newer one was complete) */
+    uint64_t abandoned_count;  /* incomplete generations given up */
+    uint64_t oversize_count;   /* blocks over the daemon's size limits */
 } vdpg_StatusMessage;
 
 /* Layout checks: size and alignment of every type, offset and size of
@@ -200,7 +204,7 @@ VDPG_ASSERT_FIELD(vdpg_ControlMessage, protocol_version, 0, 4);
 VDPG_ASSERT_FIELD(vdpg_ControlMessage, kind, 4, 4);
 VDPG_ASSERT_FIELD(vdpg_ControlMessage, nonce, 8, 8);
 
-VDPG_ASSERT_SIZE(vdpg_StatusMessage, 344, 8);
+VDPG_ASSERT_SIZE(vdpg_StatusMessage, 368, 8);
 VDPG_ASSERT_FIELD(vdpg_StatusMessage, protocol_version, 0, 4);
 VDPG_ASSERT_FIELD(vdpg_StatusMessage, kind, 4, 4);
 VDPG_ASSERT_FIELD(vdpg_StatusMessage, nonce, 8, 8);
@@ -217,5 +221,8 @@ VDPG_ASSERT_FIELD(vdpg_StatusMessage, last_sequence, 88, 8);
 VDPG_ASSERT_FIELD(vdpg_StatusMessage, message_len, 96, 4);
 VDPG_ASSERT_FIELD(vdpg_StatusMessage, reserved, 100, 4);
 VDPG_ASSERT_FIELD(vdpg_StatusMessage, message, 104, 240);
+VDPG_ASSERT_FIELD(vdpg_StatusMessage, coalesced_count, 344, 8);
+VDPG_ASSERT_FIELD(vdpg_StatusMessage, abandoned_count, 352, 8);
+VDPG_ASSERT_FIELD(vdpg_StatusMessage, oversize_count, 360, 8);
 
 #endif /* VDPG_IPC_H */

@@ -170,6 +170,149 @@ pub enum TransportError {
     },
 }
 
+/// How long opening a service rides out the windows in which another
+/// process creates, cleans up or removes it (each attempt itself waits up
+/// to iceoryx2's creation timeout, 500 ms).
+pub const SERVICE_OPEN_RETRY: Duration = Duration::from_secs(5);
+
+/// A service static config still locked (owner-writable) this long after
+/// its last change belongs to a creator that died between creating and
+/// finalising it (a live one finalises it within microseconds; iceoryx2
+/// itself gives up on a service "hanging in creation" after 500 ms).
+pub const ORPHAN_AGE: Duration = Duration::from_secs(1);
+
+/// An open-or-create failure that another process's creation, cleanup or
+/// removal of the same service can cause, and that a retry can overcome.
+trait OpenFailure: Debug {
+    fn transient(&self) -> bool;
+}
+
+impl OpenFailure
+    for iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError
+{
+    fn transient(&self) -> bool {
+        use iceoryx2::service::builder::publish_subscribe::{
+            PublishSubscribeCreateError as C, PublishSubscribeOpenError as O,
+        };
+        matches!(
+            self,
+            Self::SystemInFlux
+                | Self::PublishSubscribeOpenError(
+                    O::DoesNotExist
+                        | O::HangsInCreation
+                        | O::IsMarkedForDestruction
+                        | O::ServiceInCorruptedState
+                )
+                | Self::PublishSubscribeCreateError(
+                    C::AlreadyExists
+                        | C::IsBeingCreatedByAnotherInstance
+                        | C::HangsInCreation
+                        | C::ServiceInCorruptedState
+                )
+        )
+    }
+}
+
+impl OpenFailure for iceoryx2::service::builder::event::EventOpenOrCreateError {
+    fn transient(&self) -> bool {
+        use iceoryx2::service::builder::event::{EventCreateError as C, EventOpenError as O};
+        matches!(
+            self,
+            Self::SystemInFlux
+                | Self::EventOpenError(
+                    O::DoesNotExist
+                        | O::HangsInCreation
+                        | O::IsMarkedForDestruction
+                        | O::ServiceInCorruptedState
+                )
+                | Self::EventCreateError(
+                    C::AlreadyExists
+                        | C::IsBeingCreatedByAnotherInstance
+                        | C::ServiceInCorruptedState
+                )
+        )
+    }
+}
+
+/// Whether `meta` is a static storage file still locked for creation
+/// (owner-writable; finalised ones are read-only).
+fn locked(meta: &std::fs::Metadata) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    meta.is_file() && meta.permissions().mode() & 0o200 != 0
+}
+
+/// Removes the files of `prefix` in `dir` ending in one of `suffixes`
+/// that are still locked for creation and satisfy `stale`; returns how
+/// many.
+fn remove_locked(
+    dir: &std::path::Path,
+    prefix: &str,
+    suffixes: &[&str],
+    stale: impl Fn(&std::fs::Metadata) -> bool,
+) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let needle = format!("vdpg_{prefix}_");
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !(name.starts_with(&needle) && suffixes.iter().any(|s| name.ends_with(s))) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        if locked(&meta) && stale(&meta) && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Removes the service static configs of `prefix` that a process killed
+/// while creating the service left locked (older than [`ORPHAN_AGE`]);
+/// returns how many.
+///
+/// iceoryx2 0.10 creates every static storage (a service's static config
+/// under `services/`, a node's details and its service and port tags
+/// under `nodes/<id>/`) locked (mode 0600), writes it and only then makes
+/// it read-only (0400), before anything else refers to it. A process
+/// SIGKILLed in between leaves a file that stays locked for ever. A locked
+/// service config makes every later `open_or_create` of that service fail
+/// with `HangsInCreation`, and the cleanup of the dead node fail (it
+/// cannot read the config). Nothing else refers to such a file, so
+/// removing it is the whole repair. (iceoryx2 0.10 has no public call for
+/// this; see iceoryx2 issue #1584.) Locked files in a dead node's folder
+/// are removed by [`Endpoint::cleanup_dead_nodes`].
+pub fn remove_orphaned_service_configs(prefix: &str) -> usize {
+    let dir = std::env::temp_dir().join("iceoryx2").join("services");
+    remove_locked(&dir, prefix, &[".service"], |meta| {
+        meta.modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= ORPHAN_AGE)
+    })
+}
+
+/// Removes what iceoryx2 keeps of the dead node `id` of `prefix` that has
+/// no details: its monitor files and its (then empty) folder.
+fn remove_detailless_node(prefix: &str, id: u128) {
+    let nodes = std::env::temp_dir().join("iceoryx2").join("nodes");
+    let dir = nodes.join(id.to_string());
+    // Only an empty folder goes: a node with files left is iceoryx2's job.
+    let empty = std::fs::read_dir(&dir).map_or(true, |mut d| d.next().is_none());
+    if !empty {
+        return;
+    }
+    let _ = std::fs::remove_dir(&dir);
+    for suffix in [
+        ".node_monitor",
+        ".node_monitor_owner_lock",
+        ".node_monitor_context",
+    ] {
+        let _ = std::fs::remove_file(nodes.join(format!("vdpg_{prefix}_{id}{suffix}")));
+    }
+}
+
 fn setup(what: impl Into<String>) -> impl FnOnce(&dyn Debug) -> TransportError {
     let what = what.into();
     move |e| TransportError::Setup {
@@ -272,9 +415,44 @@ impl Endpoint {
 
     /// Removes the resources of dead nodes of this prefix (a peer killed
     /// with SIGKILL still counts as connected until then); returns how many
-    /// were cleaned.
+    /// were cleaned. Files a peer killed mid-creation left locked are
+    /// removed first ([`remove_orphaned_service_configs`], and the locked
+    /// files in a dead node's folder), else the cleanup of that peer cannot
+    /// complete; so are the monitor files of a dead node without details.
     pub fn cleanup_dead_nodes(&self) -> u64 {
-        self.node.try_cleanup_dead_nodes().cleanups
+        use iceoryx2::node::NodeView;
+        let prefix = self.names.prefix();
+        remove_orphaned_service_configs(prefix);
+        let dead = |with_details: Option<bool>| {
+            let mut ids = Vec::new();
+            let _ = IpcNode::list(self.node.config(), |state| {
+                if let NodeState::Dead(view) = &state {
+                    if with_details.is_none_or(|w| w == view.details().is_some()) {
+                        ids.push(view.id().value());
+                    }
+                }
+                CallbackProgression::Continue
+            });
+            ids
+        };
+        // A tag or the details a dead node was creating when it was killed
+        // stay locked; iceoryx2's cleanup skips them and then fails to
+        // remove the node's folder, so the node stays (and counts as
+        // cleaned at every cleanup). Its own folder, so any age.
+        let nodes = std::env::temp_dir().join("iceoryx2").join("nodes");
+        for id in dead(None) {
+            let suffixes = [".service_tag", ".port_tag", ".details"];
+            remove_locked(&nodes.join(id.to_string()), prefix, &suffixes, |_| true);
+        }
+        let cleaned = self.node.try_cleanup_dead_nodes().cleanups;
+        // A dead node without readable details (killed while creating
+        // them) is "cleaned" by iceoryx2 0.10 with its global config, that
+        // is under another prefix than ours, which finds nothing: its
+        // monitor files stay for ever. They are removed here.
+        for id in dead(Some(false)) {
+            remove_detailless_node(prefix, id);
+        }
+        cleaned
     }
 
     /// Whether SIGINT or SIGTERM arrived.
@@ -284,6 +462,29 @@ impl Endpoint {
 
     fn service_name(&self, name: &str) -> Result<ServiceName, TransportError> {
         ServiceName::new(name).map_err(|e| setup(name)(&e))
+    }
+
+    /// Runs `open` (an `open_or_create`) until it succeeds, fails for a
+    /// reason a retry cannot change, or [`SERVICE_OPEN_RETRY`] passes.
+    /// Between attempts it removes orphaned configs and dead nodes: a peer
+    /// SIGKILLed while it created a service, or one being cleaned up by
+    /// another process, otherwise fails every process that starts then.
+    fn open_service<T, E: OpenFailure>(
+        &self,
+        name: &str,
+        mut open: impl FnMut() -> Result<T, E>,
+    ) -> Result<T, TransportError> {
+        let started = std::time::Instant::now();
+        loop {
+            match open() {
+                Ok(service) => return Ok(service),
+                Err(e) if e.transient() && started.elapsed() < SERVICE_OPEN_RETRY => {
+                    self.cleanup_dead_nodes();
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                Err(e) => return Err(setup(name)(&e)),
+            }
+        }
     }
 
     /// Publisher of field blocks; `initial_cells` sizes the first segment
@@ -322,18 +523,20 @@ impl Endpoint {
         TransportError,
     > {
         let n = self.names.field();
-        self.node
-            .service_builder(&self.service_name(&n)?)
-            .publish_subscribe::<[Cell]>()
-            .user_header::<FieldBlockHeader>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(BLOCK_BUFFER)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(&n)?;
+        self.open_service(&n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<[Cell]>()
+                .user_header::<FieldBlockHeader>()
+                .enable_safe_overflow(false)
+                .subscriber_max_buffer_size(BLOCK_BUFFER)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(MAX_PUBLISHERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     fn segment_service(
@@ -347,18 +550,20 @@ impl Endpoint {
         TransportError,
     > {
         let n = self.names.segments();
-        self.node
-            .service_builder(&self.service_name(&n)?)
-            .publish_subscribe::<[Point]>()
-            .user_header::<SegmentHeader>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(SEGMENT_BUFFER)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(2)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(&n)?;
+        self.open_service(&n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<[Point]>()
+                .user_header::<SegmentHeader>()
+                .enable_safe_overflow(false)
+                .subscriber_max_buffer_size(SEGMENT_BUFFER)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(2)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// Publisher of path segments; `stuck` is the handle on the subscribers
@@ -398,17 +603,19 @@ impl Endpoint {
         let n = self.names.heartbeat();
         // Latest value: safe overflow on (the oldest heartbeat is replaced,
         // a send never blocks), one sample per subscriber.
-        self.node
-            .service_builder(&self.service_name(&n)?)
-            .publish_subscribe::<Heartbeat>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(1)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(2)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(&n)?;
+        self.open_service(&n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<Heartbeat>()
+                .enable_safe_overflow(true)
+                .subscriber_max_buffer_size(1)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(2)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// Publisher of heartbeats (never blocks: safe overflow).
@@ -430,32 +637,38 @@ impl Endpoint {
             .map_err(|e| setup(format!("subscriber {n}"))(&e))
     }
 
+    /// A small service; `latest` turns safe overflow on (a full buffer
+    /// drops its oldest sample instead of making the sender wait).
     fn small_service<T: Debug + ZeroCopySend + 'static>(
         &self,
         n: &str,
+        latest: bool,
     ) -> Result<
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
         TransportError,
     > {
-        self.node
-            .service_builder(&self.service_name(n)?)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(SMALL_BUFFER)
-            .history_size(0)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(n)?;
+        self.open_service(n, || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .enable_safe_overflow(latest)
+                .subscriber_max_buffer_size(SMALL_BUFFER)
+                .history_size(0)
+                .max_subscribers(MAX_SUBSCRIBERS)
+                .max_publishers(MAX_PUBLISHERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// A no-loss publisher on a small service (control, status).
     fn small_publisher<T: Debug + ZeroCopySend + 'static>(
         &self,
         n: &str,
+        latest: bool,
     ) -> Result<iceoryx2::port::publisher::Publisher<Svc, T, ()>, TransportError> {
-        self.small_service::<T>(n)?
+        self.small_service::<T>(n, latest)?
             .publisher_builder()
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .set_backpressure_handler(backpressure_handler(StuckPeers::default()))
@@ -467,8 +680,9 @@ impl Endpoint {
     fn small_subscriber<T: Debug + ZeroCopySend + 'static>(
         &self,
         n: &str,
+        latest: bool,
     ) -> Result<iceoryx2::port::subscriber::Subscriber<Svc, T, ()>, TransportError> {
-        self.small_service::<T>(n)?
+        self.small_service::<T>(n, latest)?
             .subscriber_builder()
             .buffer_size(SMALL_BUFFER)
             .create()
@@ -477,36 +691,43 @@ impl Endpoint {
 
     /// Publisher of control messages.
     pub fn control_publisher(&self) -> Result<ControlPublisher, TransportError> {
-        self.small_publisher(&self.names.control())
+        self.small_publisher(&self.names.control(), false)
     }
 
     /// Subscriber of control messages.
     pub fn control_subscriber(&self) -> Result<ControlSubscriber, TransportError> {
-        self.small_subscriber(&self.names.control())
+        self.small_subscriber(&self.names.control(), false)
     }
 
-    /// Publisher of status messages.
+    /// Publisher of status messages. The status service has safe overflow
+    /// on: every status message carries the daemon's whole state, so a
+    /// client that does not read its status buffer loses only old states,
+    /// and never makes the daemon wait (with overflow off, one such client
+    /// stalled the daemon for the backpressure timeout every time its
+    /// buffer was full).
     pub fn status_publisher(&self) -> Result<StatusPublisher, TransportError> {
-        self.small_publisher(&self.names.status())
+        self.small_publisher(&self.names.status(), true)
     }
 
     /// Subscriber of status messages.
     pub fn status_subscriber(&self) -> Result<StatusSubscriber, TransportError> {
-        self.small_subscriber(&self.names.status())
+        self.small_subscriber(&self.names.status(), true)
     }
 
     fn event_service(
         &self,
         n: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
-        self.node
-            .service_builder(&self.service_name(n)?)
-            .event()
-            .max_notifiers(MAX_PUBLISHERS * 2)
-            .max_listeners(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| setup(n)(&e))
+        let name = self.service_name(n)?;
+        self.open_service(n, || {
+            self.node
+                .service_builder(&name)
+                .event()
+                .max_notifiers(MAX_PUBLISHERS * 2)
+                .max_listeners(MAX_SUBSCRIBERS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        })
     }
 
     /// Notifier that wakes the daemon.

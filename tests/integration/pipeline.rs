@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Children still running after this are killed.
-const WATCHDOG: Duration = Duration::from_secs(60);
+pub(crate) const WATCHDOG: Duration = Duration::from_secs(60);
 
 /// The children of one test, killed (and the prefix's files removed) on
 /// drop, and by the watchdog if the test hangs.
@@ -94,6 +94,16 @@ impl Pipeline {
             .find(|(n, _)| n == name)
             .expect("no such child");
         child.wait().expect("wait")
+    }
+
+    /// The exit status of the child `name` if it has exited.
+    pub(crate) fn try_wait(&mut self, name: &str) -> Option<ExitStatus> {
+        let (_, child) = self
+            .children
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .expect("no such child");
+        child.try_wait().expect("try_wait")
     }
 
     pub(crate) fn pid(&self, name: &str) -> u32 {
@@ -249,7 +259,7 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
 
 /// A producer inside the test process, speaking the wire protocol directly
 /// so it can send malformed blocks.
-struct RawProducer {
+pub(crate) struct RawProducer {
     // Kept alive with the ports.
     _ep: vdpg_ipc::transport::Endpoint,
     listener: vdpg_ipc::transport::Listener,
@@ -260,7 +270,7 @@ struct RawProducer {
 }
 
 impl RawProducer {
-    fn connect(prefix: &str) -> (Self, vdpg_ipc::wire::StatusMessage) {
+    pub(crate) fn connect(prefix: &str) -> (Self, vdpg_ipc::wire::StatusMessage) {
         use vdpg_ipc::transport::*;
         let ep = Endpoint::open(prefix, "test-producer").expect("endpoint");
         let listener = ep.client_listener().unwrap();
@@ -297,7 +307,19 @@ impl RawProducer {
         (me, ready)
     }
 
-    fn send(&self, h: vdpg_ipc::wire::FieldBlockHeader, cells: &[vdpg_ipc::wire::Cell]) {
+    /// Sends one block; `Err` when the daemon's buffer stayed full for the
+    /// backpressure timeout (the block was not delivered).
+    pub(crate) fn try_send(
+        &self,
+        h: vdpg_ipc::wire::FieldBlockHeader,
+        cells: &[vdpg_ipc::wire::Cell],
+    ) -> Result<usize, vdpg_ipc::transport::TransportError> {
+        let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells)?;
+        vdpg_ipc::transport::notify(&self.daemon);
+        Ok(n)
+    }
+
+    pub(crate) fn send(&self, h: vdpg_ipc::wire::FieldBlockHeader, cells: &[vdpg_ipc::wire::Cell]) {
         let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells).expect("send");
         assert_eq!(n, 1, "block not delivered to the daemon");
         vdpg_ipc::transport::notify(&self.daemon);
@@ -305,7 +327,7 @@ impl RawProducer {
 
     /// The next status message satisfying `want` (panics after 30 s: the
     /// watchdog of an in-process wait).
-    fn status_until(
+    pub(crate) fn status_until(
         &self,
         want: impl Fn(&vdpg_ipc::wire::StatusMessage) -> bool,
     ) -> vdpg_ipc::wire::StatusMessage {
@@ -462,7 +484,12 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
 
 /// Polls `ready` every 100 ms until it holds; panics (with the logs) after
 /// `limit`, so a wait that never ends fails instead of hanging.
-fn wait_until(p: &Pipeline, what: &str, limit: Duration, mut ready: impl FnMut() -> bool) {
+pub(crate) fn wait_until(
+    p: &Pipeline,
+    what: &str,
+    limit: Duration,
+    mut ready: impl FnMut() -> bool,
+) {
     let start = Instant::now();
     while !ready() {
         assert!(
@@ -475,7 +502,7 @@ fn wait_until(p: &Pipeline, what: &str, limit: Duration, mut ready: impl FnMut()
 }
 
 /// `vdpg status --json` run as the child `name`.
-fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
+pub(crate) fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
     // The daemon may stall up to the backpressure timeout (5 s) on a
     // stopped streamer, on top of planning: wait longer than that.
     assert!(

@@ -123,6 +123,7 @@ fn rust_constants() -> BTreeMap<&'static str, u64> {
         ("STATUS_PLANNED", u64::from(STATUS_PLANNED)),
         ("STATUS_REJECTED", u64::from(STATUS_REJECTED)),
         ("STATUS_SHUTDOWN", u64::from(STATUS_SHUTDOWN)),
+        ("STATUS_ABANDONED", u64::from(STATUS_ABANDONED)),
         ("STATUS_MESSAGE_BYTES", STATUS_MESSAGE_BYTES as u64),
     ])
 }
@@ -303,7 +304,7 @@ fn the_c_header_equals_the_rust_layouts_and_compiles() {
     let src = dir.join("check.c");
     std::fs::write(
         &src,
-        "#include \"vdpg_ipc.h\"\nint main(void) { return (int)sizeof(vdpg_StatusMessage) - 344; }\n",
+        "#include \"vdpg_ipc.h\"\nint main(void) { return (int)sizeof(vdpg_StatusMessage) - 368; }\n",
     )
     .unwrap();
     let out = Command::new(cc)
