@@ -52,6 +52,8 @@ pub mod cases;
 pub mod config;
 pub mod field;
 pub mod fieldio;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod gcode;
 pub mod geometry;
 pub mod grid;

@@ -159,6 +159,35 @@ pub fn validate_block(h: &FieldBlockHeader, cells: &[Cell]) -> Result<(), BlockE
     Ok(())
 }
 
+/// The flat grid index (`ix + nx·(iy + ny·iz)`) of every payload cell of
+/// a block, in payload order (`x` fastest), for a header that
+/// [`validate_block`] accepted: the one place the daemon turns header
+/// fields into indices, so the fuzzer checks the same arithmetic. Yields
+/// nothing for a header that fails the grid and placement checks (so it
+/// can never index out of the grid, whatever it is given).
+pub fn block_indices(h: &FieldBlockHeader) -> impl Iterator<Item = usize> {
+    let placed = element_count(h.grid_dims).is_some()
+        && (0..3).all(|k| {
+            h.block_dims[k] > 0
+                && u64::from(h.block_origin[k]) + u64::from(h.block_dims[k])
+                    <= u64::from(h.grid_dims[k])
+        });
+    // Within a grid of at most MAX_ELEMENTS (2^24) every product below
+    // fits in usize, so plain arithmetic cannot overflow.
+    let [nx, ny, _] = h.grid_dims.map(|d| d as usize);
+    let [ox, oy, oz] = h.block_origin.map(|d| d as usize);
+    let [bx, by, bz] = if placed {
+        h.block_dims.map(|d| d as usize)
+    } else {
+        [0; 3]
+    };
+    (0..bz).flat_map(move |iz| {
+        (0..by).flat_map(move |iy| {
+            (0..bx).map(move |ix| (ox + ix) + nx * ((oy + iy) + ny * (oz + iz)))
+        })
+    })
+}
+
 /// `nx·ny·nz` when every dimension is non-zero and the product is at most
 /// [`MAX_ELEMENTS`].
 pub fn element_count(dims: [u32; 3]) -> Option<u64> {
@@ -298,6 +327,9 @@ pub fn validate_control(m: &ControlMessage) -> Result<(), ControlError> {
         k => Err(ControlError::Kind(k)),
     }
 }
+
+#[doc(hidden)]
+pub mod fuzzing;
 
 #[cfg(test)]
 mod tests {

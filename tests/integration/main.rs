@@ -2,6 +2,7 @@
 
 mod baseline;
 mod cli;
+mod fuzz_replay;
 mod gcode_output;
 mod golden;
 mod invariance;

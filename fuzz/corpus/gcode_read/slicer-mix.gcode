@@ -1,0 +1,19 @@
+; slicer style
+N10 G21 G90 *33
+M83
+G28
+G1 Z0.3 F600
+G92 E0 X10
+G1 X20 Y20 E1.5 F1200 ; extrude
+G1 X 30 y 25 e 0.8
+G91
+G1 X1 Y1 E0.1
+G1 E-0.8
+G0 X5 Y5
+G90
+G20
+G1 X1 Y1 E1 (inch move)
+M104 S0
+T0
+M117 hello world
+G1 X1e3 Y2
