@@ -197,7 +197,38 @@ pub enum EmitError {
     /// There is nothing to print.
     #[error("the plan has no path with two or more points: nothing to print")]
     Empty,
+    /// A plan point is NaN, infinite or farther than
+    /// [`MAX_ABS_COORDINATE`] from the origin: no such value may reach the
+    /// file.
+    #[error(
+        "point {point} of path {path} is {value:?}: not a finite coordinate within \
+         ±{MAX_ABS_COORDINATE} mm"
+    )]
+    BadPoint {
+        /// Index of the path.
+        path: usize,
+        /// Index of the point in the path.
+        point: usize,
+        /// The point.
+        value: [Real; 3],
+    },
+    /// A value about to be written is not finite or not in range (a
+    /// guard: validated inputs never trigger it).
+    #[error("refusing to write {what} = {value}: outside {range}")]
+    Unsafe {
+        /// What the value is.
+        what: &'static str,
+        /// The value.
+        value: Real,
+        /// The range it must lie in.
+        range: String,
+    },
 }
+
+/// Largest plan coordinate (mm) the emitter accepts, 1 km: beyond any
+/// printer, and far below where `f64` loses the 0.001 mm the file is
+/// written at (its spacing at 10⁶ is about 10⁻¹⁰).
+pub const MAX_ABS_COORDINATE: Real = 1.0e6;
 
 /// The emitted file and its figures.
 #[derive(Debug, Clone, PartialEq)]
@@ -247,6 +278,19 @@ pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, Emit
         return Err(road(
             "the road is more than twice the nozzle bore; use a larger nozzle or a smaller plan.d_sep",
         ));
+    }
+    for (i, path) in paths.iter().enumerate() {
+        if let Some((j, q)) = path
+            .iter()
+            .enumerate()
+            .find(|(_, q)| !(q.is_finite() && q.abs().max_element() <= MAX_ABS_COORDINATE))
+        {
+            return Err(EmitError::BadPoint {
+                path: i,
+                point: j,
+                value: q.to_array(),
+            });
+        }
     }
     let ordering = order(paths, &opts.order).map_err(EmitError::NonPlanar)?;
     if ordering.layers.is_empty() {
@@ -317,6 +361,7 @@ pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, Emit
         layers.push((layer.z + offset.z, roads));
     }
 
+    guard_output(p, &layers, e_per_mm, [print_feed, first_feed], w)?;
     let ctx = Ctx {
         p,
         layers: &layers,
@@ -350,6 +395,57 @@ pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, Emit
         merged,
     };
     Ok(Emitted { text, report })
+}
+
+/// The last check before writing: every placed road point lies on the bed
+/// within the build volume (roads ± `w/2` inside it), and every feed and
+/// the E rate are finite and positive. The extent check above implies
+/// this for finite input; the guard makes sure no NaN, infinity or
+/// rounding slip can reach the file whatever changes upstream.
+fn guard_output(
+    p: &PrinterProfile,
+    layers: &[(Real, Vec<Vec<Vec3>>)],
+    e_per_mm: Real,
+    feeds: [Real; 2],
+    w: Real,
+) -> Result<(), EmitError> {
+    let m = &p.machine;
+    let within = |what, value: Real, lo: Real, hi: Real| {
+        // 1 µm of slack: the file rounds to 0.001 mm.
+        if value.is_finite() && value >= lo - 1e-6 && value <= hi + 1e-6 {
+            Ok(())
+        } else {
+            Err(EmitError::Unsafe {
+                what,
+                value,
+                range: format!("{lo}..={hi}"),
+            })
+        }
+    };
+    let positive = |what, value: Real| {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(EmitError::Unsafe {
+                what,
+                value,
+                range: "a finite number > 0".to_owned(),
+            })
+        }
+    };
+    positive("E per mm", e_per_mm)?;
+    positive("print feed (mm/s)", feeds[0])?;
+    positive("first-layer feed (mm/s)", feeds[1])?;
+    positive("travel feed (mm/s)", p.speed.travel)?;
+    positive("Z feed (mm/s)", p.speed.z)?;
+    for (z, roads) in layers {
+        within("layer Z (mm)", *z, 0.0, m.max_z)?;
+        for q in roads.iter().flatten() {
+            within("X (mm)", q.x, w / 2.0, m.bed_x - w / 2.0)?;
+            within("Y (mm)", q.y, w / 2.0, m.bed_y - w / 2.0)?;
+        }
+    }
+    Ok(())
 }
 
 /// The placement offset written by [`emit`] (`;vdpg:offset X.. Y.. Z..`),

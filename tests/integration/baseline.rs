@@ -52,6 +52,8 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
     // The same layer Zs in both files, so the comparison is fair.
     let plan = std::fs::read_to_string(dir.join("plan.gcode")).unwrap();
     let base = std::fs::read_to_string(dir.join("base.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&dir.join("plan.gcode"));
+    crate::gcode_safety::assert_safe_default(&dir.join("base.gcode"));
     let zs = layer_zs(&plan);
     assert!(zs.len() >= 2, "{zs:?}");
     assert_eq!(layer_zs(&base), zs);
@@ -112,6 +114,7 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
     );
     assert!(out.status.success(), "{}", text(&out));
     assert!(dir.join("out/base.gcode").exists());
+    crate::gcode_safety::assert_safe_default(&dir.join("out/base.gcode"));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(summary["baseline"]["metrics"].is_null());
@@ -202,6 +205,7 @@ fn metrics_offset_flag_explicit_fit_and_bad() {
     );
     assert!(out.status.success(), "{}", text(&out));
     let gcode = std::fs::read_to_string(dir.join("b.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&dir.join("b.gcode"));
     let off = vdpg::gcode::emit::read_offset(&gcode).unwrap();
     let run = |extra: &[&str]| -> serde_json::Value {
         let mut args = vec!["metrics", "--case", "block", "--gcode", "b.gcode", "--json"];

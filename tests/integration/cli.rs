@@ -48,6 +48,7 @@ fn plan_builtin_mbb_writes_every_output() {
     );
     assert!(svg.contains("<polyline"));
     let gcode = std::fs::read_to_string(dir.join("out/plan.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&dir.join("out/plan.gcode"));
     assert!(gcode.lines().filter(|l| l.starts_with("G1")).count() > 100);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap())

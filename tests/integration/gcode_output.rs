@@ -88,6 +88,12 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
     assert!(out.status.success(), "{}", text(&out));
     vtk_has_layers_and_ids(&std::fs::read_to_string(dir.join("out/mbb.vtk")).unwrap());
     let gcode = std::fs::read_to_string(dir.join("out/mbb.gcode")).unwrap();
+    crate::gcode_safety::assert_safe(
+        &gcode,
+        crate::gcode_safety::volume_of_profile(
+            &std::fs::read_to_string(dir.join(&profile)).unwrap(),
+        ),
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap())
             .unwrap();

@@ -4,6 +4,7 @@ mod baseline;
 mod cli;
 mod fuzz_replay;
 mod gcode_output;
+mod gcode_safety;
 mod golden;
 mod invariance;
 mod pipeline;

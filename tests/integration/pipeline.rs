@@ -211,6 +211,7 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
     assert!(streamed.success(), "{}", p.logs());
     let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
     let got = std::fs::read_to_string(p.dir.join("out.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&p.dir.join("out.gcode"));
     assert!(want.lines().count() > 100, "reference G-code is too short");
     assert!(
         got == want,
@@ -441,6 +442,7 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     );
     let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
     let got = std::fs::read_to_string(p.dir.join("late.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&p.dir.join("late.gcode"));
     assert!(got == want, "late streamer's G-code differs\n{}", p.logs());
 
     let status = p.run("status", &["status", "--json"]);
@@ -570,6 +572,7 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
     );
     assert!(streamed.success(), "{}", p.logs());
     let got = std::fs::read_to_string(p.dir.join("again.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&p.dir.join("again.gcode"));
     assert!(
         got == want,
         "restarted streamer's G-code differs\n{}",
@@ -663,6 +666,7 @@ fn killed_daemon_restarts_from_its_checkpoint() {
     );
     assert!(streamed.success(), "{}", p.logs());
     let got = std::fs::read_to_string(p.dir.join("restarted.gcode")).unwrap();
+    crate::gcode_safety::assert_safe_default(&p.dir.join("restarted.gcode"));
     assert!(
         got == want,
         "G-code after the restart differs\n{}",

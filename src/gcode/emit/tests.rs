@@ -287,3 +287,87 @@ fn read_offset_needs_all_three_axes() {
     assert_eq!(read_offset("G1 X1"), None);
     assert_eq!(read_offset(";vdpg:offset Xnan Y1 Z1"), None);
 }
+
+#[test]
+fn nan_infinite_or_huge_points_never_reach_the_file() {
+    let p = profile();
+    for (bad, value) in [
+        (v(Real::NAN, 0.0, 10.0), "NaN"),
+        (v(5.0, Real::INFINITY, 10.0), "inf"),
+        (v(5.0, 0.0, Real::NEG_INFINITY), "-inf"),
+        (v(2.0e6, 0.0, 10.0), "2000000"),
+        // Huge but equal Zs: planar, and without the bound it would be
+        // placed with the precision of 1e18 (128 mm steps).
+        (v(1.0e18, 1.0e18, 10.0), "1e18"),
+    ] {
+        let mut paths = sample();
+        paths[2][1] = bad;
+        let e = emit(&paths, &opts(&p)).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                EmitError::BadPoint {
+                    path: 2,
+                    point: 1,
+                    ..
+                }
+            ),
+            "{value}: {e}"
+        );
+        assert!(e.to_string().contains("point 1 of path 2"), "{e}");
+    }
+    // A whole plan far from the origin (but within the bound) is placed
+    // on the bed as usual.
+    let far: Vec<Vec<Vec3>> = sample()
+        .into_iter()
+        .map(|path| {
+            path.into_iter()
+                .map(|q| q + v(9.0e5, -9.0e5, 0.0))
+                .collect()
+        })
+        .collect();
+    let out = emit(&far, &opts(&p)).unwrap();
+    let near = emit(&sample(), &opts(&p)).unwrap();
+    assert_eq!(
+        out.text
+            .lines()
+            .filter(|l| l.starts_with("G1 X"))
+            .collect::<Vec<_>>(),
+        near.text
+            .lines()
+            .filter(|l| l.starts_with("G1 X"))
+            .collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn the_output_guard_refuses_values_outside_the_volume_or_not_finite() {
+    let p = profile();
+    let w = 0.7;
+    let road = |x: Real| vec![(0.6, vec![vec![v(x, 10.0, 0.6), v(x + 1.0, 10.0, 0.6)]])];
+    assert_eq!(guard_output(&p, &road(10.0), 0.03, [40.0, 20.0], w), Ok(()));
+    for (layers, e_per_mm, feeds, what) in [
+        (road(0.0), 0.03, [40.0, 20.0], "X (mm)"),
+        (road(p.machine.bed_x), 0.03, [40.0, 20.0], "X (mm)"),
+        (road(Real::NAN), 0.03, [40.0, 20.0], "X (mm)"),
+        (
+            vec![(-0.1, road(10.0)[0].1.clone())],
+            0.03,
+            [40.0, 20.0],
+            "layer Z (mm)",
+        ),
+        (road(10.0), Real::NAN, [40.0, 20.0], "E per mm"),
+        (
+            road(10.0),
+            0.03,
+            [Real::INFINITY, 20.0],
+            "print feed (mm/s)",
+        ),
+        (road(10.0), 0.03, [40.0, 0.0], "first-layer feed (mm/s)"),
+    ] {
+        match guard_output(&p, &layers, e_per_mm, feeds, w) {
+            Err(EmitError::Unsafe { what: got, .. }) => assert_eq!(got, what),
+            other => panic!("{what}: {other:?}"),
+        }
+    }
+}
