@@ -362,6 +362,212 @@ mod tests {
         ]
     }
 
+    /// One malformed header per row, each with the error it must get
+    /// (every `BlockError` variant, the overflow cases included).
+    #[test]
+    fn table_of_malformed_headers() {
+        type Row = (
+            &'static str,
+            fn(&mut FieldBlockHeader),
+            usize,
+            fn(&BlockError) -> bool,
+        );
+        let rows: &[Row] = &[
+            (
+                "version 1",
+                |h| h.protocol_version = 1,
+                6,
+                |e| {
+                    matches!(
+                        e,
+                        BlockError::Version {
+                            got: 1,
+                            expected: PROTOCOL_VERSION
+                        }
+                    )
+                },
+            ),
+            (
+                "version 3",
+                |h| h.protocol_version = 3,
+                6,
+                |e| matches!(e, BlockError::Version { got: 3, .. }),
+            ),
+            (
+                "unknown flag",
+                |h| h.flags = 1 << 7,
+                6,
+                |e| matches!(e, BlockError::Reserved { .. }),
+            ),
+            (
+                "reserved set",
+                |h| h.reserved = 1,
+                6,
+                |e| matches!(e, BlockError::Reserved { reserved: 1, .. }),
+            ),
+            (
+                "zero nz",
+                |h| h.grid_dims[2] = 0,
+                6,
+                |e| matches!(e, BlockError::GridSize { .. }),
+            ),
+            (
+                "u64 overflow",
+                |h| h.grid_dims = [u32::MAX; 3],
+                6,
+                |e| matches!(e, BlockError::GridSize { .. }),
+            ),
+            (
+                "above MAX_ELEMENTS",
+                |h| h.grid_dims = [1 << 24, 2, 1],
+                6,
+                |e| matches!(e, BlockError::GridSize { .. }),
+            ),
+            (
+                "zero element size",
+                |h| h.element_size = 0.0,
+                6,
+                |e| matches!(e, BlockError::Geometry { .. }),
+            ),
+            (
+                "negative element size",
+                |h| h.element_size = -1.0,
+                6,
+                |e| matches!(e, BlockError::Geometry { .. }),
+            ),
+            (
+                "NaN origin",
+                |h| h.origin[0] = f64::NAN,
+                6,
+                |e| matches!(e, BlockError::Geometry { .. }),
+            ),
+            (
+                "zero block count",
+                |h| h.block_count = 0,
+                6,
+                |e| matches!(e, BlockError::BlockIndex { .. }),
+            ),
+            (
+                "index = count",
+                |h| h.block_index = h.block_count,
+                6,
+                |e| matches!(e, BlockError::BlockIndex { .. }),
+            ),
+            (
+                "u32::MAX index",
+                |h| h.block_index = u32::MAX,
+                6,
+                |e| matches!(e, BlockError::BlockIndex { .. }),
+            ),
+            (
+                "count > elements",
+                |h| h.block_count = u32::MAX,
+                6,
+                |e| matches!(e, BlockError::BlockIndex { .. }),
+            ),
+            (
+                "zero block dim",
+                |h| h.block_dims[1] = 0,
+                0,
+                |e| matches!(e, BlockError::OutOfGrid { .. }),
+            ),
+            (
+                "block past the grid",
+                |h| h.block_origin[1] = 1,
+                6,
+                |e| matches!(e, BlockError::OutOfGrid { .. }),
+            ),
+            (
+                "origin + dims overflow u32",
+                |h| {
+                    h.block_origin[2] = u32::MAX;
+                    h.block_dims[2] = 2
+                },
+                6,
+                |e| matches!(e, BlockError::OutOfGrid { .. }),
+            ),
+            (
+                "huge block dims",
+                |h| h.block_dims = [u32::MAX; 3],
+                6,
+                |e| matches!(e, BlockError::OutOfGrid { .. }),
+            ),
+            (
+                "short payload",
+                |_| {},
+                5,
+                |e| {
+                    matches!(
+                        e,
+                        BlockError::Length {
+                            got: 5,
+                            expected: 6
+                        }
+                    )
+                },
+            ),
+            (
+                "long payload",
+                |_| {},
+                7,
+                |e| {
+                    matches!(
+                        e,
+                        BlockError::Length {
+                            got: 7,
+                            expected: 6
+                        }
+                    )
+                },
+            ),
+            (
+                "empty payload",
+                |_| {},
+                0,
+                |e| matches!(e, BlockError::Length { got: 0, .. }),
+            ),
+        ];
+        for (name, change, n, want) in rows {
+            let mut h = header();
+            change(&mut h);
+            let got = validate_block(&h, &cells(*n));
+            match &got {
+                Err(e) if want(e) => {
+                    // A refused header yields no index outside its grid.
+                    let max = element_count(h.grid_dims).unwrap_or(0);
+                    assert!(block_indices(&h).all(|i| (i as u64) < max), "{name}");
+                }
+                _ => panic!("{name}: {got:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn block_indices_cover_the_block_in_payload_order() {
+        let h = header(); // grid 4x3x2, block at (2,0,1) of size 2x3x1
+        let got: Vec<usize> = block_indices(&h).collect();
+        let want: Vec<usize> = (0..3)
+            .flat_map(|iy| (2..4).map(move |ix| ix + 4 * (iy + 3)))
+            .collect();
+        assert_eq!(got, want);
+        let whole = FieldBlockHeader {
+            block_origin: [0; 3],
+            block_dims: [4, 3, 2],
+            block_count: 1,
+            block_index: 0,
+            ..header()
+        };
+        assert_eq!(
+            block_indices(&whole).collect::<Vec<_>>(),
+            (0..24).collect::<Vec<_>>()
+        );
+        let outside = FieldBlockHeader {
+            block_origin: [3, 0, 0],
+            ..header()
+        };
+        assert_eq!(block_indices(&outside).count(), 0);
+    }
+
     #[test]
     fn a_good_block_passes() {
         assert_eq!(validate_block(&header(), &cells(6)), Ok(()));

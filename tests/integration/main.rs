@@ -7,6 +7,7 @@ mod gcode_output;
 mod gcode_safety;
 mod golden;
 mod invariance;
+mod ipc_version;
 mod pipeline;
 mod properties;
 mod util;

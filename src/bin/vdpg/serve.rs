@@ -20,7 +20,7 @@ use vdpg_ipc::transport::{
     self, fresh_nonce, send_copy, send_slice, Endpoint, HeartbeatPublisher, Notifier,
     SegmentPublisher, StatusPublisher, StuckPeers, UpdateConnections, HEARTBEAT_INTERVAL,
 };
-use vdpg_ipc::validate::{validate_block, validate_control};
+use vdpg_ipc::validate::{block_indices, validate_block, validate_control};
 use vdpg_ipc::wire::{
     Cell, FieldBlockHeader, Heartbeat, Point, SegmentHeader, StatusMessage, CONTROL_RESYNC,
     FLAG_FINAL, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED, OP_RESET, PROTOCOL_VERSION,
@@ -207,12 +207,13 @@ impl Daemon {
         let Some(a) = self.assembly.as_mut() else {
             return Err("internal: no assembly".into());
         };
-        let [nx, ny, _] = a.grid.dims.map(|d| d as usize);
-        let [ox, oy, oz] = h.block_origin.map(|d| d as usize);
-        let [bx, by, _] = h.block_dims.map(|d| d as usize);
-        for (k, cell) in cells.iter().enumerate() {
-            let (ix, iy, iz) = (k % bx, (k / bx) % by, k / (bx * by));
-            a.cells[(ox + ix) + nx * ((oy + iy) + ny * (oz + iz))] = *cell;
+        // The validator's own index arithmetic (fuzzed: always inside the
+        // grid for an accepted header); `get_mut` so that even a broken
+        // invariant is an error, not a panic.
+        for (i, cell) in block_indices(h).zip(cells) {
+            *a.cells
+                .get_mut(i)
+                .ok_or_else(|| format!("internal: cell index {i} outside the grid"))? = *cell;
         }
         a.received[h.block_index as usize] = true;
         a.remaining -= 1;

@@ -1,0 +1,152 @@
+//! A version-1 peer is refused when it opens a service (docs/ipc.md:
+//! every type name ends in the protocol version, so iceoryx2 reports
+//! `IncompatibleTypes`), in both orders: a v1 producer meeting a v2
+//! daemon's service, and a v2 daemon meeting a service a v1 peer created.
+//! One process, no waiting: nothing can hang (each test has its own
+//! prefix, and its files are removed however it ends).
+//!
+//! The v1 wire types are written here, as an old peer had them: the same
+//! field block layout under `.v1` names, and the 56-byte segment header of
+//! version 1 (no `daemon_id`).
+
+// The ZeroCopySend derive expands to `unsafe impl` (the same promise as
+// ipc/src/wire.rs: only primitives and arrays of them, `#[repr(C)]`).
+#![allow(unsafe_code)]
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use vdpg_ipc::transport::{files_of_prefix, Endpoint};
+
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("vdpg.Cell.v1")]
+#[repr(C)]
+struct CellV1 {
+    density: f32,
+    orientation: [f32; 3],
+}
+
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("vdpg.FieldBlockHeader.v1")]
+#[repr(C)]
+struct FieldBlockHeaderV1 {
+    protocol_version: u32,
+    flags: u32,
+    field_id: u64,
+    generation: u64,
+    grid_dims: [u32; 3],
+    block_index: u32,
+    element_size: f64,
+    origin: [f64; 3],
+    block_origin: [u32; 3],
+    block_dims: [u32; 3],
+    block_count: u32,
+    reserved: u32,
+}
+
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("vdpg.Point.v1")]
+#[repr(C)]
+struct PointV1 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("vdpg.SegmentHeader.v1")]
+#[repr(C)]
+struct SegmentHeaderV1 {
+    protocol_version: u32,
+    op: u32,
+    sequence: u64,
+    plan_generation: u64,
+    field_id: u64,
+    field_generation: u64,
+    path_id: u64,
+    layer: u32,
+    reserved: u32,
+}
+
+/// Removes the prefix's files on drop, however the test ends.
+struct Cleanup(String);
+
+impl Drop for Cleanup {
+    fn drop(&mut self) {
+        for f in files_of_prefix(&self.0) {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+}
+
+fn prefix(test: &str) -> (String, Cleanup) {
+    let p = format!("v{}{test}", std::process::id() % 100_000);
+    for f in files_of_prefix(&p) {
+        let _ = std::fs::remove_file(f);
+    }
+    (p.clone(), Cleanup(p))
+}
+
+#[test]
+fn a_version_1_producer_cannot_open_the_v2_block_or_segment_service() {
+    let (p, _cleanup) = prefix("v1open");
+    let daemon = Endpoint::open(&p, "v2-daemon").unwrap();
+    let _blocks = daemon.block_subscriber().unwrap();
+    let _segments = daemon.segment_publisher(&Default::default()).unwrap();
+
+    let old = Endpoint::open(&p, "v1-peer").unwrap();
+    let name = ServiceName::new(&old.names().field()).unwrap();
+    let r = old
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<[CellV1]>()
+        .user_header::<FieldBlockHeaderV1>()
+        .open();
+    assert!(
+        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "v1 field service opened: {:?}",
+        r.err()
+    );
+    let name = ServiceName::new(&old.names().segments()).unwrap();
+    let r = old
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<[PointV1]>()
+        .user_header::<SegmentHeaderV1>()
+        .open();
+    assert!(
+        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "v1 segment service opened: {:?}",
+        r.err()
+    );
+    // open_or_create is refused too (the service exists with other types).
+    let r = old
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<[PointV1]>()
+        .user_header::<SegmentHeaderV1>()
+        .open_or_create();
+    assert!(r.is_err(), "v1 segment service opened or created");
+}
+
+#[test]
+fn a_v2_daemon_refuses_a_service_a_version_1_peer_created() {
+    let (p, _cleanup) = prefix("v1first");
+    let old = Endpoint::open(&p, "v1-peer").unwrap();
+    let name = ServiceName::new(&old.names().field()).unwrap();
+    let _v1 = old
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<[CellV1]>()
+        .user_header::<FieldBlockHeaderV1>()
+        .create()
+        .unwrap();
+    let daemon = Endpoint::open(&p, "v2-daemon").unwrap();
+    let Err(e) = daemon.block_subscriber() else {
+        panic!("the v2 daemon attached to a v1 service");
+    };
+    let text = e.to_string();
+    assert!(
+        text.contains(&old.names().field()) && text.contains("IncompatibleTypes"),
+        "{text}"
+    );
+}
