@@ -2,16 +2,19 @@
 
 mod baseline;
 mod cli;
+mod fuzz_replay;
 mod gcode_output;
+mod gcode_safety;
 mod golden;
 mod invariance;
+mod ipc_version;
 mod overload;
 mod pipeline;
 mod properties;
 mod python_producer;
 mod serial;
-mod upload;
 mod soak;
+mod upload;
 mod util;
 mod vtk_python;
 mod wire_layout;

@@ -101,6 +101,9 @@ fn rust_layouts() -> Vec<Layout> {
             message_len,
             reserved,
             message,
+            coalesced_count,
+            abandoned_count,
+            oversize_count,
         }),
     ]
 }
