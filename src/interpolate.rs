@@ -39,6 +39,27 @@ impl<'a> DirectionField<'a> {
         }
     }
 
+    /// Wraps `field` with nodal orientations mapped before (by
+    /// [`crate::nodes::map_to_nodes`], possibly updated with
+    /// [`NodeField::remap`]); they must be `field`'s own mapping for the
+    /// planner to follow `field`.
+    ///
+    /// # Panics
+    /// If `nodes` does not have one entry per node of `field`'s grid.
+    pub fn with_nodes(field: &'a OrientationField, nodes: NodeField) -> Self {
+        assert_eq!(
+            nodes.len(),
+            field.grid().node_count(),
+            "node field of another grid"
+        );
+        Self { field, nodes }
+    }
+
+    /// Gives the nodal orientations back.
+    pub fn into_nodes(self) -> NodeField {
+        self.nodes
+    }
+
     /// The underlying element field.
     pub fn field(&self) -> &'a OrientationField {
         self.field

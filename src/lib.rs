@@ -67,6 +67,7 @@ pub mod plan;
 pub mod preview;
 pub mod printer;
 pub mod proximity;
+pub mod replan;
 pub mod seed;
 pub mod snapshot;
 pub mod stl;

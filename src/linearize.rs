@@ -23,6 +23,22 @@ use crate::{Real, Vec3};
 /// Linearises `lines` (each a polyline of ≥ 2 points) with maximum chord
 /// height `d_lin`, keeping distinct paths at least `clearance` apart.
 pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<Vec3>> {
+    linearize_among(&[], lines, d_lin, clearance)
+}
+
+/// [`linearize`] beside `fixed`, paths linearised before (the kept paths
+/// of an incremental replan): every chord of `lines` also keeps
+/// `clearance` from every segment of `fixed`, which are treated like
+/// earlier linearised paths. A valid chord always exists when the
+/// streamlines `lines` keep `clearance` from `fixed`'s segments (the
+/// replanner places them with `fixed` as obstacles), so the guarantee of
+/// the module docs holds for `fixed` and `lines` together.
+pub fn linearize_among(
+    fixed: &[&[Vec3]],
+    lines: &[Vec<Vec3>],
+    d_lin: Real,
+    clearance: Real,
+) -> Vec<Vec<Vec3>> {
     // Cells of twice the query radius measured fastest (docs/benchmarks.md).
     let cell = (2.0 * clearance).max(1e-6);
     let mut original = GridIndex::new(cell);
@@ -32,6 +48,11 @@ pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<V
         }
     }
     let mut done = GridIndex::new(cell);
+    for path in fixed {
+        for w in path.windows(2) {
+            done.insert(record(w[0], w[1], u32::MAX as usize));
+        }
+    }
     let d_lin_sq = d_lin * d_lin;
     let mut out = Vec::with_capacity(lines.len());
     let mut near: Vec<Vec<(SegmentRecord, Real)>> = Vec::new();

@@ -21,7 +21,8 @@ use crate::field::OrientationField;
 use crate::Vec3;
 
 /// Unit orientation per node, or none where no solid element touches it.
-#[derive(Debug, Clone, PartialEq)]
+/// The default is a node field of no nodes.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct NodeField {
     vectors: Vec<Vec3>,
     defined: Vec<bool>,
@@ -40,6 +41,16 @@ impl NodeField {
         self.vectors[index]
     }
 
+    /// Number of nodes (with or without an orientation).
+    pub fn len(&self) -> usize {
+        self.vectors.len()
+    }
+
+    /// Whether the grid has no nodes (never, for a valid grid).
+    pub fn is_empty(&self) -> bool {
+        self.vectors.is_empty()
+    }
+
     /// Number of nodes with an orientation.
     pub fn defined_count(&self) -> usize {
         self.defined.iter().filter(|&&d| d).count()
@@ -50,53 +61,87 @@ impl NodeField {
 pub fn map_to_nodes(field: &OrientationField) -> NodeField {
     let grid = field.grid();
     let [nx, ny, nz] = grid.dims();
-    let dens = field.densities();
-    let orients = field.orientations();
     let mut vectors = vec![Vec3::ZERO; grid.node_count()];
     let mut defined = vec![false; grid.node_count()];
     let mut around: Vec<usize> = Vec::with_capacity(8);
     for kz in 0..=nz {
         for ky in 0..=ny {
             for kx in 0..=nx {
-                around.clear();
-                for ez in kz.saturating_sub(1)..(kz + 1).min(nz) {
-                    for ey in ky.saturating_sub(1)..(ky + 1).min(ny) {
-                        for ex in kx.saturating_sub(1)..(kx + 1).min(nx) {
-                            let e = grid.element_index(ex, ey, ez);
-                            if field.is_solid(e) {
-                                around.push(e);
-                            }
-                        }
-                    }
+                if let Some(v) = map_node(field, [kx, ky, kz], &mut around) {
+                    let n = grid.node_index(kx, ky, kz);
+                    vectors[n] = v;
+                    defined[n] = true;
                 }
-                // Densest first; the lower flat index wins a tie.
-                let Some(&fixed) = around
-                    .iter()
-                    .min_by(|&&a, &&b| dens[b].total_cmp(&dens[a]).then(a.cmp(&b)))
-                else {
-                    continue;
-                };
-                let f = orients[fixed];
-                let sum: Vec3 = around
-                    .iter()
-                    .map(|&e| {
-                        let v = orients[e];
-                        if v.dot(f) < 0.0 {
-                            -v
-                        } else {
-                            v
-                        }
-                    })
-                    .sum();
-                // (Σ v)·f ≥ 1, see the module docs, so the sum is not zero.
-                debug_assert!(sum.dot(f) >= 1.0 - 1e-9);
-                let n = grid.node_index(kx, ky, kz);
-                vectors[n] = sum.normalize();
-                defined[n] = true;
             }
         }
     }
     NodeField { vectors, defined }
+}
+
+impl NodeField {
+    /// Maps the nodes listed in `nodes` again from `field` (which must be
+    /// on the grid this node field was mapped on) and leaves every other
+    /// node as it is: the incremental replanner's update after the
+    /// elements around those nodes changed. The result equals
+    /// [`map_to_nodes`] of `field` whenever every node whose surrounding
+    /// elements differ is listed.
+    ///
+    /// # Panics
+    /// If a listed node is not a node of `field`'s grid, or the node field
+    /// has another node count (broken caller invariants).
+    pub fn remap(&mut self, field: &OrientationField, nodes: &[usize]) {
+        let grid = field.grid();
+        assert_eq!(self.vectors.len(), grid.node_count(), "same grid");
+        let mut around: Vec<usize> = Vec::with_capacity(8);
+        for &n in nodes {
+            let v = map_node(field, grid.node_coords(n), &mut around);
+            self.vectors[n] = v.unwrap_or(Vec3::ZERO);
+            self.defined[n] = v.is_some();
+        }
+    }
+}
+
+/// The mapped orientation of node `(kx, ky, kz)`, `None` without a solid
+/// neighbour; `around` is scratch space.
+fn map_node(
+    field: &OrientationField,
+    [kx, ky, kz]: [usize; 3],
+    around: &mut Vec<usize>,
+) -> Option<Vec3> {
+    let grid = field.grid();
+    let [nx, ny, nz] = grid.dims();
+    let dens = field.densities();
+    let orients = field.orientations();
+    around.clear();
+    for ez in kz.saturating_sub(1)..(kz + 1).min(nz) {
+        for ey in ky.saturating_sub(1)..(ky + 1).min(ny) {
+            for ex in kx.saturating_sub(1)..(kx + 1).min(nx) {
+                let e = grid.element_index(ex, ey, ez);
+                if field.is_solid(e) {
+                    around.push(e);
+                }
+            }
+        }
+    }
+    // Densest first; the lower flat index wins a tie.
+    let &fixed = around
+        .iter()
+        .min_by(|&&a, &&b| dens[b].total_cmp(&dens[a]).then(a.cmp(&b)))?;
+    let f = orients[fixed];
+    let sum: Vec3 = around
+        .iter()
+        .map(|&e| {
+            let v = orients[e];
+            if v.dot(f) < 0.0 {
+                -v
+            } else {
+                v
+            }
+        })
+        .sum();
+    // (Σ v)·f ≥ 1, see the module docs, so the sum is not zero.
+    debug_assert!(sum.dot(f) >= 1.0 - 1e-9);
+    Some(sum.normalize())
 }
 
 #[cfg(test)]

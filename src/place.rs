@@ -192,12 +192,14 @@ struct Half {
     length: Real,
 }
 
-/// The mutable state of a placement run.
-struct Placer<'a, I> {
+/// The mutable state of a placement run: `placed` holds every path an
+/// obstacle (earlier paths, and any kept by an incremental replan),
+/// `current` the path being traced.
+struct Placer<'a, P, I> {
     df: &'a DirectionField<'a>,
     params: &'a PlanParams,
     domain: Domain<'a>,
-    placed: I,
+    placed: P,
     current: I,
     stats: PlacementStats,
 }
@@ -217,7 +219,7 @@ enum Refusal {
     NearSelf,
 }
 
-impl<I: SegmentIndex> Placer<'_, I> {
+impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
     /// Checks a candidate step's stage points and curve pieces; on success
     /// returns the new curve points.
     fn check_step(
@@ -398,25 +400,98 @@ pub fn place(
 ) -> (Vec<Streamline>, PlacementStats) {
     match params.proximity() {
         ProximityKind::Grid => {
-            // Cells of two to three query radii measured fastest
-            // (docs/benchmarks.md, "Proximity index").
-            let cell = 2.0
-                * params
-                    .d_term()
-                    .max(params.d_step() / params.substeps() as Real);
-            place_with(df, params, initial_seeds, progress, || GridIndex::new(cell))
+            let cell = grid_cell(params);
+            let placed = GridIndex::new(cell);
+            place_with(
+                df,
+                params,
+                placed,
+                Vec::new(),
+                initial_seeds,
+                progress,
+                || GridIndex::new(cell),
+            )
         }
-        ProximityKind::KdTree => place_with(df, params, initial_seeds, progress, KdIndex::new),
+        ProximityKind::KdTree => place_with(
+            df,
+            params,
+            KdIndex::new(),
+            Vec::new(),
+            initial_seeds,
+            progress,
+            KdIndex::new,
+        ),
     }
 }
 
-fn place_with<I: SegmentIndex>(
+/// Cell edge of the planner's [`GridIndex`] for `params`: two to three
+/// query radii measured fastest (docs/benchmarks.md, "Proximity index").
+pub fn grid_cell(params: &PlanParams) -> Real {
+    2.0 * params
+        .d_term()
+        .max(params.d_step() / params.substeps() as Real)
+}
+
+/// Places streamlines as [`place`] does, but into a partly filled part:
+/// `placed` already holds the paths to keep (they are obstacles exactly
+/// like earlier paths of one run; the incremental replanner of
+/// [`crate::replan`] passes an index that loads them on demand), and
+/// `path_seeds` are tried before `initial_seeds` as if they were the seed
+/// lists of already placed paths (the last list first under
+/// [`SeedOrder::NewestFirst`], the first under the other orders). New
+/// paths are inserted into `placed` with ids counted from 0 in the order
+/// returned. The index of the path being traced is always a
+/// [`GridIndex`].
+pub fn place_around<P: SegmentIndex>(
     df: &DirectionField<'_>,
     params: &PlanParams,
-    mut initial_seeds: Vec<Vec3>,
+    placed: P,
+    path_seeds: Vec<Vec<Vec3>>,
+    initial_seeds: Vec<Vec3>,
+    progress: &mut dyn FnMut(Progress),
+) -> (Vec<Streamline>, PlacementStats, P) {
+    let cell = grid_cell(params);
+    place_with_index(
+        df,
+        params,
+        placed,
+        path_seeds,
+        initial_seeds,
+        progress,
+        || GridIndex::new(cell),
+    )
+}
+
+fn place_with<P: SegmentIndex, I: SegmentIndex>(
+    df: &DirectionField<'_>,
+    params: &PlanParams,
+    placed: P,
+    path_seeds: Vec<Vec<Vec3>>,
+    initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
     new_index: impl Fn() -> I,
 ) -> (Vec<Streamline>, PlacementStats) {
+    let (lines, stats, _) = place_with_index(
+        df,
+        params,
+        placed,
+        path_seeds,
+        initial_seeds,
+        progress,
+        new_index,
+    );
+    (lines, stats)
+}
+
+fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
+    df: &DirectionField<'_>,
+    params: &PlanParams,
+    placed: P,
+    path_seeds: Vec<Vec<Vec3>>,
+    mut initial_seeds: Vec<Vec3>,
+    progress: &mut dyn FnMut(Progress),
+    new_index: impl Fn() -> I,
+) -> (Vec<Streamline>, PlacementStats, P) {
     crate::seed::sort_canonical(&mut initial_seeds);
     let initial_total = initial_seeds.len();
     let mut placer = Placer {
@@ -426,11 +501,14 @@ fn place_with<I: SegmentIndex>(
             field: df.field(),
             inset: params.boundary_inset(),
         },
-        placed: new_index(),
+        placed,
         current: new_index(),
         stats: PlacementStats::default(),
     };
     let mut queue = SeedQueue::new(params.seed_order(), initial_seeds);
+    for seeds in path_seeds {
+        queue.push_path(seeds);
+    }
     let mut lines = Vec::new();
     let mut initial_done = 0;
     while let Some((seed, initial)) = queue.pop() {
@@ -463,7 +541,7 @@ fn place_with<I: SegmentIndex>(
             });
         }
     }
-    (lines, placer.stats)
+    (lines, placer.stats, placer.placed)
 }
 
 #[cfg(test)]

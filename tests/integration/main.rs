@@ -7,5 +7,6 @@ mod golden;
 mod invariance;
 mod pipeline;
 mod properties;
+mod replan_parity;
 mod util;
 mod vtk_python;

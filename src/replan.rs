@@ -1,0 +1,893 @@
+//! Incremental replanning: when a new field generation arrives, replan only
+//! where the field changed and keep every other path (with its id).
+//!
+//! [`PlanState`] holds what a daemon holds between generations: the field
+//! the current paths were planned on (the *reference* field), its nodal
+//! orientations, and the paths with stable [`PathId`]s. [`PlanState::replan`]
+//! takes the next generation and returns a [`Delta`] (removed ids, added
+//! ids); [`PlanState::plan`] gives the new full plan. `docs/incremental.md`
+//! has the rule below at more length, with the figures.
+//!
+//! # The dirty region
+//!
+//! 1. **Changed elements** `C` ([`detect_changes`]): a solid/void flip, or a
+//!    solid element whose density moved by more than
+//!    [`ChangeTolerances::density`] or whose orientation turned by more than
+//!    [`ChangeTolerances::angle_deg`] (the angle between lines: `v` and `−v`
+//!    are the same orientation). Changes of void elements are ignored: the
+//!    planner never reads them (node mapping only averages solid elements).
+//! 2. **Dirty nodes**: the 8 nodes of each element of `C` (a node's
+//!    orientation depends only on its up to 8 surrounding elements).
+//! 3. **Dirty elements** `D`: every element with a dirty node — the 1-ring
+//!    (3 × 3 × 3 block) around each changed element, the elements whose
+//!    shape-function interpolation uses a dirty node — and, with a
+//!    `boundary_inset`, the `⌈inset / e⌉`-ring around each flip (the
+//!    admissible region near a point depends on the elements that far).
+//! 4. **Removed paths**: every path whose streamline or linearised polyline
+//!    comes within `margin = max(d_step, d_term)` of a dirty element
+//!    (tested on segment bounding boxes, so a superset).
+//!
+//! **Why that is sufficient.** Everything the placement loop reads from the
+//! field for one path — RK stage points `x + h/2·k`, `x + h·k`, end
+//! tangents, the Hermite samples and the admissible-region checks, for
+//! accepted and refused steps alike — lies within `d_step` of the path's
+//! polyline (every stage is at most one step `h ≤ d_step` from the step's
+//! start). A kept path is farther than `d_step` from every dirty element,
+//! so each of its field evaluations gives bit for bit the value it gave
+//! when the path was traced: it is the path the planner would trace again
+//! from its seed given the same obstacles. The `d_term` part of the margin
+//! removes paths that hug the region, which would otherwise wall new paths
+//! out of it. Spacing is exact: kept paths were `d_term` apart, and new
+//! paths are placed with every kept path's streamline *and* linearised
+//! polyline as obstacles, then linearised against the kept polylines
+//! ([`crate::linearize::linearize_among`]), so no two distinct paths of the
+//! result come closer than `d_term`, before or after linearisation.
+//!
+//! **What is not guaranteed.** The result is not the plan a full replan
+//! would give: a kept path that ended at `d_term` of a removed path could
+//! now be longer, and new paths fill the gap in another order than a full
+//! run would. With [`ReplanOptions::retrace_blocked`] such paths (an end
+//! within `d_term + d_step` of a removed path) are removed too and the gap
+//! is refilled around them; the parity test and `docs/incremental.md`
+//! measure both choices.
+//!
+//! **Tolerances and drift.** Elements below the tolerances keep their
+//! *reference* values (the values the paths were traced with), so changes
+//! that stay below the tolerance at every generation cannot add up
+//! unnoticed: each generation is compared with the reference, not with the
+//! previous generation. The plan is exactly the plan of the reference
+//! field, which agrees with the latest field on every element that changed
+//! beyond the tolerances. [`ChangeTolerances::exact`] makes it the latest
+//! field itself.
+//!
+//! # Bounded work
+//!
+//! Change detection and the reference update are `O(elements)`. Node
+//! remapping touches the dirty nodes only; seeds come from the gap alone;
+//! kept paths are found through a per-element list of the paths near each
+//! element, and enter the placement's proximity index only when a query
+//! comes near them ([`ReplanStats::obstacle_paths`] counts them).
+//!
+//! ```
+//! use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
+//! use vdpg::{cases, PlanParams};
+//! let field = cases::mbb(0.5).unwrap();
+//! let mut state = PlanState::new(field.clone(), PlanParams::default());
+//! let delta = state
+//!     .replan(&field.flipped(), &ChangeTolerances::exact(), &ReplanOptions::default())
+//!     .unwrap();
+//! assert!(delta.removed.is_empty() && delta.added.is_empty());
+//! ```
+
+use crate::field::{FieldError, OrientationField};
+use crate::interpolate::DirectionField;
+use crate::nodes::{map_to_nodes, NodeField};
+use crate::params::PlanParams;
+use crate::place::{place_around, PlacementStats};
+use crate::plan::Plan;
+use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
+use crate::seed::hexagon;
+use crate::{Grid, Real, Vec3};
+use std::cell::RefCell;
+use thiserror::Error;
+
+/// Default of [`ChangeTolerances::density`]: a solid element's density
+/// only decides which neighbour fixes the sign at its nodes (solid/void
+/// flips always count), so small changes rarely alter a node; 0.05 is five
+/// times the optimiser's own stopping change (0.01).
+pub const DEFAULT_DENSITY_TOLERANCE: Real = 0.05;
+
+/// Default of [`ChangeTolerances::angle_deg`]: 1°, the alignment budget of
+/// the parity test (the kept paths follow orientations at most this far
+/// from the latest field's).
+pub const DEFAULT_ANGLE_TOLERANCE_DEG: Real = 1.0;
+
+/// How much an element must change to count as changed. Build with
+/// [`ChangeTolerances::new`]; [`Default`] gives the documented defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChangeTolerances {
+    density: Real,
+    angle_deg: Real,
+}
+
+impl Default for ChangeTolerances {
+    fn default() -> Self {
+        Self {
+            density: DEFAULT_DENSITY_TOLERANCE,
+            angle_deg: DEFAULT_ANGLE_TOLERANCE_DEG,
+        }
+    }
+}
+
+impl ChangeTolerances {
+    /// Tolerances on density (absolute, in `[0, 1]`) and on the angle
+    /// between orientation lines (degrees, in `[0, 90]`); a change counts
+    /// when it is strictly larger.
+    pub fn new(density: Real, angle_deg: Real) -> Result<Self, ReplanError> {
+        if !(0.0..=1.0).contains(&density) {
+            return Err(ReplanError::BadTolerance {
+                name: "density",
+                value: density,
+                range: "[0, 1]",
+            });
+        }
+        if !(0.0..=90.0).contains(&angle_deg) {
+            return Err(ReplanError::BadTolerance {
+                name: "angle_deg",
+                value: angle_deg,
+                range: "[0, 90] degrees",
+            });
+        }
+        Ok(Self { density, angle_deg })
+    }
+
+    /// Zero tolerances: any change of a solid element's density or
+    /// orientation line counts (a sign flip still does not).
+    pub fn exact() -> Self {
+        Self {
+            density: 0.0,
+            angle_deg: 0.0,
+        }
+    }
+
+    /// Density tolerance.
+    pub fn density(&self) -> Real {
+        self.density
+    }
+
+    /// Angle tolerance, degrees.
+    pub fn angle_deg(&self) -> Real {
+        self.angle_deg
+    }
+}
+
+/// Options of [`PlanState::replan`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReplanOptions {
+    /// Also remove kept paths with an end within `d_term + d_step` of a
+    /// removed path (they may have ended because of it) and refill the gap
+    /// around them. Default on: measured closer to a full replan
+    /// (docs/incremental.md).
+    pub retrace_blocked: bool,
+}
+
+impl Default for ReplanOptions {
+    fn default() -> Self {
+        Self {
+            retrace_blocked: true,
+        }
+    }
+}
+
+/// Why a replan was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ReplanError {
+    /// The new field is on another grid (dimensions, element size or
+    /// origin); a replan needs the same grid.
+    #[error(
+        "the new field's grid ({new_dims:?} elements of {new_size} at {new_origin:?}) differs from \
+         the planned one ({old_dims:?} of {old_size} at {old_origin:?}): plan it afresh"
+    )]
+    GridMismatch {
+        /// Planned grid dimensions.
+        old_dims: [usize; 3],
+        /// Planned element size.
+        old_size: Real,
+        /// Planned origin.
+        old_origin: [Real; 3],
+        /// New grid dimensions.
+        new_dims: [usize; 3],
+        /// New element size.
+        new_size: Real,
+        /// New origin.
+        new_origin: [Real; 3],
+    },
+    /// A tolerance is out of range.
+    #[error("change tolerance {name} must be in {range}, got {value}")]
+    BadTolerance {
+        /// `"density"` or `"angle_deg"`.
+        name: &'static str,
+        /// The value given.
+        value: Real,
+        /// The accepted range.
+        range: &'static str,
+    },
+    /// The updated reference field was refused (cannot happen for valid
+    /// inputs; kept rather than panic).
+    #[error("updating the reference field failed")]
+    Field(#[source] FieldError),
+    /// More paths than ids.
+    #[error("path ids exhausted")]
+    IdsExhausted,
+}
+
+/// Stable id of a path across replans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct PathId(pub u64);
+
+/// Elements of `new` that differ from `old` beyond `tol` (see the
+/// [module docs](self)), ascending. Both fields must be on the same grid.
+pub fn detect_changes(
+    old: &OrientationField,
+    new: &OrientationField,
+    tol: &ChangeTolerances,
+) -> Result<Vec<usize>, ReplanError> {
+    check_grid(old.grid(), new.grid())?;
+    let all = old.solid_threshold() != new.solid_threshold();
+    let cos_tol = tol.angle_deg.to_radians().cos();
+    let (od, nd) = (old.densities(), new.densities());
+    let (oo, no) = (old.orientations(), new.orientations());
+    Ok((0..old.grid().element_count())
+        .filter(|&i| {
+            let (s0, s1) = (old.is_solid(i), new.is_solid(i));
+            if all || s0 != s1 {
+                return true;
+            }
+            if !s0 {
+                return false;
+            }
+            if (nd[i] - od[i]).abs() > tol.density {
+                return true;
+            }
+            let (a, b) = (oo[i], no[i]);
+            if a == b || a == -b {
+                return false;
+            }
+            if tol.angle_deg == 0.0 {
+                return true;
+            }
+            // Angle between lines: atan2 is accurate near 0° where acos is
+            // not; the cosine pre-test skips it for clear cases.
+            let c = a.dot(b).abs();
+            if c < cos_tol - 1e-9 {
+                return true;
+            }
+            a.cross(b).length().atan2(c).to_degrees() > tol.angle_deg
+        })
+        .collect())
+}
+
+fn check_grid(old: &Grid, new: &Grid) -> Result<(), ReplanError> {
+    if old == new {
+        return Ok(());
+    }
+    Err(ReplanError::GridMismatch {
+        old_dims: old.dims(),
+        old_size: old.element_size(),
+        old_origin: old.origin().to_array(),
+        new_dims: new.dims(),
+        new_size: new.element_size(),
+        new_origin: new.origin().to_array(),
+    })
+}
+
+/// What one replan did; counts describe how local the work was.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReplanStats {
+    /// Elements changed beyond the tolerances.
+    pub changed_elements: usize,
+    /// Nodes mapped again.
+    pub dirty_nodes: usize,
+    /// Elements whose interpolation (or admissibility) changed.
+    pub dirty_elements: usize,
+    /// Paths removed because they come near a dirty element.
+    pub removed_dirty: usize,
+    /// Paths removed because an end was near a removed path
+    /// ([`ReplanOptions::retrace_blocked`]).
+    pub removed_blocked: usize,
+    /// Elements of the gap (dirty elements and those near removed paths).
+    pub gap_elements: usize,
+    /// Seeds offered: hexagon seeds around neighbouring kept paths.
+    pub path_seeds: usize,
+    /// Seeds offered: centres of the gap's solid elements.
+    pub centre_seeds: usize,
+    /// Kept paths loaded into the placement's proximity index.
+    pub obstacle_paths: usize,
+    /// Paths added.
+    pub added: usize,
+}
+
+/// The result of a replan: what changed in the plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Delta {
+    /// Ids of the removed paths, ascending.
+    pub removed: Vec<PathId>,
+    /// Ids of the added paths, ascending (all larger than any earlier id).
+    pub added: Vec<PathId>,
+    /// Counters of the work done.
+    pub stats: ReplanStats,
+    /// Counters of the placement run into the gap.
+    pub placement: PlacementStats,
+}
+
+impl Delta {
+    /// Whether the plan is unchanged.
+    pub fn is_empty(&self) -> bool {
+        self.removed.is_empty() && self.added.is_empty()
+    }
+}
+
+/// One stored path (local coordinates).
+#[derive(Debug, Clone)]
+struct Stored {
+    id: PathId,
+    streamline: Vec<Vec3>,
+    linear: Vec<Vec3>,
+    /// Elements within the registration margin of the path.
+    elements: Vec<u32>,
+}
+
+/// A planned field and its paths, ready for the next generation.
+#[derive(Debug, Clone)]
+pub struct PlanState {
+    params: PlanParams,
+    reference: OrientationField,
+    nodes: NodeField,
+    /// Slots of paths; `None` for a free slot.
+    slots: Vec<Option<Stored>>,
+    free: Vec<u32>,
+    /// Per element, the slots of the paths registered there.
+    element_paths: Vec<Vec<u32>>,
+    next_id: u64,
+    margin: Real,
+    stats: PlacementStats,
+}
+
+impl PlanState {
+    /// Plans `field` in full (the same plan as [`crate::plan::plan`]) and
+    /// keeps it for replanning; ids are given in placement order from 0.
+    pub fn new(field: OrientationField, params: PlanParams) -> Self {
+        let nodes = map_to_nodes(&field);
+        let n = field.grid().element_count();
+        let margin = params.d_step().max(params.d_term());
+        let mut state = Self {
+            params,
+            reference: field,
+            nodes,
+            slots: Vec::new(),
+            free: Vec::new(),
+            element_paths: vec![Vec::new(); n],
+            next_id: 0,
+            margin,
+            stats: PlacementStats::default(),
+        };
+        let df = DirectionField::with_nodes(&state.reference, state.nodes.clone());
+        let seeds = crate::seed::element_centres(&state.reference);
+        let (lines, stats) = crate::place::place(&df, &state.params, seeds, &mut |_| {});
+        let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
+        let linear =
+            crate::linearize::linearize(&local, state.params.d_lin(), state.params.d_term());
+        state.stats = stats;
+        for (s, l) in local.into_iter().zip(linear) {
+            // At most one id per path of a fresh plan: cannot run out.
+            let _ = state.store(s, l);
+        }
+        state
+    }
+
+    /// The parameters the plan is made with.
+    pub fn params(&self) -> &PlanParams {
+        &self.params
+    }
+
+    /// The reference field: the field the current paths follow (see the
+    /// [module docs](self), "Tolerances and drift").
+    pub fn reference(&self) -> &OrientationField {
+        &self.reference
+    }
+
+    /// Number of paths.
+    pub fn len(&self) -> usize {
+        self.slots.len() - self.free.len()
+    }
+
+    /// Whether there are no paths.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Ids of all paths, ascending.
+    pub fn ids(&self) -> Vec<PathId> {
+        let mut ids: Vec<PathId> = self.slots.iter().flatten().map(|s| s.id).collect();
+        ids.sort_unstable();
+        ids
+    }
+
+    /// The streamline and linearised path of `id` (world coordinates), if
+    /// it is in the plan.
+    pub fn path(&self, id: PathId) -> Option<(Vec<Vec3>, Vec<Vec3>)> {
+        let grid = self.reference.grid();
+        let s = self.slots.iter().flatten().find(|s| s.id == id)?;
+        let w = |v: &[Vec3]| v.iter().map(|&p| grid.to_world(p)).collect();
+        Some((w(&s.streamline), w(&s.linear)))
+    }
+
+    /// The full plan, paths in id order, world coordinates; `stats` are the
+    /// counters of the latest placement run (the full one, or the last
+    /// replan's run into its gap).
+    pub fn plan(&self) -> Plan {
+        let grid = self.reference.grid();
+        let mut stored: Vec<&Stored> = self.slots.iter().flatten().collect();
+        stored.sort_unstable_by_key(|s| s.id);
+        let w = |v: &[Vec3]| -> Vec<Vec3> { v.iter().map(|&p| grid.to_world(p)).collect() };
+        Plan {
+            streamlines: stored.iter().map(|s| w(&s.streamline)).collect(),
+            paths: stored.iter().map(|s| w(&s.linear)).collect(),
+            stats: self.stats,
+        }
+    }
+
+    /// Replans for the next field generation `field` (same grid): detects
+    /// the changed elements, removes the paths near them, and plans into
+    /// the gap around the kept paths. See the [module docs](self).
+    pub fn replan(
+        &mut self,
+        field: &OrientationField,
+        tol: &ChangeTolerances,
+        options: &ReplanOptions,
+    ) -> Result<Delta, ReplanError> {
+        let changed = detect_changes(&self.reference, field, tol)?;
+        let mut stats = ReplanStats {
+            changed_elements: changed.len(),
+            ..ReplanStats::default()
+        };
+        if changed.is_empty() {
+            return Ok(Delta {
+                removed: Vec::new(),
+                added: Vec::new(),
+                stats,
+                placement: PlacementStats::default(),
+            });
+        }
+        let grid = *self.reference.grid();
+        let n = grid.element_count();
+        let flips: Vec<usize> = changed
+            .iter()
+            .copied()
+            .filter(|&i| self.reference.is_solid(i) != field.is_solid(i))
+            .collect();
+
+        // The reference takes the new values of the changed elements only.
+        let mut dens = self.reference.densities().to_vec();
+        let mut orients = self.reference.orientations().to_vec();
+        for &i in &changed {
+            dens[i] = field.densities()[i];
+            orients[i] = field.orientations()[i];
+        }
+        self.reference = OrientationField::new(grid, dens, orients, field.solid_threshold())
+            .map_err(ReplanError::Field)?;
+
+        // Dirty nodes, remapped.
+        let mut nodes: Vec<usize> = Vec::with_capacity(changed.len() * 8);
+        for &i in &changed {
+            let [x, y, z] = grid.element_coords(i);
+            nodes.extend(grid.element_nodes(x, y, z));
+        }
+        nodes.sort_unstable();
+        nodes.dedup();
+        self.nodes.remap(&self.reference, &nodes);
+        stats.dirty_nodes = nodes.len();
+
+        // Dirty elements: the 1-ring of the changed ones, and the inset
+        // ring of the flips.
+        let mut in_gap = vec![false; n];
+        let mut gap: Vec<usize> = Vec::new();
+        ring(&grid, &changed, 1, &mut in_gap, &mut gap);
+        let inset = self.params.boundary_inset();
+        if inset > 0.0 && !flips.is_empty() {
+            let r = (inset / grid.element_size()).ceil() as usize;
+            ring(&grid, &flips, r.max(1), &mut in_gap, &mut gap);
+        }
+        stats.dirty_elements = gap.len();
+
+        // Paths near dirty elements.
+        let mut removed: Vec<u32> = Vec::new();
+        let mut is_removed = vec![false; self.slots.len()];
+        for &e in &gap {
+            for &s in &self.element_paths[e] {
+                if !is_removed[s as usize] {
+                    is_removed[s as usize] = true;
+                    removed.push(s);
+                }
+            }
+        }
+        stats.removed_dirty = removed.len();
+        if options.retrace_blocked && !removed.is_empty() {
+            let blocked = self.blocked_by(&removed, &is_removed);
+            for s in blocked {
+                is_removed[s as usize] = true;
+                removed.push(s);
+            }
+            stats.removed_blocked = removed.len() - stats.removed_dirty;
+        }
+
+        // The gap: dirty elements and the elements near removed paths.
+        let mut removed_ids = Vec::with_capacity(removed.len());
+        for &s in &removed {
+            let stored = self.unstore(s);
+            removed_ids.push(stored.id);
+            for &e in &stored.elements {
+                let e = e as usize;
+                if !in_gap[e] {
+                    in_gap[e] = true;
+                    gap.push(e);
+                }
+            }
+        }
+        removed_ids.sort_unstable();
+        stats.gap_elements = gap.len();
+
+        // Seeds: hexagons around the kept neighbours, then element centres.
+        let path_seeds = self.neighbour_seeds(&gap, &in_gap);
+        stats.path_seeds = path_seeds.iter().map(Vec::len).sum();
+        gap.sort_unstable();
+        let centres: Vec<Vec3> = gap
+            .iter()
+            .filter(|&&e| self.reference.is_solid(e))
+            .map(|&e| grid.element_center_local(grid.element_coords(e)))
+            .collect();
+        stats.centre_seeds = centres.len();
+
+        // Place into the gap with the kept paths as obstacles.
+        let nodes_now = std::mem::take(&mut self.nodes);
+        let df = DirectionField::with_nodes(&self.reference, nodes_now);
+        let obstacles = LazyObstacles::new(self, crate::place::grid_cell(&self.params));
+        let (lines, placement, obstacles) = place_around(
+            &df,
+            &self.params,
+            obstacles,
+            path_seeds,
+            centres,
+            &mut |_| {},
+        );
+        stats.obstacle_paths = obstacles.loaded_count();
+        drop(obstacles);
+        self.nodes = df.into_nodes();
+
+        // Linearise against the kept polylines near the new paths.
+        let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
+        // 1e-6 beyond the linearisation's own reach (clearance + d_lin + 1e-9).
+        let reach = self.params.d_term() + self.params.d_lin() + 1e-6;
+        let fixed_slots = self.kept_near(&local, reach);
+        let fixed: Vec<&[Vec3]> = fixed_slots
+            .iter()
+            .filter_map(|&s| self.slots[s as usize].as_ref())
+            .map(|s| s.linear.as_slice())
+            .collect();
+        let linear = crate::linearize::linearize_among(
+            &fixed,
+            &local,
+            self.params.d_lin(),
+            self.params.d_term(),
+        );
+        let mut added = Vec::with_capacity(local.len());
+        for (s, l) in local.into_iter().zip(linear) {
+            added.push(self.store(s, l)?);
+        }
+        stats.added = added.len();
+        self.stats = placement;
+        Ok(Delta {
+            removed: removed_ids,
+            added,
+            stats,
+            placement,
+        })
+    }
+
+    fn store(&mut self, streamline: Vec<Vec3>, linear: Vec<Vec3>) -> Result<PathId, ReplanError> {
+        let id = PathId(self.next_id);
+        self.next_id = self
+            .next_id
+            .checked_add(1)
+            .ok_or(ReplanError::IdsExhausted)?;
+        let slot = match self.free.pop() {
+            Some(s) => s,
+            None => {
+                self.slots.push(None);
+                u32::try_from(self.slots.len() - 1).map_err(|_| ReplanError::IdsExhausted)?
+            }
+        };
+        let elements = self.elements_near(&[&streamline, &linear], self.margin);
+        for &e in &elements {
+            self.element_paths[e as usize].push(slot);
+        }
+        self.slots[slot as usize] = Some(Stored {
+            id,
+            streamline,
+            linear,
+            elements,
+        });
+        Ok(id)
+    }
+
+    fn unstore(&mut self, slot: u32) -> Stored {
+        let stored = self.slots[slot as usize]
+            .take()
+            .expect("a removed slot holds a path");
+        for &e in &stored.elements {
+            self.element_paths[e as usize].retain(|&s| s != slot);
+        }
+        self.free.push(slot);
+        stored
+    }
+
+    /// Distinct elements whose cube meets the bounding box, grown by
+    /// `margin`, of a segment of one of `polylines`.
+    fn elements_near(&self, polylines: &[&[Vec3]], margin: Real) -> Vec<u32> {
+        let grid = self.reference.grid();
+        let mut out: Vec<u32> = Vec::new();
+        for line in polylines {
+            let pieces: Box<dyn Iterator<Item = (Vec3, Vec3)>> = if line.len() == 1 {
+                Box::new(std::iter::once((line[0], line[0])))
+            } else {
+                Box::new(line.windows(2).map(|w| (w[0], w[1])))
+            };
+            for (a, b) in pieces {
+                if let Some(r) = grid.elements_overlapping(a.min(b) - margin, a.max(b) + margin) {
+                    for z in r[2].0..=r[2].1 {
+                        for y in r[1].0..=r[1].1 {
+                            for x in r[0].0..=r[0].1 {
+                                out.push(grid.element_index(x, y, z) as u32);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// Kept slots registered at an element within `reach` of a segment of
+    /// `lines`, ascending by id.
+    fn kept_near(&self, lines: &[Vec<Vec3>], reach: Real) -> Vec<u32> {
+        let refs: Vec<&[Vec3]> = lines.iter().map(Vec::as_slice).collect();
+        let mut slots: Vec<u32> = self
+            .elements_near(&refs, reach)
+            .into_iter()
+            .flat_map(|e| self.element_paths[e as usize].iter().copied())
+            .collect();
+        slots.sort_unstable();
+        slots.dedup();
+        slots.sort_by_key(|&s| self.slots[s as usize].as_ref().map(|p| p.id));
+        slots
+    }
+
+    /// Kept slots (not in `is_removed`) with an end within
+    /// `d_term + d_step` of a removed path's streamline.
+    fn blocked_by(&self, removed: &[u32], is_removed: &[bool]) -> Vec<u32> {
+        let reach = self.params.d_term() + self.params.d_step();
+        let mut index = GridIndex::new(2.0 * reach);
+        let mut candidates: Vec<u32> = Vec::new();
+        for &s in removed {
+            let p = self.slots[s as usize]
+                .as_ref()
+                .expect("removed slot is set");
+            for w in p.streamline.windows(2) {
+                index.insert(SegmentRecord {
+                    a: w[0],
+                    b: w[1],
+                    path: s,
+                    arc_a: 0.0,
+                    arc_b: 0.0,
+                });
+            }
+            for &e in &p.elements {
+                candidates.extend(&self.element_paths[e as usize]);
+            }
+        }
+        candidates.sort_unstable();
+        candidates.dedup();
+        candidates
+            .into_iter()
+            .filter(|&c| !is_removed[c as usize])
+            .filter(|&c| {
+                let p = self.slots[c as usize].as_ref().expect("candidate is set");
+                let (a, b) = (p.streamline[0], p.streamline[p.streamline.len() - 1]);
+                index.any_within(a, a, reach, &|_| true) || index.any_within(b, b, reach, &|_| true)
+            })
+            .collect()
+    }
+
+    /// Hexagon seeds (one list per kept path registered in the gap, in id
+    /// order) that fall in the gap, at the integration points of those
+    /// paths.
+    fn neighbour_seeds(&self, gap: &[usize], in_gap: &[bool]) -> Vec<Vec<Vec3>> {
+        let grid = self.reference.grid();
+        let mut slots: Vec<u32> = gap
+            .iter()
+            .flat_map(|&e| self.element_paths[e].iter().copied())
+            .collect();
+        slots.sort_unstable();
+        slots.dedup();
+        slots.sort_by_key(|&s| self.slots[s as usize].as_ref().map(|p| p.id));
+        let step = self.params.substeps() as usize;
+        let d_sep = self.params.d_sep();
+        let mut lists = Vec::new();
+        for &s in &slots {
+            let p = &self.slots[s as usize]
+                .as_ref()
+                .expect("kept slot is set")
+                .streamline;
+            let mut seeds = Vec::new();
+            let mut i = 0;
+            while i < p.len() {
+                let (a, b) = (p[i.saturating_sub(1)], p[(i + 1).min(p.len() - 1)]);
+                let t = (b - a).normalize_or_zero();
+                if t != Vec3::ZERO {
+                    for q in hexagon(p[i], t, d_sep) {
+                        let in_it = grid
+                            .locate_local(q)
+                            .is_some_and(|(c, _)| in_gap[grid.element_index(c[0], c[1], c[2])]);
+                        if in_it {
+                            seeds.push(q);
+                        }
+                    }
+                }
+                i += step;
+            }
+            if !seeds.is_empty() {
+                lists.push(seeds);
+            }
+        }
+        // The stack of NewestFirst pops the last list first: the lowest id.
+        lists.reverse();
+        lists
+    }
+}
+
+/// Adds to `out` (and marks in `mask`) every element within `r` elements
+/// (Chebyshev distance) of one of `centre`.
+fn ring(grid: &Grid, centre: &[usize], r: usize, mask: &mut [bool], out: &mut Vec<usize>) {
+    let [nx, ny, nz] = grid.dims();
+    for &c in centre {
+        let [x, y, z] = grid.element_coords(c);
+        for ez in z.saturating_sub(r)..=(z + r).min(nz - 1) {
+            for ey in y.saturating_sub(r)..=(y + r).min(ny - 1) {
+                for ex in x.saturating_sub(r)..=(x + r).min(nx - 1) {
+                    let e = grid.element_index(ex, ey, ez);
+                    if !mask[e] {
+                        mask[e] = true;
+                        out.push(e);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The placement's obstacle index during a replan: kept paths enter it
+/// (streamline and linearised polyline) the first time a query comes
+/// within its radius of an element they are registered at. Every kept
+/// segment within `r` of a query passes through an element the query's box
+/// grown by `r` meets, and every path is registered at every element its
+/// segments meet, so the lazy index answers exactly as one holding every
+/// kept path.
+struct LazyObstacles<'s> {
+    state: &'s PlanState,
+    inner: RefCell<GridIndex>,
+    loaded_elements: RefCell<Vec<bool>>,
+    loaded_slots: RefCell<Vec<bool>>,
+    loaded: RefCell<usize>,
+}
+
+impl<'s> LazyObstacles<'s> {
+    fn new(state: &'s PlanState, cell: Real) -> Self {
+        Self {
+            state,
+            inner: RefCell::new(GridIndex::new(cell)),
+            loaded_elements: RefCell::new(vec![false; state.element_paths.len()]),
+            loaded_slots: RefCell::new(vec![false; state.slots.len()]),
+            loaded: RefCell::new(0),
+        }
+    }
+
+    fn loaded_count(&self) -> usize {
+        *self.loaded.borrow()
+    }
+
+    fn load(&self, a: Vec3, b: Vec3, radius: Real) {
+        let grid = self.state.reference.grid();
+        let Some(r) = grid.elements_overlapping(a.min(b) - radius, a.max(b) + radius) else {
+            return;
+        };
+        let mut elements = self.loaded_elements.borrow_mut();
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    let e = grid.element_index(x, y, z);
+                    if elements[e] {
+                        continue;
+                    }
+                    elements[e] = true;
+                    for &s in &self.state.element_paths[e] {
+                        let mut slots = self.loaded_slots.borrow_mut();
+                        if slots[s as usize] {
+                            continue;
+                        }
+                        slots[s as usize] = true;
+                        *self.loaded.borrow_mut() += 1;
+                        let p = self.state.slots[s as usize]
+                            .as_ref()
+                            .expect("registered slot is set");
+                        let mut inner = self.inner.borrow_mut();
+                        for line in [&p.streamline, &p.linear] {
+                            for w in line.windows(2) {
+                                inner.insert(SegmentRecord {
+                                    a: w[0],
+                                    b: w[1],
+                                    path: u32::MAX,
+                                    arc_a: 0.0,
+                                    arc_b: 0.0,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl SegmentIndex for LazyObstacles<'_> {
+    fn insert(&mut self, seg: SegmentRecord) {
+        self.inner.get_mut().insert(seg);
+    }
+
+    fn any_within(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: Real,
+        keep: &dyn Fn(&SegmentRecord) -> bool,
+    ) -> bool {
+        self.load(a, b, radius);
+        self.inner.borrow().any_within(a, b, radius, keep)
+    }
+
+    fn all_within(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: Real,
+        keep: &dyn Fn(&SegmentRecord) -> bool,
+        out: &mut Vec<(SegmentRecord, Real)>,
+    ) {
+        self.load(a, b, radius);
+        self.inner.borrow().all_within(a, b, radius, keep, out);
+    }
+
+    fn len(&self) -> usize {
+        self.inner.borrow().len()
+    }
+
+    fn clear(&mut self) {
+        self.inner.get_mut().clear();
+        self.loaded_elements.get_mut().fill(false);
+        self.loaded_slots.get_mut().fill(false);
+    }
+}
+
+#[cfg(test)]
+mod tests;

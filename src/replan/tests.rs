@@ -1,0 +1,246 @@
+use super::*;
+use crate::geometry::segment_segment_distance_sq;
+use proptest::prelude::*;
+
+fn field_of(nx: usize, ny: usize, f: impl Fn(Vec3) -> Vec3) -> OrientationField {
+    let g = Grid::new(nx, ny, 1, 1.0, Vec3::new(3.0, -2.0, 1.0)).unwrap();
+    let n = g.element_count();
+    let o = (0..n)
+        .map(|i| f(g.element_center_local(g.element_coords(i))))
+        .collect();
+    OrientationField::new(g, vec![1.0; n], o, 0.5).unwrap()
+}
+
+/// Circles around the centre of a 12 × 12 × 1 block.
+fn vortex() -> OrientationField {
+    field_of(12, 12, |p| Vec3::new(-(p.y - 6.0), p.x - 6.0, 0.0))
+}
+
+/// The same field with the elements `pick` selects rotated by `deg`
+/// about z.
+fn rotated(f: &OrientationField, deg: Real, pick: impl Fn([usize; 3]) -> bool) -> OrientationField {
+    let g = *f.grid();
+    let (s, c) = deg.to_radians().sin_cos();
+    let o = (0..g.element_count())
+        .map(|i| {
+            let v = f.orientations()[i];
+            if pick(g.element_coords(i)) {
+                Vec3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
+            } else {
+                v
+            }
+        })
+        .collect();
+    OrientationField::new(g, f.densities().to_vec(), o, 0.5).unwrap()
+}
+
+fn min_spacing(paths: &[Vec<Vec3>]) -> Real {
+    let mut best = Real::INFINITY;
+    for (i, a) in paths.iter().enumerate() {
+        for b in &paths[i + 1..] {
+            for s in a.windows(2) {
+                for t in b.windows(2) {
+                    best = best.min(segment_segment_distance_sq(s[0], s[1], t[0], t[1]));
+                }
+            }
+        }
+    }
+    best.sqrt()
+}
+
+#[test]
+fn a_fresh_state_is_the_plain_plan() {
+    let f = vortex();
+    let p = PlanParams::default();
+    let state = PlanState::new(f.clone(), p.clone());
+    let plain = crate::plan::plan(&f, &p);
+    let mine = state.plan();
+    assert_eq!(mine.streamlines, plain.streamlines);
+    assert_eq!(mine.paths, plain.paths);
+    assert_eq!(state.ids().len(), plain.paths.len());
+}
+
+#[test]
+fn an_identical_or_sign_flipped_field_gives_an_empty_delta() {
+    let f = vortex();
+    let mut state = PlanState::new(f.clone(), PlanParams::default());
+    let before = state.plan();
+    for g in [f.clone(), f.flipped()] {
+        let d = state
+            .replan(&g, &ChangeTolerances::exact(), &ReplanOptions::default())
+            .unwrap();
+        assert!(d.is_empty(), "{d:?}");
+        assert_eq!(d.stats.changed_elements, 0);
+    }
+    assert_eq!(state.plan().paths, before.paths);
+}
+
+#[test]
+fn flipping_signs_of_unchanged_elements_is_not_a_change() {
+    let f = vortex();
+    let g = f.grid();
+    // Flip every other element's sign and rotate one element by 10°.
+    let mut o = f.orientations().to_vec();
+    for (i, v) in o.iter_mut().enumerate() {
+        if i % 2 == 0 {
+            *v = -*v;
+        }
+    }
+    let flipped = OrientationField::new(*g, f.densities().to_vec(), o, 0.5).unwrap();
+    let exact = ChangeTolerances::exact();
+    assert!(detect_changes(&f, &flipped, &exact).unwrap().is_empty());
+    let one = rotated(&flipped, 10.0, |c| c == [3, 4, 0]);
+    assert_eq!(
+        detect_changes(&f, &one, &exact).unwrap(),
+        vec![g.element_index(3, 4, 0)]
+    );
+}
+
+#[test]
+fn tolerances_decide_what_counts() {
+    let f = vortex();
+    let g = *f.grid();
+    let tol = ChangeTolerances::new(0.1, 2.0).unwrap();
+    let small = rotated(&f, 1.5, |_| true);
+    assert!(detect_changes(&f, &small, &tol).unwrap().is_empty());
+    let big = rotated(&f, 2.5, |c| c[0] == 0);
+    assert_eq!(detect_changes(&f, &big, &tol).unwrap().len(), 12);
+    // Lines, not vectors: 178° is 2° away.
+    let turned = rotated(&f, 178.5, |_| true);
+    assert!(detect_changes(&f, &turned, &tol).unwrap().is_empty());
+    // Density: below, above, and a flip to void (always counts).
+    let mut d = f.densities().to_vec();
+    d[0] = 0.95;
+    d[1] = 0.85;
+    d[2] = 0.0;
+    let h = OrientationField::new(g, d, f.orientations().to_vec(), 0.5).unwrap();
+    assert_eq!(detect_changes(&f, &h, &tol).unwrap(), vec![1, 2]);
+    // A void element's change is not read by the planner.
+    let mut d2 = h.densities().to_vec();
+    d2[2] = 0.3;
+    let mut o2 = h.orientations().to_vec();
+    o2[2] = Vec3::Y;
+    let h2 = OrientationField::new(g, d2, o2, 0.5).unwrap();
+    assert!(detect_changes(&h, &h2, &tol).unwrap().is_empty());
+}
+
+#[test]
+fn bad_input_is_refused_with_a_reason() {
+    let e = ChangeTolerances::new(-0.1, 1.0).unwrap_err();
+    assert!(e.to_string().contains("density"), "{e}");
+    let e = ChangeTolerances::new(0.1, 91.0).unwrap_err();
+    assert!(e.to_string().contains("angle_deg"), "{e}");
+    let mut state = PlanState::new(vortex(), PlanParams::default());
+    let other = field_of(12, 11, |_| Vec3::X);
+    let e = state
+        .replan(
+            &other,
+            &ChangeTolerances::default(),
+            &ReplanOptions::default(),
+        )
+        .unwrap_err();
+    assert!(matches!(e, ReplanError::GridMismatch { .. }), "{e}");
+}
+
+#[test]
+fn remapping_the_dirty_nodes_equals_a_full_mapping() {
+    let f = vortex();
+    let g = rotated(&f, 40.0, |c| (4..7).contains(&c[0]) && c[1] < 3);
+    let changed = detect_changes(&f, &g, &ChangeTolerances::exact()).unwrap();
+    assert_eq!(changed.len(), 9);
+    let grid = f.grid();
+    let mut nodes: Vec<usize> = changed
+        .iter()
+        .flat_map(|&i| {
+            let [x, y, z] = grid.element_coords(i);
+            grid.element_nodes(x, y, z)
+        })
+        .collect();
+    nodes.sort_unstable();
+    nodes.dedup();
+    let mut n = map_to_nodes(&f);
+    n.remap(&g, &nodes);
+    assert_eq!(n, map_to_nodes(&g));
+}
+
+#[test]
+fn a_change_in_one_corner_leaves_far_paths_untouched() {
+    // Paths along y, side by side along x: each stays near its own x.
+    let f = field_of(30, 4, |_| Vec3::Y);
+    let mut state = PlanState::new(f.clone(), PlanParams::default());
+    type Geometry = (Vec<Vec3>, Vec<Vec3>);
+    let before: Vec<(PathId, Geometry)> = state
+        .ids()
+        .into_iter()
+        .map(|id| (id, state.path(id).unwrap()))
+        .collect();
+    assert!(before.len() > 30, "{}", before.len());
+    let g = rotated(&f, 35.0, |c| c[0] < 2 && c[1] < 2);
+    let d = state
+        .replan(&g, &ChangeTolerances::default(), &ReplanOptions::default())
+        .unwrap();
+    assert!(!d.removed.is_empty() && !d.added.is_empty(), "{d:?}");
+    let origin_x = f.grid().origin().x;
+    let mut far = 0;
+    for (id, (s, l)) in &before {
+        let min_x = s
+            .iter()
+            .map(|p| p.x - origin_x)
+            .fold(Real::INFINITY, Real::min);
+        if min_x > 8.0 {
+            far += 1;
+            assert!(!d.removed.contains(id), "far path {id:?} removed");
+            assert_eq!(state.path(*id).as_ref(), Some(&(s.clone(), l.clone())));
+        }
+    }
+    assert!(far > 20, "{far}");
+    // Work stayed in the corner.
+    assert!(d.stats.gap_elements < 40, "{:?}", d.stats);
+    assert!(d.removed.len() < 12, "{:?}", d.removed);
+    // New ids are fresh.
+    let max_old = before.iter().map(|b| b.0).max().unwrap();
+    assert!(d.added.iter().all(|&a| a > max_old));
+}
+
+fn check_spacing(state: &PlanState) -> Result<(), TestCaseError> {
+    let plan = state.plan();
+    let d = state.params().d_term();
+    let s = min_spacing(&plan.streamlines);
+    prop_assert!(s >= d - 1e-12, "streamline spacing {s}");
+    let l = min_spacing(&plan.paths);
+    prop_assert!(l >= d - 1e-12, "path spacing {l}");
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    /// Whatever region turns, by whatever angle, and whether or not
+    /// blocked paths are retraced: the result never violates d_term.
+    #[test]
+    fn replans_never_violate_d_term(
+        x0 in 0usize..12, y0 in 0usize..12, w in 1usize..6, h in 1usize..6,
+        deg in -80.0..80.0f64, retrace in any::<bool>(), void in any::<bool>(),
+    ) {
+        let f = vortex();
+        let mut state = PlanState::new(f.clone(), PlanParams::default());
+        let pick = |c: [usize; 3]| (x0..x0 + w).contains(&c[0]) && (y0..y0 + h).contains(&c[1]);
+        let mut g = rotated(&f, deg, pick);
+        if void {
+            // Hollow out one element of the region too.
+            let grid = *g.grid();
+            let mut dens = g.densities().to_vec();
+            dens[grid.element_index(x0, y0, 0)] = 0.1;
+            g = OrientationField::new(grid, dens, g.orientations().to_vec(), 0.5).unwrap();
+        }
+        let options = ReplanOptions { retrace_blocked: retrace };
+        let d = state.replan(&g, &ChangeTolerances::exact(), &options).unwrap();
+        prop_assert!(d.stats.changed_elements > 0);
+        check_spacing(&state)?;
+        // The reference is now the new field exactly.
+        prop_assert_eq!(state.reference(), &g);
+        // Back again: still spaced.
+        state.replan(&f, &ChangeTolerances::exact(), &options).unwrap();
+        check_spacing(&state)?;
+    }
+}
