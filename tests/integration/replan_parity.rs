@@ -45,11 +45,26 @@ fn incremental(
     params: &PlanParams,
     tol: &ChangeTolerances,
     options: &ReplanOptions,
+    verbose: bool,
 ) -> (PlanMetrics, usize) {
     let mut state = PlanState::new(fields[0].clone(), params.clone());
     let mut added = 0;
-    for f in &fields[1..] {
+    for (k, f) in fields[1..].iter().enumerate() {
         let d = state.replan(f, tol, options).expect("replan");
+        if verbose {
+            let s = &d.stats;
+            eprintln!(
+                "  generation {:2}: changed {:3} elements, dirty {:3}, removed {:4} (+{:3} blocked), \
+                 added {:4}, paths {:4}",
+                k + 1,
+                s.changed_elements,
+                s.dirty_elements,
+                s.removed_dirty,
+                s.removed_blocked,
+                s.added,
+                state.len()
+            );
+        }
         added += d.added.len();
     }
     let last = fields.last().expect("a final field");
@@ -57,26 +72,68 @@ fn incremental(
     (m, added)
 }
 
+fn full_plan(fields: &[OrientationField], params: &PlanParams) -> PlanMetrics {
+    let last = fields.last().expect("a final field");
+    let full = plan::plan(last, params);
+    let m = compute(last, &full.paths, &MetricsConfig::default()).expect("metrics");
+    figures("full replan", &m);
+    m
+}
+
+/// Parity of the defaults: coverage and overlap within 1 percentage point,
+/// alignment error within 1°, spacing never below d_term.
 #[test]
 fn incremental_replans_over_an_mbb_history_match_a_full_replan() {
     let fields = history();
     assert!(fields.len() >= 5, "{} generations", fields.len());
-    let params = PlanParams::default();
-    let last = fields.last().expect("a final field");
-    let full = plan::plan(last, &params);
-    let full_m = compute(last, &full.paths, &MetricsConfig::default()).expect("metrics");
     eprintln!(
         "{} generations (every 5th iteration and the final field)",
         fields.len()
     );
-    figures("full replan", &full_m);
+    let params = PlanParams::default();
+    let full_m = full_plan(&fields, &params);
+    let (m, added) = incremental(
+        &fields,
+        &params,
+        &ChangeTolerances::default(),
+        &ReplanOptions::default(),
+        true,
+    );
+    figures("incremental", &m);
+    eprintln!("{:>22}  ({added} paths added over the replans)", "");
+    let d_term = params.d_term();
+    let s = m.min_spacing.expect("neighbours");
+    assert!(s >= d_term - 1e-9, "min spacing {s}");
+    let pp = |a: f64, b: f64| (a - b).abs() * 100.0;
+    assert!(
+        pp(m.coverage, full_m.coverage) <= 1.0,
+        "coverage {} vs {}",
+        m.coverage,
+        full_m.coverage
+    );
+    assert!(
+        pp(m.overlap, full_m.overlap) <= 1.0,
+        "overlap {} vs {}",
+        m.overlap,
+        full_m.overlap
+    );
+    let (a, b) = (
+        m.alignment_error_deg.expect("inside"),
+        full_m.alignment_error_deg.expect("inside"),
+    );
+    assert!((a - b).abs() <= 1.0, "alignment {a}° vs {b}°");
+}
 
+/// The other choices, for docs/incremental.md (slow: run with
+/// `-- --ignored`): without retracing blocked paths, and with exact
+/// tolerances. Only the spacing guarantee is asserted.
+#[test]
+#[ignore = "measurement for docs/incremental.md; about three times the parity test"]
+fn incremental_variants_over_an_mbb_history() {
+    let fields = history();
+    let params = PlanParams::default();
+    full_plan(&fields, &params);
     let variants = [
-        (
-            "default",
-            ChangeTolerances::default(),
-            ReplanOptions::default(),
-        ),
         (
             "no retrace",
             ChangeTolerances::default(),
@@ -85,37 +142,17 @@ fn incremental_replans_over_an_mbb_history_match_a_full_replan() {
             },
         ),
         ("exact", ChangeTolerances::exact(), ReplanOptions::default()),
+        (
+            "tolerances 0.1, 3°",
+            ChangeTolerances::new(0.1, 3.0).expect("valid"),
+            ReplanOptions::default(),
+        ),
     ];
-    let d_term = params.d_term();
     for (name, tol, options) in &variants {
-        let (m, added) = incremental(&fields, &params, tol, options);
+        let (m, added) = incremental(&fields, &params, tol, options, false);
         figures(name, &m);
         eprintln!("{:>22}  ({added} paths added over the replans)", "");
-        // The guarantee holds whatever the variant.
         let s = m.min_spacing.expect("neighbours");
-        assert!(s >= d_term - 1e-9, "{name}: min spacing {s}");
-        if *name != "default" {
-            continue;
-        }
-        // Parity of the default: within 1 percentage point, and 1° of
-        // alignment error, of the full replan.
-        let pp = |a: f64, b: f64| (a - b).abs() * 100.0;
-        assert!(
-            pp(m.coverage, full_m.coverage) <= 1.0,
-            "coverage {} vs {}",
-            m.coverage,
-            full_m.coverage
-        );
-        assert!(
-            pp(m.overlap, full_m.overlap) <= 1.0,
-            "overlap {} vs {}",
-            m.overlap,
-            full_m.overlap
-        );
-        let (a, b) = (
-            m.alignment_error_deg.expect("inside"),
-            full_m.alignment_error_deg.expect("inside"),
-        );
-        assert!((a - b).abs() <= 1.0, "alignment {a}° vs {b}°");
+        assert!(s >= params.d_term() - 1e-9, "{name}: min spacing {s}");
     }
 }
