@@ -9,8 +9,8 @@
 //! z; the replan starts from the plan of the unperturbed field (the state
 //! clone is set-up, not timed). Default tolerances and options.
 //!
-//! Run: `cargo bench --bench replan` (`VDPG_REPLAN_FRACTIONS=0.01` picks
-//! fractions). Figures: docs/incremental.md.
+//! Run: `cargo bench --bench replan` (`VDPG_REPLAN_FRACTIONS=0.01,0.1` picks
+//! fractions, `VDPG_REPLAN_RETRACE=0` turns retracing blocked paths off). Figures: docs/incremental.md.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use std::time::Duration;
@@ -72,7 +72,11 @@ fn bench_replan(c: &mut Criterion) {
         Err(_) => vec![0.001, 0.01, 0.1, 0.5, 1.0],
     };
     let tol = ChangeTolerances::default();
-    let options = ReplanOptions::default();
+    // VDPG_REPLAN_RETRACE=0 turns ReplanOptions::retrace_blocked off.
+    let options = ReplanOptions {
+        retrace_blocked: std::env::var("VDPG_REPLAN_RETRACE").map_or(true, |v| v != "0"),
+    };
+    eprintln!("{options:?}");
     let mut group = c.benchmark_group("replan-bench3d-120x60x20");
     group.sample_size(10);
     group.warm_up_time(Duration::from_millis(500));

@@ -23,6 +23,9 @@
 //! 8. [`order`] — layers by Z and a short-travel order per layer;
 //! 9. [`gcode::emit`] with a [`printer`] profile — printable G-code.
 //!
+//! [`replan`] replans only where a new field generation changed, keeping
+//! the other paths with stable ids (docs/incremental.md).
+//!
 //! [`topopt`] is the producer of fields: a SIMP topology optimiser on the
 //! same grid whose result carries principal stress directions.
 //!

@@ -66,7 +66,10 @@
 //! remapping touches the dirty nodes only; seeds come from the gap alone;
 //! kept paths are found through a per-element list of the paths near each
 //! element, and enter the placement's proximity index only when a query
-//! comes near them ([`ReplanStats::obstacle_paths`] counts them).
+//! comes near them ([`ReplanStats::obstacle_paths`] counts them). The gap
+//! to refill is the dirty elements and the elements the removed paths
+//! passed through; its solid element centres and the hexagon seeds of kept
+//! paths that fall in it are the only seeds.
 //!
 //! ```
 //! use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
@@ -295,7 +298,8 @@ pub struct ReplanStats {
     /// Paths removed because an end was near a removed path
     /// ([`ReplanOptions::retrace_blocked`]).
     pub removed_blocked: usize,
-    /// Elements of the gap (dirty elements and those near removed paths).
+    /// Elements of the gap (dirty elements and those removed paths passed
+    /// through).
     pub gap_elements: usize,
     /// Seeds offered: hexagon seeds around neighbouring kept paths.
     pub path_seeds: usize,
@@ -521,12 +525,13 @@ impl PlanState {
             stats.removed_blocked = removed.len() - stats.removed_dirty;
         }
 
-        // The gap: dirty elements and the elements near removed paths.
+        // The gap: dirty elements and the elements removed paths passed
+        // through.
         let mut removed_ids = Vec::with_capacity(removed.len());
         for &s in &removed {
             let stored = self.unstore(s);
             removed_ids.push(stored.id);
-            for &e in &stored.elements {
+            for e in self.elements_near(&[&stored.streamline], 0.0) {
                 let e = e as usize;
                 if !in_gap[e] {
                     in_gap[e] = true;
