@@ -12,6 +12,7 @@ mod overload;
 mod pipeline;
 mod properties;
 mod python_producer;
+mod replan_parity;
 mod serial;
 mod soak;
 mod upload;
