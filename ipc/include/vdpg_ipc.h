@@ -43,7 +43,8 @@
 #define VDPG_STATUS_PLANNED 3u
 #define VDPG_STATUS_REJECTED 4u
 #define VDPG_STATUS_SHUTDOWN 5u
-#define VDPG_STATUS_ABANDONED 6u /* an incomplete generation was given up */
+/* an incomplete generation was given up: */
+#define VDPG_STATUS_ABANDONED 6u
 
 #define VDPG_STATUS_MESSAGE_BYTES 240u
 

@@ -388,10 +388,10 @@ mod tests {
                 },
             ),
             (
-                "version 3",
-                |h| h.protocol_version = 3,
+                "the next version",
+                |h| h.protocol_version = PROTOCOL_VERSION + 1,
                 6,
-                |e| matches!(e, BlockError::Version { got: 3, .. }),
+                |e| matches!(e, BlockError::Version { got, .. } if *got == PROTOCOL_VERSION + 1),
             ),
             (
                 "unknown flag",
