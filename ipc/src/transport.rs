@@ -313,6 +313,57 @@ fn remove_detailless_node(prefix: &str, id: u128) {
     }
 }
 
+/// Removes the files of `prefix` in node folders under `nodes` that have
+/// no node monitor and are older than [`ORPHAN_AGE`], and then such a
+/// folder if it is empty; returns how many files went.
+///
+/// iceoryx2 0.10 writes a node's details into `nodes/<id>/` before it
+/// creates the node's monitor (`nodes/…_<id>.node_monitor`). A process
+/// SIGKILLed in between (the soak found one, killed 11 ms after its start)
+/// leaves a node that `Node::list` does not report at all — not even as
+/// dead — so iceoryx2 never cleans it. A live node has its monitor within
+/// microseconds of its details, so a monitor-less file a second old is an
+/// orphan.
+fn remove_monitorless_nodes(nodes: &std::path::Path, prefix: &str) -> usize {
+    let Ok(folders) = std::fs::read_dir(nodes) else {
+        return 0;
+    };
+    let needle = format!("vdpg_{prefix}_");
+    let old = |meta: &std::fs::Metadata| {
+        meta.modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= ORPHAN_AGE)
+    };
+    let mut removed = 0;
+    for folder in folders.flatten() {
+        let id = folder.file_name().to_string_lossy().into_owned();
+        if !folder.path().is_dir() || id.parse::<u128>().is_err() {
+            continue;
+        }
+        if nodes.join(format!("{needle}{id}.node_monitor")).exists() {
+            continue;
+        }
+        let Ok(files) = std::fs::read_dir(folder.path()) else {
+            continue;
+        };
+        let mut any = false;
+        for f in files.flatten() {
+            let ours = f.file_name().to_string_lossy().starts_with(&needle);
+            let stale = f.metadata().is_ok_and(|m| m.is_file() && old(&m));
+            if ours && stale && std::fs::remove_file(f.path()).is_ok() {
+                removed += 1;
+                any = true;
+            }
+        }
+        if any {
+            // Fails, harmlessly, while other files remain.
+            let _ = std::fs::remove_dir(folder.path());
+        }
+    }
+    removed
+}
+
 fn setup(what: impl Into<String>) -> impl FnOnce(&dyn Debug) -> TransportError {
     let what = what.into();
     move |e| TransportError::Setup {
@@ -452,6 +503,7 @@ impl Endpoint {
         for id in dead(Some(false)) {
             remove_detailless_node(prefix, id);
         }
+        remove_monitorless_nodes(&nodes, prefix);
         cleaned
     }
 
@@ -979,5 +1031,34 @@ mod tests {
         let n = ServiceNames::new("p").unwrap();
         assert_eq!(n.field(), "p/field");
         assert_eq!(n.file_prefix(), "vdpg_p_");
+    }
+
+    #[test]
+    fn monitorless_node_files_are_removed_once_old() {
+        use std::time::SystemTime;
+        let nodes = std::env::temp_dir().join(format!("vdpg-nodes-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&nodes);
+        let file = |id: &str, name: &str, age: Duration| {
+            let dir = nodes.join(id);
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join(name);
+            let f = std::fs::File::create(&path).unwrap();
+            f.set_modified(SystemTime::now() - age).unwrap();
+            path
+        };
+        let old = Duration::from_secs(5);
+        // Killed between details and monitor: goes, with its folder.
+        let orphan = file("11", "vdpg_pp_node.details", old);
+        // Just created (a live node an instant before its monitor): stays.
+        let fresh = file("12", "vdpg_pp_node.details", Duration::ZERO);
+        // Has its monitor: iceoryx2's to handle, stays.
+        let monitored = file("13", "vdpg_pp_node.details", old);
+        std::fs::write(nodes.join("vdpg_pp_13.node_monitor"), b"").unwrap();
+        // Another prefix's node: stays.
+        let other = file("14", "vdpg_qq_node.details", old);
+        assert_eq!(remove_monitorless_nodes(&nodes, "pp"), 1);
+        assert!(!orphan.exists() && !nodes.join("11").exists());
+        assert!(fresh.exists() && monitored.exists() && other.exists());
+        std::fs::remove_dir_all(&nodes).unwrap();
     }
 }
