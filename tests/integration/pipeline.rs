@@ -34,20 +34,7 @@ impl Pipeline {
         remove_ipc_files(&prefix);
         let pids: Arc<Mutex<Vec<u32>>> = Arc::default();
         let done: Arc<AtomicBool> = Arc::default();
-        let (p, d) = (pids.clone(), done.clone());
-        std::thread::spawn(move || {
-            let start = Instant::now();
-            while start.elapsed() < WATCHDOG {
-                if d.load(Ordering::Relaxed) {
-                    return;
-                }
-                std::thread::sleep(Duration::from_millis(100));
-            }
-            eprintln!("watchdog: killing the pipeline after {WATCHDOG:?}");
-            for pid in p.lock().map(|v| v.clone()).unwrap_or_default() {
-                signal(pid, "KILL");
-            }
-        });
+        crate::util::watchdog(pids.clone(), done.clone(), WATCHDOG, "the pipeline");
         Self {
             prefix,
             dir,
@@ -104,6 +91,27 @@ impl Pipeline {
             .find(|(n, _)| n == name)
             .expect("no such child");
         child.try_wait().expect("try_wait")
+    }
+
+    /// Asserts that `out.gcode` (the streamer's) is byte-identical to
+    /// `ref.gcode` (written by `vdpg plan`), which must be a real file.
+    pub(crate) fn assert_streamed_equals_reference(&self) {
+        let want = std::fs::read_to_string(self.dir.join("ref.gcode")).unwrap();
+        let got = std::fs::read_to_string(self.dir.join("out.gcode")).unwrap();
+        assert!(want.lines().count() > 100, "reference G-code is too short");
+        assert!(
+            got == want,
+            "streamed G-code differs from plan's\n{}",
+            self.logs()
+        );
+    }
+
+    /// Runs `vdpg status --json` and returns its JSON.
+    pub(crate) fn status_json(&mut self) -> serde_json::Value {
+        let status = self.run("status", &["status", "--json"]);
+        assert!(status.success(), "{}", self.logs());
+        serde_json::from_str(&std::fs::read_to_string(self.dir.join("status.out")).unwrap())
+            .expect("status JSON")
     }
 
     pub(crate) fn pid(&self, name: &str) -> u32 {
@@ -225,22 +233,11 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
     assert!(published.success(), "{}", p.logs());
     let streamed = p.wait("stream");
     assert!(streamed.success(), "{}", p.logs());
-    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
-    let got = std::fs::read_to_string(p.dir.join("out.gcode")).unwrap();
     crate::gcode_safety::assert_safe_default(&p.dir.join("out.gcode"));
-    assert!(want.lines().count() > 100, "reference G-code is too short");
-    assert!(
-        got == want,
-        "streamed G-code differs from plan's\n{}",
-        p.logs()
-    );
+    p.assert_streamed_equals_reference();
 
     // A status query sees the plan.
-    let status = p.run("status", &["status", "--json"]);
-    assert!(status.success(), "{}", p.logs());
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p.dir.join("status.out")).unwrap())
-            .expect("status JSON");
+    let s = p.status_json();
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
@@ -473,10 +470,7 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     crate::gcode_safety::assert_safe_default(&p.dir.join("late.gcode"));
     assert!(got == want, "late streamer's G-code differs\n{}", p.logs());
 
-    let status = p.run("status", &["status", "--json"]);
-    assert!(status.success(), "{}", p.logs());
-    let j: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p.dir.join("status.out")).unwrap()).unwrap();
+    let j = p.status_json();
     assert_eq!(j["rejected_count"], 5, "{j}");
     assert_eq!(j["accepted_generation"], 2, "{j}");
     let log = p.log("serve");

@@ -88,21 +88,10 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
     );
     let streamed = p.wait("stream");
     assert!(streamed.success(), "{}", p.logs());
-    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
-    let got = std::fs::read_to_string(p.dir.join("out.gcode")).unwrap();
-    assert!(want.lines().count() > 100, "reference G-code is too short");
-    assert!(
-        got == want,
-        "streamed G-code differs from plan's\n{}",
-        p.logs()
-    );
+    p.assert_streamed_equals_reference();
 
     // The daemon saw exactly the Python producer's 8 blocks, no rejection.
-    let status = p.run("status", &["status", "--json"]);
-    assert!(status.success(), "{}", p.logs());
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p.dir.join("status.out")).unwrap())
-            .expect("status JSON");
+    let s = p.status_json();
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["blocks_received"], 8, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");

@@ -39,20 +39,7 @@ impl Rig {
         let dir = scratch_dir(&format!("serial_{test}"));
         let pids: Arc<Mutex<Vec<u32>>> = Arc::default();
         let done: Arc<AtomicBool> = Arc::default();
-        let (p, d) = (pids.clone(), done.clone());
-        std::thread::spawn(move || {
-            let start = Instant::now();
-            while start.elapsed() < WATCHDOG {
-                if d.load(Ordering::Relaxed) {
-                    return;
-                }
-                std::thread::sleep(Duration::from_millis(100));
-            }
-            eprintln!("watchdog: killing the processes after {WATCHDOG:?}");
-            for pid in p.lock().map(|v| v.clone()).unwrap_or_default() {
-                signal(pid, "KILL");
-            }
-        });
+        crate::util::watchdog(pids.clone(), done.clone(), WATCHDOG, "the processes");
         let err = std::fs::File::create(dir.join("printer.err")).unwrap();
         let mut printer = Command::new(env!("CARGO_BIN_EXE_vdpg"))
             .args(["virtual-printer", "--log", "exec.log", "--timeout", "50"])

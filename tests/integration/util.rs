@@ -46,3 +46,29 @@ pub fn block_json(nx: usize, ny: usize, nz: usize, e: f64, bad: Option<(usize, &
         orients.join(",")
     )
 }
+
+/// Starts a watchdog thread: unless `done` is set first, it SIGKILLs every
+/// process in `pids` after `limit` (a hang fails the test instead of
+/// hanging CI; no test asserts a run time).
+pub fn watchdog(
+    pids: std::sync::Arc<std::sync::Mutex<Vec<u32>>>,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    limit: std::time::Duration,
+    what: &'static str,
+) {
+    std::thread::spawn(move || {
+        let start = std::time::Instant::now();
+        while start.elapsed() < limit {
+            if done.load(std::sync::atomic::Ordering::Relaxed) {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        eprintln!("watchdog: killing {what} after {limit:?}");
+        for pid in pids.lock().map(|v| v.clone()).unwrap_or_default() {
+            let _ = Command::new("kill")
+                .args(["-KILL", &pid.to_string()])
+                .status();
+        }
+    });
+}
