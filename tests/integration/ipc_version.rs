@@ -1,7 +1,7 @@
 //! A version-1 peer is refused when it opens a service (docs/ipc.md:
 //! every type name ends in the protocol version, so iceoryx2 reports
-//! `IncompatibleTypes`), in both orders: a v1 producer meeting a v2
-//! daemon's service, and a v2 daemon meeting a service a v1 peer created.
+//! `IncompatibleTypes`), in both orders: a v1 producer meeting the current
+//! daemon's service, and a current daemon meeting a service a v1 peer created.
 //! One process, no waiting: nothing can hang (each test has its own
 //! prefix, and its files are removed however it ends).
 //!
@@ -87,9 +87,9 @@ fn prefix(test: &str) -> (String, Cleanup) {
 }
 
 #[test]
-fn a_version_1_producer_cannot_open_the_v2_block_or_segment_service() {
+fn a_version_1_producer_cannot_open_the_current_block_or_segment_service() {
     let (p, _cleanup) = prefix("v1open");
-    let daemon = Endpoint::open(&p, "v2-daemon").unwrap();
+    let daemon = Endpoint::open(&p, "current-daemon").unwrap();
     let _blocks = daemon.block_subscriber().unwrap();
     let _segments = daemon.segment_publisher(&Default::default()).unwrap();
 
@@ -129,7 +129,7 @@ fn a_version_1_producer_cannot_open_the_v2_block_or_segment_service() {
 }
 
 #[test]
-fn a_v2_daemon_refuses_a_service_a_version_1_peer_created() {
+fn the_current_daemon_refuses_a_service_a_version_1_peer_created() {
     let (p, _cleanup) = prefix("v1first");
     let old = Endpoint::open(&p, "v1-peer").unwrap();
     let name = ServiceName::new(&old.names().field()).unwrap();
@@ -140,9 +140,9 @@ fn a_v2_daemon_refuses_a_service_a_version_1_peer_created() {
         .user_header::<FieldBlockHeaderV1>()
         .create()
         .unwrap();
-    let daemon = Endpoint::open(&p, "v2-daemon").unwrap();
+    let daemon = Endpoint::open(&p, "current-daemon").unwrap();
     let Err(e) = daemon.block_subscriber() else {
-        panic!("the v2 daemon attached to a v1 service");
+        panic!("the current daemon attached to a v1 service");
     };
     let text = e.to_string();
     assert!(
