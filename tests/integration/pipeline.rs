@@ -106,14 +106,6 @@ impl Pipeline {
         );
     }
 
-    /// Runs `vdpg status --json` and returns its JSON.
-    pub(crate) fn status_json(&mut self) -> serde_json::Value {
-        let status = self.run("status", &["status", "--json"]);
-        assert!(status.success(), "{}", self.logs());
-        serde_json::from_str(&std::fs::read_to_string(self.dir.join("status.out")).unwrap())
-            .expect("status JSON")
-    }
-
     pub(crate) fn pid(&self, name: &str) -> u32 {
         self.children
             .iter()
@@ -237,7 +229,7 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
     p.assert_streamed_equals_reference();
 
     // A status query sees the plan.
-    let s = p.status_json();
+    let s = status_json(&mut p, "status");
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
@@ -470,7 +462,7 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     crate::gcode_safety::assert_safe_default(&p.dir.join("late.gcode"));
     assert!(got == want, "late streamer's G-code differs\n{}", p.logs());
 
-    let j = p.status_json();
+    let j = status_json(&mut p, "status");
     assert_eq!(j["rejected_count"], 5, "{j}");
     assert_eq!(j["accepted_generation"], 2, "{j}");
     let log = p.log("serve");

@@ -91,7 +91,7 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
     p.assert_streamed_equals_reference();
 
     // The daemon saw exactly the Python producer's 8 blocks, no rejection.
-    let s = p.status_json();
+    let s = crate::pipeline::status_json(&mut p, "status");
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["blocks_received"], 8, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
