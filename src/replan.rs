@@ -165,19 +165,39 @@ impl ChangeTolerances {
 }
 
 /// Options of [`PlanState::replan`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReplanOptions {
     /// Also remove kept paths with an end within `d_term + d_step` of a
     /// removed path (they may have ended because of it) and refill the gap
     /// around them. Default on: measured closer to a full replan
     /// (docs/incremental.md).
     pub retrace_blocked: bool,
+    /// Plan the whole field afresh ([`PlanState::replace`]) when more than
+    /// this fraction of the solid elements changed: a large change costs an
+    /// incremental replan more than a full plan (docs/incremental.md,
+    /// "Speed"). `1.0` or more never falls back; `0.0` always does.
+    pub full_above: Real,
+}
+
+/// Default of [`ReplanOptions::full_above`].
+pub const DEFAULT_FULL_ABOVE: Real = 0.05;
+
+impl ReplanOptions {
+    /// The defaults without the full-plan fallback: every replan is
+    /// incremental, however much changed.
+    pub fn always_incremental() -> Self {
+        Self {
+            full_above: Real::INFINITY,
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for ReplanOptions {
     fn default() -> Self {
         Self {
             retrace_blocked: true,
+            full_above: DEFAULT_FULL_ABOVE,
         }
     }
 }
@@ -320,8 +340,11 @@ pub struct Delta {
     pub added: Vec<PathId>,
     /// Counters of the work done.
     pub stats: ReplanStats,
-    /// Counters of the placement run into the gap.
+    /// Counters of the placement run into the gap (or of the full run).
     pub placement: PlacementStats,
+    /// Whether the plan was made afresh ([`PlanState::replace`], or the
+    /// [`ReplanOptions::full_above`] fallback): every earlier id removed.
+    pub full: bool,
 }
 
 impl Delta {
@@ -361,6 +384,11 @@ impl PlanState {
     /// Plans `field` in full (the same plan as [`crate::plan::plan`]) and
     /// keeps it for replanning; ids are given in placement order from 0.
     pub fn new(field: OrientationField, params: PlanParams) -> Self {
+        Self::fresh(field, params, 0)
+    }
+
+    /// Plans `field` in full with ids from `first_id`.
+    fn fresh(field: OrientationField, params: PlanParams, first_id: u64) -> Self {
         let nodes = map_to_nodes(&field);
         let n = field.grid().element_count();
         let margin = params.d_step().max(params.d_term());
@@ -371,7 +399,7 @@ impl PlanState {
             slots: Vec::new(),
             free: Vec::new(),
             element_paths: vec![Vec::new(); n],
-            next_id: 0,
+            next_id: first_id,
             margin,
             stats: PlacementStats::default(),
         };
@@ -383,10 +411,36 @@ impl PlanState {
             crate::linearize::linearize(&local, state.params.d_lin(), state.params.d_term());
         state.stats = stats;
         for (s, l) in local.into_iter().zip(linear) {
-            // At most one id per path of a fresh plan: cannot run out.
+            // Ids run out only after 2^64 paths; such a path is dropped.
             let _ = state.store(s, l);
         }
         state
+    }
+
+    /// Replaces the plan by a full plan of `field`, on any grid (the way to
+    /// follow a grid change). Every current id is removed; the new paths
+    /// get ids larger than any earlier one, in placement order, so a
+    /// consumer's ids stay unique.
+    pub fn replace(&mut self, field: OrientationField) -> Delta {
+        let removed = self.ids();
+        let fresh = Self::fresh(field, self.params.clone(), self.next_id);
+        *self = fresh;
+        let added = self.ids();
+        let n = self.reference.grid().element_count();
+        Delta {
+            stats: ReplanStats {
+                changed_elements: n,
+                dirty_elements: n,
+                removed_dirty: removed.len(),
+                gap_elements: n,
+                added: added.len(),
+                ..ReplanStats::default()
+            },
+            removed,
+            added,
+            placement: self.stats,
+            full: true,
+        }
     }
 
     /// The parameters the plan is made with.
@@ -461,7 +515,14 @@ impl PlanState {
                 added: Vec::new(),
                 stats,
                 placement: PlacementStats::default(),
+                full: false,
             });
+        }
+        let solid = self.reference.solid_count().max(field.solid_count()).max(1);
+        if changed.len() as Real > options.full_above * solid as Real {
+            let mut delta = self.replace(field.clone());
+            delta.stats.changed_elements = changed.len();
+            return Ok(delta);
         }
         let grid = *self.reference.grid();
         let n = grid.element_count();
@@ -596,6 +657,7 @@ impl PlanState {
             added,
             stats,
             placement,
+            full: false,
         })
     }
 

@@ -67,7 +67,11 @@ fn an_identical_or_sign_flipped_field_gives_an_empty_delta() {
     let before = state.plan();
     for g in [f.clone(), f.flipped()] {
         let d = state
-            .replan(&g, &ChangeTolerances::exact(), &ReplanOptions::default())
+            .replan(
+                &g,
+                &ChangeTolerances::exact(),
+                &ReplanOptions::always_incremental(),
+            )
             .unwrap();
         assert!(d.is_empty(), "{d:?}");
         assert_eq!(d.stats.changed_elements, 0);
@@ -136,7 +140,7 @@ fn bad_input_is_refused_with_a_reason() {
         .replan(
             &other,
             &ChangeTolerances::default(),
-            &ReplanOptions::default(),
+            &ReplanOptions::always_incremental(),
         )
         .unwrap_err();
     assert!(matches!(e, ReplanError::GridMismatch { .. }), "{e}");
@@ -177,7 +181,11 @@ fn a_change_in_one_corner_leaves_far_paths_untouched() {
     assert!(before.len() > 30, "{}", before.len());
     let g = rotated(&f, 35.0, |c| c[0] < 2 && c[1] < 2);
     let d = state
-        .replan(&g, &ChangeTolerances::default(), &ReplanOptions::default())
+        .replan(
+            &g,
+            &ChangeTolerances::default(),
+            &ReplanOptions::always_incremental(),
+        )
         .unwrap();
     assert!(!d.removed.is_empty() && !d.added.is_empty(), "{d:?}");
     let origin_x = f.grid().origin().x;
@@ -233,7 +241,10 @@ proptest! {
             dens[grid.element_index(x0, y0, 0)] = 0.1;
             g = OrientationField::new(grid, dens, g.orientations().to_vec(), 0.5).unwrap();
         }
-        let options = ReplanOptions { retrace_blocked: retrace };
+        let options = ReplanOptions {
+            retrace_blocked: retrace,
+            full_above: f64::INFINITY,
+        };
         let d = state.replan(&g, &ChangeTolerances::exact(), &options).unwrap();
         prop_assert!(d.stats.changed_elements > 0);
         check_spacing(&state)?;
@@ -242,5 +253,45 @@ proptest! {
         // Back again: still spaced.
         state.replan(&f, &ChangeTolerances::exact(), &options).unwrap();
         check_spacing(&state)?;
+    }
+}
+
+#[test]
+fn replace_plans_afresh_with_new_ids_on_any_grid() {
+    let f = vortex();
+    let p = PlanParams::default();
+    let mut state = PlanState::new(f.clone(), p.clone());
+    let old = state.ids();
+    let last_old = *old.last().unwrap();
+    let other = field_of(10, 14, |_| Vec3::X);
+    let d = state.replace(other.clone());
+    assert!(d.full);
+    assert_eq!(d.removed, old);
+    assert_eq!(d.added, state.ids());
+    assert!(d.added.iter().all(|&id| id > last_old), "{d:?}");
+    let plain = crate::plan::plan(&other, &p);
+    assert_eq!(state.plan().paths, plain.paths);
+    assert_eq!(state.reference().grid(), other.grid());
+}
+
+#[test]
+fn a_change_above_full_above_falls_back_to_a_full_plan() {
+    let f = vortex();
+    let p = PlanParams::default();
+    // A quarter of the block turned by 30°: 36 of 144 elements.
+    let g = rotated(&f, 30.0, |[x, y, _]| x < 6 && y < 6);
+    let tol = ChangeTolerances::default();
+    for (full_above, full) in [(0.2, true), (0.3, false)] {
+        let mut state = PlanState::new(f.clone(), p.clone());
+        let options = ReplanOptions {
+            full_above,
+            ..ReplanOptions::default()
+        };
+        let d = state.replan(&g, &tol, &options).unwrap();
+        assert_eq!(d.full, full, "full_above {full_above}: {:?}", d.stats);
+        assert_eq!(d.stats.changed_elements, 36);
+        if full {
+            assert_eq!(state.plan().paths, crate::plan::plan(&g, &p).paths);
+        }
     }
 }

@@ -96,7 +96,7 @@ fn incremental_replans_over_an_mbb_history_match_a_full_replan() {
         &fields,
         &params,
         &ChangeTolerances::default(),
-        &ReplanOptions::default(),
+        &ReplanOptions::always_incremental(),
         true,
     );
     figures("incremental", &m);
@@ -139,13 +139,18 @@ fn incremental_variants_over_an_mbb_history() {
             ChangeTolerances::default(),
             ReplanOptions {
                 retrace_blocked: false,
+                full_above: f64::INFINITY,
             },
         ),
-        ("exact", ChangeTolerances::exact(), ReplanOptions::default()),
+        (
+            "exact",
+            ChangeTolerances::exact(),
+            ReplanOptions::always_incremental(),
+        ),
         (
             "tolerances 0.1, 3°",
             ChangeTolerances::new(0.1, 3.0).expect("valid"),
-            ReplanOptions::default(),
+            ReplanOptions::always_incremental(),
         ),
     ];
     for (name, tol, options) in &variants {
