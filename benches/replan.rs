@@ -75,7 +75,7 @@ fn bench_replan(c: &mut Criterion) {
     // VDPG_REPLAN_RETRACE=0 turns ReplanOptions::retrace_blocked off.
     let options = ReplanOptions {
         retrace_blocked: std::env::var("VDPG_REPLAN_RETRACE").map_or(true, |v| v != "0"),
-        full_above: f64::INFINITY,
+        ..ReplanOptions::always_incremental()
     };
     eprintln!("{options:?}");
     let mut group = c.benchmark_group("replan-bench3d-120x60x20");

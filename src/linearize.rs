@@ -39,6 +39,36 @@ pub fn linearize_among(
     d_lin: Real,
     clearance: Real,
 ) -> Vec<Vec<Vec3>> {
+    linearize_frozen(fixed, lines, &[], d_lin, clearance)
+}
+
+/// A stretch of a line whose chords are already known (an incremental
+/// replan keeps the chords of the unchanged part of a path).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frozen {
+    /// Index of the line point where the stretch starts (`chords[0]`).
+    pub start: usize,
+    /// Index of the line point where it ends (`chords.last()`).
+    pub end: usize,
+    /// The stretch's chord vertices, from `line[start]` to `line[end]`.
+    pub chords: Vec<Vec3>,
+}
+
+/// [`linearize_among`] where line `k` keeps the chords `frozen[k]` (if
+/// given; `frozen` may be shorter than `lines`) over its frozen stretch
+/// and only the rest is linearised. Frozen chords count as linearised
+/// geometry for every other line from the start, so the guarantee of the
+/// module docs holds when the frozen chords keep `clearance` from each
+/// other and from `fixed` (they were chords of one earlier linearisation)
+/// and the lines' other pieces keep it from the frozen chords too (the
+/// replanner places them with the frozen chords as obstacles).
+pub fn linearize_frozen(
+    fixed: &[&[Vec3]],
+    lines: &[Vec<Vec3>],
+    frozen: &[Option<Frozen>],
+    d_lin: Real,
+    clearance: Real,
+) -> Vec<Vec<Vec3>> {
     // Cells of twice the query radius measured fastest (docs/benchmarks.md).
     let cell = (2.0 * clearance).max(1e-6);
     let mut original = GridIndex::new(cell);
@@ -53,22 +83,32 @@ pub fn linearize_among(
             done.insert(record(w[0], w[1], u32::MAX as usize));
         }
     }
+    for (k, f) in frozen.iter().enumerate() {
+        for w in f.iter().flat_map(|f| f.chords.windows(2)) {
+            done.insert(record(w[0], w[1], k));
+        }
+    }
     let d_lin_sq = d_lin * d_lin;
+    let clearance_sq = clearance * clearance;
     let mut out = Vec::with_capacity(lines.len());
-    let mut near: Vec<Vec<(SegmentRecord, Real)>> = Vec::new();
-    let mut candidates: Vec<SegmentRecord> = Vec::new();
-    // Neighbouring pieces share most of their neighbours: keep each once.
-    let mut seen: rustc_hash::FxHashSet<(u32, [u64; 3], [u64; 3])> = Default::default();
-    let key = |r: &SegmentRecord| {
-        (
-            r.path,
-            r.a.to_array().map(Real::to_bits),
-            r.b.to_array().map(Real::to_bits),
-        )
-    };
+    // Per piece of the current path: ids of the segments near it, in
+    // `original` (even) or `done` (odd: 2·id + 1).
+    let mut near: Vec<Vec<u32>> = Vec::new();
+    let mut ids: Vec<u32> = Vec::new();
+    // Neighbouring pieces share most of their neighbours: keep each once,
+    // with a stamp per id (the stamp of the chord start that took it).
+    let mut stamp_orig: Vec<u32> = vec![0; original.len()];
+    let mut stamp_done: Vec<u32> = Vec::new();
+    let mut stamp = 0u32;
+    let mut candidates: Vec<Candidate> = Vec::new();
     for (k, line) in lines.iter().enumerate() {
         let k32 = k as u32;
         let later = |r: &SegmentRecord| r.path > k32;
+        let other = |r: &SegmentRecord| r.path != k32;
+        let frozen = frozen
+            .get(k)
+            .and_then(Option::as_ref)
+            .filter(|f| f.start < f.end && f.end < line.len() && f.chords.len() >= 2);
         // Every point of a chord whose vertices lie within d_lin of it is
         // within d_lin of the original polyline between them (the polyline
         // crosses the chord's normal plane there, at a distance from the
@@ -80,23 +120,51 @@ pub fn linearize_among(
         near.resize_with(line.len().saturating_sub(1), Vec::new);
         for (s, w) in line.windows(2).enumerate() {
             near[s].clear();
-            original.all_within(w[0], w[1], reach, &later, &mut near[s]);
-            done.all_within(w[0], w[1], reach, &|_| true, &mut near[s]);
+            if frozen.is_some_and(|f| s >= f.start && s < f.end) {
+                continue;
+            }
+            ids.clear();
+            original.all_within_ids(w[0], w[1], reach, &later, &mut ids);
+            near[s].extend(ids.iter().map(|&i| 2 * i));
+            ids.clear();
+            done.all_within_ids(w[0], w[1], reach, &other, &mut ids);
+            near[s].extend(ids.iter().map(|&i| 2 * i + 1));
         }
-        let clearance_sq = clearance * clearance;
+        stamp_done.resize(done.len(), 0);
         let mut kept = vec![line[0]];
         let mut i = 0;
         while i + 1 < line.len() {
+            if let Some(f) = frozen.filter(|f| f.start == i) {
+                kept.extend_from_slice(&f.chords[1..]);
+                i = f.end;
+                continue;
+            }
+            // A chord may end at, not cross, the frozen stretch's start.
+            let last = frozen.map_or(line.len() - 1, |f| {
+                if i < f.start {
+                    f.start
+                } else {
+                    line.len() - 1
+                }
+            });
             // The next point is always reachable (see the module docs).
             let mut best = i + 1;
             candidates.clear();
-            seen.clear();
-            for c in &near[i] {
-                if seen.insert(key(&c.0)) {
-                    candidates.push(c.0);
-                }
+            stamp = stamp.wrapping_add(1);
+            if stamp == 0 {
+                // Stamps wrapped: forget them all (after 2^32 chords).
+                stamp_orig.fill(0);
+                stamp_done.fill(0);
+                stamp = 1;
             }
-            for j in i + 2..line.len() {
+            take(
+                &near[i],
+                stamp,
+                [&mut stamp_orig, &mut stamp_done],
+                [&original, &done],
+                &mut candidates,
+            );
+            for j in i + 2..=last {
                 let (a, b) = (line[i], line[j]);
                 let height_ok = line[i + 1..j]
                     .iter()
@@ -104,15 +172,17 @@ pub fn linearize_among(
                 if !height_ok {
                     break;
                 }
-                for c in &near[j - 1] {
-                    if seen.insert(key(&c.0)) {
-                        candidates.push(c.0);
-                    }
-                }
-                if candidates
-                    .iter()
-                    .any(|c| c.distance_sq_to(a, b) < clearance_sq)
-                {
+                take(
+                    &near[j - 1],
+                    stamp,
+                    [&mut stamp_orig, &mut stamp_done],
+                    [&original, &done],
+                    &mut candidates,
+                );
+                let (lo, hi) = (a.min(b), a.max(b));
+                if candidates.iter().any(|c| {
+                    c.box_gap_sq(lo, hi) < clearance_sq && c.seg.distance_sq_to(a, b) < clearance_sq
+                }) {
                     break;
                 }
                 best = j;
@@ -126,6 +196,55 @@ pub fn linearize_among(
         out.push(kept);
     }
     out
+}
+
+/// Adds the segments of `piece` (ids as in `near`: even in the first
+/// index, odd in the second) not stamped `stamp` yet to `out`.
+fn take(
+    piece: &[u32],
+    stamp: u32,
+    stamps: [&mut [u32]; 2],
+    index: [&GridIndex; 2],
+    out: &mut Vec<Candidate>,
+) {
+    let [so, sd] = stamps;
+    for &c in piece {
+        let (slot, seg) = if c % 2 == 0 {
+            (&mut so[(c / 2) as usize], index[0].segment(c / 2))
+        } else {
+            (&mut sd[(c / 2) as usize], index[1].segment(c / 2))
+        };
+        if *slot != stamp {
+            *slot = stamp;
+            out.push(Candidate::of(seg));
+        }
+    }
+}
+
+/// A segment near the current chord, with its bounding box.
+struct Candidate {
+    seg: SegmentRecord,
+    lo: Vec3,
+    hi: Vec3,
+}
+
+impl Candidate {
+    fn of(seg: &SegmentRecord) -> Self {
+        Self {
+            seg: *seg,
+            lo: seg.a.min(seg.b),
+            hi: seg.a.max(seg.b),
+        }
+    }
+
+    /// Squared gap between its box and the box `[lo, hi]`: a lower bound
+    /// of the squared distance between the segments, so a gap of at least
+    /// the clearance proves the chord clear of it without the exact test.
+    #[inline]
+    fn box_gap_sq(&self, lo: Vec3, hi: Vec3) -> Real {
+        let gap = (lo - self.hi).max(self.lo - hi).max(Vec3::ZERO);
+        gap.length_squared()
+    }
 }
 
 fn record(a: Vec3, b: Vec3, path: usize) -> SegmentRecord {

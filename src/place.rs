@@ -202,6 +202,9 @@ struct Placer<'a, P, I> {
     placed: P,
     current: I,
     stats: PlacementStats,
+    /// While a piece is extended: its id in `placed`, whose own segments
+    /// are checked through `current` (near-self) instead.
+    exclude: Option<u32>,
 }
 
 /// Smallest gap between arc-length intervals `[a0, a1]` and `[b0, b1]`
@@ -230,7 +233,8 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         out: &mut Vec<(Vec3, Real)>,
     ) -> Result<(), Refusal> {
         let d_term = self.params.d_term();
-        let any = |_: &SegmentRecord| true;
+        let exclude = self.exclude;
+        let any = |r: &SegmentRecord| Some(r.path) != exclude;
         for &p in &step.stages {
             if self.placed.any_within(p, p, d_term, &any) {
                 return Err(Refusal::NearOther);
@@ -390,6 +394,81 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
     }
 }
 
+/// A kept piece of a path that an incremental replan extends at its cut (or
+/// blocked) ends before any new seed is tried (see [`place_around`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Piece {
+    /// The piece's points (a run of a traced streamline), at least two.
+    pub points: Vec<Vec3>,
+    /// Its linearised chords, kept: obstacles like the points.
+    pub chords: Vec<Vec3>,
+    /// Continue the path backwards from its first point.
+    pub extend_start: bool,
+    /// Continue the path forwards from its last point.
+    pub extend_end: bool,
+}
+
+impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
+    /// Loads `points` into the self-index with arc coordinates measured
+    /// from `points[origin]` (negative before it).
+    fn load_self(&mut self, points: &[Vec3], origin: usize, path: u32) {
+        self.current.clear();
+        let mut arc = vec![0.0; points.len()];
+        for i in 1..points.len() {
+            arc[i] = arc[i - 1] + (points[i] - points[i - 1]).length();
+        }
+        let o = arc[origin];
+        for (i, w) in points.windows(2).enumerate() {
+            self.current.insert(SegmentRecord {
+                a: w[0],
+                b: w[1],
+                path,
+                arc_a: arc[i] - o,
+                arc_b: arc[i + 1] - o,
+            });
+        }
+    }
+
+    /// Extends `piece` (already in `placed` as path `id`) at the ends it
+    /// asks for, as the placement loop traces a half: same steps, same
+    /// termination rules, its own points checked as near-self. Returns the
+    /// extended points, the hexagon seeds of the new parts and how many
+    /// points were added before the piece's first one.
+    fn extend(&mut self, piece: &Piece, id: u32) -> (Vec<Vec3>, Vec<Vec3>, usize) {
+        let p = self.params;
+        let mut points = piece.points.clone();
+        let mut seeds = Vec::new();
+        let mut before = 0;
+        let length = |v: &[Vec3]| -> Real { v.windows(2).map(|w| (w[1] - w[0]).length()).sum() };
+        self.exclude = Some(id);
+        if piece.extend_end && points.len() >= 2 {
+            let n = points.len();
+            if let Some(dir) = (points[n - 1] - points[n - 2]).try_normalize() {
+                self.load_self(&points, n - 1, id);
+                let budget = p.max_path_length() - length(&points);
+                let half = self.trace_half(points[n - 1], dir, 1.0, id, budget);
+                points.extend(&half.points);
+                seeds.extend(half.seeds);
+            }
+        }
+        if piece.extend_start && points.len() >= 2 {
+            if let Some(dir) = (points[0] - points[1]).try_normalize() {
+                self.load_self(&points, 0, id);
+                let budget = p.max_path_length() - length(&points);
+                let half = self.trace_half(points[0], dir, -1.0, id, budget);
+                before = half.points.len();
+                let mut joined = Vec::with_capacity(points.len() + half.points.len());
+                joined.extend(half.points.iter().rev());
+                joined.extend(&points);
+                points = joined;
+                seeds.extend(half.seeds);
+            }
+        }
+        self.exclude = None;
+        (points, seeds, before)
+    }
+}
+
 /// Places streamlines through `df` from the given initial seeds (local
 /// coordinates; sorted canonically first, see [`crate::seed::sort_canonical`]).
 pub fn place(
@@ -435,26 +514,35 @@ pub fn grid_cell(params: &PlanParams) -> Real {
 /// Places streamlines as [`place`] does, but into a partly filled part:
 /// `placed` already holds the paths to keep (they are obstacles exactly
 /// like earlier paths of one run; the incremental replanner of
-/// [`crate::replan`] passes an index that loads them on demand), and
-/// `path_seeds` are tried before `initial_seeds` as if they were the seed
-/// lists of already placed paths (the last list first under
-/// [`SeedOrder::NewestFirst`], the first under the other orders). New
-/// paths are inserted into `placed` with ids counted from 0 in the order
-/// returned. The index of the path being traced is always a
-/// [`GridIndex`].
+/// [`crate::replan`] passes an index that loads them on demand).
+///
+/// First every [`Piece`] is entered into `placed` (ids `0..pieces.len()`),
+/// then each is extended, in order, at the ends it names, exactly as a half
+/// path is traced (its own points count as near-self; the other pieces and
+/// the kept paths as other paths). Then seeds are tried: the hexagon seeds
+/// of the pieces' new parts, `path_seeds` as if they were the seed lists of
+/// already placed paths (the last list first under
+/// [`SeedOrder::NewestFirst`], the first under the other orders), then
+/// `initial_seeds`. The result holds the extended pieces first (in order,
+/// whatever their length), then the new paths; new paths get ids from
+/// `pieces.len()` on in `placed`; the last value returned counts, per
+/// piece, the points added before its first one. The index of the path
+/// being traced is always a [`GridIndex`].
 pub fn place_around<P: SegmentIndex>(
     df: &DirectionField<'_>,
     params: &PlanParams,
     placed: P,
+    pieces: Vec<Piece>,
     path_seeds: Vec<Vec<Vec3>>,
     initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
-) -> (Vec<Streamline>, PlacementStats, P) {
+) -> (Vec<Streamline>, PlacementStats, P, Vec<usize>) {
     let cell = grid_cell(params);
     place_with_index(
         df,
         params,
         placed,
+        pieces,
         path_seeds,
         initial_seeds,
         progress,
@@ -471,10 +559,11 @@ fn place_with<P: SegmentIndex, I: SegmentIndex>(
     progress: &mut dyn FnMut(Progress),
     new_index: impl Fn() -> I,
 ) -> (Vec<Streamline>, PlacementStats) {
-    let (lines, stats, _) = place_with_index(
+    let (lines, stats, _, _) = place_with_index(
         df,
         params,
         placed,
+        Vec::new(),
         path_seeds,
         initial_seeds,
         progress,
@@ -483,15 +572,17 @@ fn place_with<P: SegmentIndex, I: SegmentIndex>(
     (lines, stats)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
     df: &DirectionField<'_>,
     params: &PlanParams,
     placed: P,
+    pieces: Vec<Piece>,
     path_seeds: Vec<Vec<Vec3>>,
     mut initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
     new_index: impl Fn() -> I,
-) -> (Vec<Streamline>, PlacementStats, P) {
+) -> (Vec<Streamline>, PlacementStats, P, Vec<usize>) {
     crate::seed::sort_canonical(&mut initial_seeds);
     let initial_total = initial_seeds.len();
     let mut placer = Placer {
@@ -504,27 +595,54 @@ fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
         placed,
         current: new_index(),
         stats: PlacementStats::default(),
+        exclude: None,
     };
     let mut queue = SeedQueue::new(params.seed_order(), initial_seeds);
     for seeds in path_seeds {
         queue.push_path(seeds);
     }
-    let mut lines = Vec::new();
+    let insert = |placed: &mut P, points: &[Vec3], id: u32| {
+        for w in points.windows(2) {
+            placed.insert(SegmentRecord {
+                a: w[0],
+                b: w[1],
+                path: id,
+                arc_a: 0.0,
+                arc_b: 0.0,
+            });
+        }
+    };
+    let mut lines = Vec::with_capacity(pieces.len());
+    let mut heads = Vec::with_capacity(pieces.len());
+    for (i, piece) in pieces.iter().enumerate() {
+        insert(&mut placer.placed, &piece.points, i as u32);
+        insert(&mut placer.placed, &piece.chords, i as u32);
+    }
+    for (i, piece) in pieces.iter().enumerate() {
+        let id = i as u32;
+        let (points, seeds, before) = placer.extend(piece, id);
+        heads.push(before);
+        // The new parts: up to the piece's first point, from its last on.
+        insert(&mut placer.placed, &points[..=before], id);
+        let last = (before + piece.points.len())
+            .saturating_sub(1)
+            .min(points.len());
+        insert(&mut placer.placed, &points[last..], id);
+        queue.push_path(seeds);
+        let length = points.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+        lines.push(Streamline {
+            seed: points.first().copied().unwrap_or_default(),
+            points,
+            length,
+        });
+    }
     let mut initial_done = 0;
     while let Some((seed, initial)) = queue.pop() {
         placer.stats.seeds_considered += 1;
         initial_done += usize::from(initial);
         let id = u32::try_from(lines.len()).unwrap_or(u32::MAX);
         if let Some((line, seeds)) = placer.trace(seed, id) {
-            for w in line.points.windows(2) {
-                placer.placed.insert(SegmentRecord {
-                    a: w[0],
-                    b: w[1],
-                    path: id,
-                    arc_a: 0.0,
-                    arc_b: 0.0,
-                });
-            }
+            insert(&mut placer.placed, &line.points, id);
             placer.stats.paths_kept += 1;
             lines.push(line);
             queue.push_path(seeds);
@@ -541,7 +659,7 @@ fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
             });
         }
     }
-    (lines, placer.stats, placer.placed)
+    (lines, placer.stats, placer.placed, heads)
 }
 
 #[cfg(test)]

@@ -84,9 +84,10 @@
 
 use crate::field::{FieldError, OrientationField};
 use crate::interpolate::DirectionField;
+use crate::linearize::Frozen;
 use crate::nodes::{map_to_nodes, NodeField};
 use crate::params::PlanParams;
-use crate::place::{place_around, PlacementStats};
+use crate::place::{place_around, Piece, PlacementStats};
 use crate::plan::Plan;
 use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
 use crate::seed::hexagon;
@@ -177,7 +178,27 @@ pub struct ReplanOptions {
     /// incremental replan more than a full plan (docs/incremental.md,
     /// "Speed"). `1.0` or more never falls back; `0.0` always does.
     pub full_above: Real,
+    /// Keep a run of a cut path (as a piece, extended at its cut ends) only
+    /// if it is at least this share of the path's length; shorter runs are
+    /// removed with the cut. `0` keeps every run, `> 1` removes every
+    /// path that comes near a change whole.
+    pub min_piece_share: Real,
+    /// With `retrace_blocked`: extend the blocked ends (`true`) instead of
+    /// removing the blocked paths whole and refilling around them.
+    pub extend_blocked: bool,
+    /// Cut paths (keep their runs as pieces, extend blocked ends) only when
+    /// at most this share of the plan's paths comes near the change;
+    /// above it every such path is removed whole and blocked paths are
+    /// retraced, which keeps a plan that is mostly replanned anyway closer
+    /// to a full plan (docs/incremental.md, "Cutting or removing").
+    pub trim_below: Real,
 }
+
+/// Default of [`ReplanOptions::trim_below`].
+pub const DEFAULT_TRIM_BELOW: Real = 0.25;
+
+/// Default of [`ReplanOptions::min_piece_share`].
+pub const DEFAULT_MIN_PIECE_SHARE: Real = 0.0;
 
 /// Default of [`ReplanOptions::full_above`].
 pub const DEFAULT_FULL_ABOVE: Real = 0.05;
@@ -198,6 +219,9 @@ impl Default for ReplanOptions {
         Self {
             retrace_blocked: true,
             full_above: DEFAULT_FULL_ABOVE,
+            min_piece_share: DEFAULT_MIN_PIECE_SHARE,
+            extend_blocked: true,
+            trim_below: DEFAULT_TRIM_BELOW,
         }
     }
 }
@@ -313,13 +337,20 @@ pub struct ReplanStats {
     pub dirty_nodes: usize,
     /// Elements whose interpolation (or admissibility) changed.
     pub dirty_elements: usize,
-    /// Paths removed because they come near a dirty element.
+    /// Paths cut because they come near a dirty element (their remaining
+    /// runs are kept as pieces).
     pub removed_dirty: usize,
-    /// Paths removed because an end was near a removed path
+    /// Kept paths re-opened because an end was near a cut-away segment
     /// ([`ReplanOptions::retrace_blocked`]).
     pub removed_blocked: usize,
-    /// Elements of the gap (dirty elements and those removed paths passed
-    /// through).
+    /// Whether paths were cut into pieces ([`ReplanOptions::trim_below`]).
+    pub trimmed: bool,
+    /// Pieces extended (runs of cut paths, and re-opened paths).
+    pub pieces: usize,
+    /// Pieces dropped because they stayed shorter than `l_min`.
+    pub pieces_dropped: usize,
+    /// Elements of the gap (dirty elements and those the cut-away segments
+    /// passed through).
     pub gap_elements: usize,
     /// Seeds offered: hexagon seeds around neighbouring kept paths.
     pub path_seeds: usize,
@@ -378,6 +409,8 @@ pub struct PlanState {
     next_id: u64,
     margin: Real,
     stats: PlacementStats,
+    /// Scratch of [`PlanState::elements_near`]: a stamp per element.
+    scratch: RefCell<(Vec<u32>, u32)>,
 }
 
 impl PlanState {
@@ -402,6 +435,7 @@ impl PlanState {
             next_id: first_id,
             margin,
             stats: PlacementStats::default(),
+            scratch: RefCell::new((Vec::new(), 0)),
         };
         let df = DirectionField::with_nodes(&state.reference, state.nodes.clone());
         let seeds = crate::seed::element_centres(&state.reference);
@@ -565,46 +599,180 @@ impl PlanState {
         }
         stats.dirty_elements = gap.len();
 
-        // Paths near dirty elements.
-        let mut removed: Vec<u32> = Vec::new();
-        let mut is_removed = vec![false; self.slots.len()];
+        // Paths near dirty elements lose the segments that come within the
+        // margin of one; the runs of segments left are pieces, extended at
+        // their cut ends by the placement.
+        let dirty = in_gap.clone();
+        let mut touched: Vec<u32> = Vec::new();
+        let mut seen = vec![false; self.slots.len()];
         for &e in &gap {
             for &s in &self.element_paths[e] {
-                if !is_removed[s as usize] {
-                    is_removed[s as usize] = true;
-                    removed.push(s);
+                if !std::mem::replace(&mut seen[s as usize], true) {
+                    touched.push(s);
                 }
             }
         }
-        stats.removed_dirty = removed.len();
-        if options.retrace_blocked && !removed.is_empty() {
-            let blocked = self.blocked_by(&removed, &is_removed);
-            for s in blocked {
-                is_removed[s as usize] = true;
-                removed.push(s);
+        touched.sort_unstable_by_key(|&s| self.slots[s as usize].as_ref().map(|p| p.id));
+        let trim = touched.len() as Real <= options.trim_below * self.len() as Real;
+        stats.trimmed = trim;
+        let min_share = if trim {
+            options.min_piece_share
+        } else {
+            Real::INFINITY
+        };
+        let extend_blocked = trim && options.extend_blocked;
+        let mut removed_slots: Vec<u32> = Vec::new();
+        let mut pieces: Vec<Piece> = Vec::new();
+        let mut cut_away: Vec<[Vec3; 2]> = Vec::new();
+        for &s in &touched {
+            let line = &self.slots[s as usize]
+                .as_ref()
+                .expect("registered slot is set")
+                .streamline;
+            let taint: Vec<bool> = line
+                .windows(2)
+                .map(|w| self.meets(&dirty, w[0], w[1], self.margin))
+                .collect();
+            if !taint.contains(&true) {
+                // Only its polyline came near: it reads no changed value.
+                continue;
             }
-            stats.removed_blocked = removed.len() - stats.removed_dirty;
+            removed_slots.push(s);
+            let stored = self.slots[s as usize]
+                .as_ref()
+                .expect("registered slot is set");
+            let vertices = vertex_indices(line, &stored.linear);
+            let arc = |lo: usize, hi: usize| -> Real {
+                line[lo..=hi]
+                    .windows(2)
+                    .map(|w| (w[1] - w[0]).length())
+                    .sum()
+            };
+            let min_run = min_share * arc(0, line.len() - 1);
+            let mut k = 0;
+            while k < taint.len() {
+                let run = taint[k..].iter().take_while(|&&t| t == taint[k]).count();
+                let (lo, hi) = (k, k + run);
+                k += run;
+                // A kept run is trimmed back to the linearised vertices in
+                // it, so its chords are kept unchanged.
+                let inner = if taint[lo] {
+                    None
+                } else {
+                    vertices.as_ref().and_then(|v| {
+                        let a = *v.iter().find(|&&i| i >= lo)?;
+                        let b = *v.iter().rev().find(|&&i| i <= hi)?;
+                        (a < b && arc(a, b) >= min_run).then_some((a, b))
+                    })
+                };
+                let Some((a, b)) = inner else {
+                    cut_away.extend((lo..hi).map(|i| [line[i], line[i + 1]]));
+                    continue;
+                };
+                cut_away.extend((lo..a).chain(b..hi).map(|i| [line[i], line[i + 1]]));
+                let v = vertices.as_ref().expect("a run with vertices");
+                pieces.push(Piece {
+                    points: line[a..=b].to_vec(),
+                    chords: v
+                        .iter()
+                        .filter(|&&i| i >= a && i <= b)
+                        .map(|&i| line[i])
+                        .collect(),
+                    extend_start: a > 0,
+                    extend_end: b + 1 < line.len(),
+                });
+            }
+        }
+        stats.removed_dirty = removed_slots.len();
+        let mut is_removed = vec![false; self.slots.len()];
+        for &s in &removed_slots {
+            is_removed[s as usize] = true;
         }
 
-        // The gap: dirty elements and the elements removed paths passed
-        // through.
-        let mut removed_ids = Vec::with_capacity(removed.len());
-        for &s in &removed {
-            let stored = self.unstore(s);
-            removed_ids.push(stored.id);
-            for e in self.elements_near(&[&stored.streamline], 0.0) {
-                let e = e as usize;
-                if !in_gap[e] {
-                    in_gap[e] = true;
-                    gap.push(e);
+        // Ends that may have stopped at a cut-away segment are extended too:
+        // the free ends of pieces, and those of kept paths (re-opened).
+        let reach = self.params.d_term() + self.params.d_step();
+        let mut cut_index = GridIndex::new(2.0 * reach);
+        for &[a, b] in &cut_away {
+            cut_index.insert(SegmentRecord {
+                a,
+                b,
+                path: 0,
+                arc_a: 0.0,
+                arc_b: 0.0,
+            });
+        }
+        let near_cut = |q: Vec3| cut_index.any_within(q, q, reach, &|_| true);
+        if options.retrace_blocked && !cut_away.is_empty() {
+            if extend_blocked {
+                for piece in &mut pieces {
+                    piece.extend_start |= near_cut(piece.points[0]);
+                    piece.extend_end |= near_cut(piece.points[piece.points.len() - 1]);
                 }
             }
+            let cut_lines: Vec<&[Vec3]> = cut_away.iter().map(|w| w.as_slice()).collect();
+            let mut candidates: Vec<u32> = self
+                .elements_near(&cut_lines, reach)
+                .into_iter()
+                .flat_map(|e| self.element_paths[e as usize].iter().copied())
+                .filter(|&c| !is_removed[c as usize])
+                .collect();
+            candidates.sort_unstable();
+            candidates.dedup();
+            candidates.sort_unstable_by_key(|&c| self.slots[c as usize].as_ref().map(|p| p.id));
+            let mut retraced: Vec<[Vec3; 2]> = Vec::new();
+            for c in candidates {
+                let stored = self.slots[c as usize]
+                    .as_ref()
+                    .expect("registered slot is set");
+                let line = &stored.streamline;
+                let (start, end) = (near_cut(line[0]), near_cut(line[line.len() - 1]));
+                if (start || end) && !extend_blocked {
+                    retraced.extend(line.windows(2).map(|w| [w[0], w[1]]));
+                    removed_slots.push(c);
+                    stats.removed_blocked += 1;
+                } else if start || end {
+                    pieces.push(Piece {
+                        points: line.clone(),
+                        chords: stored.linear.clone(),
+                        extend_start: start,
+                        extend_end: end,
+                    });
+                    removed_slots.push(c);
+                    stats.removed_blocked += 1;
+                }
+            }
+            cut_away.extend(retraced);
+        }
+        pieces.retain(|p| p.points.len() >= 2);
+        stats.pieces = pieces.len();
+
+        // The gap: dirty elements and the elements the cut-away segments
+        // passed through.
+        let mut removed_ids = Vec::with_capacity(removed_slots.len());
+        for &s in &removed_slots {
+            removed_ids.push(self.unstore(s).id);
         }
         removed_ids.sort_unstable();
+        let cut_lines: Vec<&[Vec3]> = cut_away.iter().map(|w| w.as_slice()).collect();
+        for e in self.elements_near(&cut_lines, 0.0) {
+            let e = e as usize;
+            if !in_gap[e] {
+                in_gap[e] = true;
+                gap.push(e);
+            }
+        }
         stats.gap_elements = gap.len();
 
-        // Seeds: hexagons around the kept neighbours, then element centres.
-        let path_seeds = self.neighbour_seeds(&gap, &in_gap);
+        // Seeds: hexagons around the kept neighbours and the pieces, then
+        // element centres.
+        let mut path_seeds = self.neighbour_seeds(&gap, &in_gap);
+        for piece in pieces.iter().rev() {
+            let seeds = self.hexagon_seeds_in(&piece.points, &in_gap);
+            if !seeds.is_empty() {
+                path_seeds.push(seeds);
+            }
+        }
         stats.path_seeds = path_seeds.iter().map(Vec::len).sum();
         gap.sort_unstable();
         let centres: Vec<Vec3> = gap
@@ -614,14 +782,21 @@ impl PlanState {
             .collect();
         stats.centre_seeds = centres.len();
 
-        // Place into the gap with the kept paths as obstacles.
+        // Extend the pieces and place into the gap, with the kept paths as
+        // obstacles; pieces that stay shorter than l_min are dropped.
         let nodes_now = std::mem::take(&mut self.nodes);
         let df = DirectionField::with_nodes(&self.reference, nodes_now);
         let obstacles = LazyObstacles::new(self, crate::place::grid_cell(&self.params));
-        let (lines, placement, obstacles) = place_around(
+        let n_pieces = pieces.len();
+        let kept_parts: Vec<(usize, Vec<Vec3>)> = pieces
+            .iter()
+            .map(|p| (p.points.len(), p.chords.clone()))
+            .collect();
+        let (lines, placement, obstacles, heads) = place_around(
             &df,
             &self.params,
             obstacles,
+            pieces,
             path_seeds,
             centres,
             &mut |_| {},
@@ -629,9 +804,26 @@ impl PlanState {
         stats.obstacle_paths = obstacles.loaded_count();
         drop(obstacles);
         self.nodes = df.into_nodes();
+        let l_min = self.params.l_min();
+        let mut local: Vec<Vec<Vec3>> = Vec::with_capacity(lines.len());
+        let mut frozen: Vec<Option<Frozen>> = Vec::with_capacity(n_pieces);
+        for (i, line) in lines.into_iter().enumerate() {
+            if let Some((n, chords)) = kept_parts.get(i) {
+                if line.length < l_min || line.points.len() < 2 {
+                    stats.pieces_dropped += 1;
+                    continue;
+                }
+                frozen.push(Some(Frozen {
+                    start: heads[i],
+                    end: heads[i] + n - 1,
+                    chords: chords.clone(),
+                }));
+            }
+            local.push(line.points);
+        }
 
-        // Linearise against the kept polylines near the new paths.
-        let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
+        // Linearise the new parts against the kept polylines near them;
+        // the pieces keep their chords.
         // 1e-6 beyond the linearisation's own reach (clearance + d_lin + 1e-9).
         let reach = self.params.d_term() + self.params.d_lin() + 1e-6;
         let fixed_slots = self.kept_near(&local, reach);
@@ -640,9 +832,10 @@ impl PlanState {
             .filter_map(|&s| self.slots[s as usize].as_ref())
             .map(|s| s.linear.as_slice())
             .collect();
-        let linear = crate::linearize::linearize_among(
+        let linear = crate::linearize::linearize_frozen(
             &fixed,
             &local,
+            &frozen,
             self.params.d_lin(),
             self.params.d_term(),
         );
@@ -699,30 +892,61 @@ impl PlanState {
     }
 
     /// Distinct elements whose cube meets the bounding box, grown by
-    /// `margin`, of a segment of one of `polylines`.
+    /// `margin`, of a segment of one of `polylines` (in no particular
+    /// order). Consecutive segments are taken together while their box
+    /// stays within one element size: the box of a run holds each of its
+    /// segments' boxes, so the set is a superset of the per-segment one,
+    /// by at most a ring of elements, at a fraction of the visits.
     fn elements_near(&self, polylines: &[&[Vec3]], margin: Real) -> Vec<u32> {
         let grid = self.reference.grid();
+        let extent = grid.element_size();
+        let mut scratch = self.scratch.borrow_mut();
+        let (stamps, stamp) = &mut *scratch;
+        if stamps.len() != grid.element_count() {
+            *stamps = vec![0; grid.element_count()];
+        }
+        *stamp = stamp.wrapping_add(1);
+        if *stamp == 0 {
+            stamps.fill(0);
+            *stamp = 1;
+        }
         let mut out: Vec<u32> = Vec::new();
-        for line in polylines {
-            let pieces: Box<dyn Iterator<Item = (Vec3, Vec3)>> = if line.len() == 1 {
-                Box::new(std::iter::once((line[0], line[0])))
-            } else {
-                Box::new(line.windows(2).map(|w| (w[0], w[1])))
-            };
-            for (a, b) in pieces {
-                if let Some(r) = grid.elements_overlapping(a.min(b) - margin, a.max(b) + margin) {
-                    for z in r[2].0..=r[2].1 {
-                        for y in r[1].0..=r[1].1 {
-                            for x in r[0].0..=r[0].1 {
-                                out.push(grid.element_index(x, y, z) as u32);
+        let mut visit = |lo: Vec3, hi: Vec3| {
+            if let Some(r) = grid.elements_overlapping(lo - margin, hi + margin) {
+                for z in r[2].0..=r[2].1 {
+                    for y in r[1].0..=r[1].1 {
+                        for x in r[0].0..=r[0].1 {
+                            let e = grid.element_index(x, y, z);
+                            if stamps[e] != *stamp {
+                                stamps[e] = *stamp;
+                                out.push(e as u32);
                             }
                         }
                     }
                 }
             }
+        };
+        for line in polylines {
+            if line.len() == 1 {
+                visit(line[0], line[0]);
+                continue;
+            }
+            let mut i = 0;
+            while i + 1 < line.len() {
+                let (mut lo, mut hi) = (line[i].min(line[i + 1]), line[i].max(line[i + 1]));
+                let mut j = i + 1;
+                while j + 1 < line.len() {
+                    let (l, h) = (lo.min(line[j + 1]), hi.max(line[j + 1]));
+                    if (h - l).max_element() > extent {
+                        break;
+                    }
+                    (lo, hi) = (l, h);
+                    j += 1;
+                }
+                visit(lo, hi);
+                i = j;
+            }
         }
-        out.sort_unstable();
-        out.dedup();
         out
     }
 
@@ -741,47 +965,29 @@ impl PlanState {
         slots
     }
 
-    /// Kept slots (not in `is_removed`) with an end within
-    /// `d_term + d_step` of a removed path's streamline.
-    fn blocked_by(&self, removed: &[u32], is_removed: &[bool]) -> Vec<u32> {
-        let reach = self.params.d_term() + self.params.d_step();
-        let mut index = GridIndex::new(2.0 * reach);
-        let mut candidates: Vec<u32> = Vec::new();
-        for &s in removed {
-            let p = self.slots[s as usize]
-                .as_ref()
-                .expect("removed slot is set");
-            for w in p.streamline.windows(2) {
-                index.insert(SegmentRecord {
-                    a: w[0],
-                    b: w[1],
-                    path: s,
-                    arc_a: 0.0,
-                    arc_b: 0.0,
-                });
-            }
-            for &e in &p.elements {
-                candidates.extend(&self.element_paths[e as usize]);
+    /// Whether the box of segment `a`–`b`, grown by `margin`, meets an
+    /// element of `mask`.
+    fn meets(&self, mask: &[bool], a: Vec3, b: Vec3, margin: Real) -> bool {
+        let grid = self.reference.grid();
+        let Some(r) = grid.elements_overlapping(a.min(b) - margin, a.max(b) + margin) else {
+            return false;
+        };
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    if mask[grid.element_index(x, y, z)] {
+                        return true;
+                    }
+                }
             }
         }
-        candidates.sort_unstable();
-        candidates.dedup();
-        candidates
-            .into_iter()
-            .filter(|&c| !is_removed[c as usize])
-            .filter(|&c| {
-                let p = self.slots[c as usize].as_ref().expect("candidate is set");
-                let (a, b) = (p.streamline[0], p.streamline[p.streamline.len() - 1]);
-                index.any_within(a, a, reach, &|_| true) || index.any_within(b, b, reach, &|_| true)
-            })
-            .collect()
+        false
     }
 
     /// Hexagon seeds (one list per kept path registered in the gap, in id
     /// order) that fall in the gap, at the integration points of those
     /// paths.
     fn neighbour_seeds(&self, gap: &[usize], in_gap: &[bool]) -> Vec<Vec<Vec3>> {
-        let grid = self.reference.grid();
         let mut slots: Vec<u32> = gap
             .iter()
             .flat_map(|&e| self.element_paths[e].iter().copied())
@@ -789,31 +995,13 @@ impl PlanState {
         slots.sort_unstable();
         slots.dedup();
         slots.sort_by_key(|&s| self.slots[s as usize].as_ref().map(|p| p.id));
-        let step = self.params.substeps() as usize;
-        let d_sep = self.params.d_sep();
         let mut lists = Vec::new();
         for &s in &slots {
             let p = &self.slots[s as usize]
                 .as_ref()
                 .expect("kept slot is set")
                 .streamline;
-            let mut seeds = Vec::new();
-            let mut i = 0;
-            while i < p.len() {
-                let (a, b) = (p[i.saturating_sub(1)], p[(i + 1).min(p.len() - 1)]);
-                let t = (b - a).normalize_or_zero();
-                if t != Vec3::ZERO {
-                    for q in hexagon(p[i], t, d_sep) {
-                        let in_it = grid
-                            .locate_local(q)
-                            .is_some_and(|(c, _)| in_gap[grid.element_index(c[0], c[1], c[2])]);
-                        if in_it {
-                            seeds.push(q);
-                        }
-                    }
-                }
-                i += step;
-            }
+            let seeds = self.hexagon_seeds_in(p, in_gap);
             if !seeds.is_empty() {
                 lists.push(seeds);
             }
@@ -822,6 +1010,51 @@ impl PlanState {
         lists.reverse();
         lists
     }
+
+    /// The hexagon seeds around every `substeps`-th point of `p` (its
+    /// integration points) that fall in an element of `in_gap`.
+    fn hexagon_seeds_in(&self, p: &[Vec3], in_gap: &[bool]) -> Vec<Vec3> {
+        let grid = self.reference.grid();
+        let step = self.params.substeps() as usize;
+        let d_sep = self.params.d_sep();
+        let mut seeds = Vec::new();
+        let mut i = 0;
+        while i < p.len() {
+            let (a, b) = (p[i.saturating_sub(1)], p[(i + 1).min(p.len() - 1)]);
+            let t = (b - a).normalize_or_zero();
+            if t != Vec3::ZERO {
+                for q in hexagon(p[i], t, d_sep) {
+                    let in_it = grid
+                        .locate_local(q)
+                        .is_some_and(|(c, _)| in_gap[grid.element_index(c[0], c[1], c[2])]);
+                    if in_it {
+                        seeds.push(q);
+                    }
+                }
+            }
+            i += step.max(1);
+        }
+        seeds
+    }
+}
+
+/// Index in `line` of each vertex of its linearisation `linear` (the
+/// linearisation keeps a subsequence of the points); `None` if `linear`
+/// is not one.
+fn vertex_indices(line: &[Vec3], linear: &[Vec3]) -> Option<Vec<usize>> {
+    let mut out = Vec::with_capacity(linear.len());
+    let mut j = 0;
+    for v in linear {
+        while j < line.len() && line[j] != *v {
+            j += 1;
+        }
+        if j == line.len() {
+            return None;
+        }
+        out.push(j);
+        j += 1;
+    }
+    Some(out)
 }
 
 /// Adds to `out` (and marks in `mask`) every element within `r` elements

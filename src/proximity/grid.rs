@@ -81,6 +81,40 @@ impl GridIndex {
         false
     }
 
+    /// Like [`SegmentIndex::all_within`], but gives the segments' insertion
+    /// indices (each once), for callers that deduplicate across queries.
+    pub fn all_within_ids(
+        &self,
+        a: Vec3,
+        b: Vec3,
+        radius: Real,
+        keep: &dyn Fn(&SegmentRecord) -> bool,
+        out: &mut Vec<u32>,
+    ) {
+        let r_sq = radius * radius;
+        let start = out.len();
+        self.for_each_candidate(a, b, radius, |i, s| {
+            if s.distance_sq_to(a, b) < r_sq && keep(s) {
+                out.push(i);
+            }
+            false
+        });
+        out[start..].sort_unstable();
+        let mut w = start;
+        for r in start..out.len() {
+            if w == start || out[w - 1] != out[r] {
+                out[w] = out[r];
+                w += 1;
+            }
+        }
+        out.truncate(w);
+    }
+
+    /// The segment inserted `index`-th (see [`GridIndex::all_within_ids`]).
+    pub fn segment(&self, index: u32) -> &SegmentRecord {
+        &self.segs[index as usize]
+    }
+
     #[inline]
     fn for_each_candidate(
         &self,
@@ -89,10 +123,19 @@ impl GridIndex {
         radius: Real,
         mut f: impl FnMut(u32, &SegmentRecord) -> bool,
     ) -> bool {
+        // A segment whose box is `radius` or more from the query's box is
+        // that far from the query: skip it before the exact distance (most
+        // of a cell's segments are, and a segment is met once per cell).
+        let (lo, hi) = (a.min(b), a.max(b));
+        let r_sq = radius * radius;
         self.for_each_cell(a, b, radius, |key| {
-            self.cells
-                .get(&key)
-                .is_some_and(|list| list.iter().any(|&i| f(i, &self.segs[i as usize])))
+            self.cells.get(&key).is_some_and(|list| {
+                list.iter().any(|&i| {
+                    let s = &self.segs[i as usize];
+                    let gap = (lo - s.a.max(s.b)).max(s.a.min(s.b) - hi).max(Vec3::ZERO);
+                    gap.length_squared() < r_sq && f(i, s)
+                })
+            })
         })
     }
 }

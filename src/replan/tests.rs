@@ -221,7 +221,7 @@ fn check_spacing(state: &PlanState) -> Result<(), TestCaseError> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     /// Whatever region turns, by whatever angle, and whether or not
     /// blocked paths are retraced: the result never violates d_term.
@@ -229,6 +229,7 @@ proptest! {
     fn replans_never_violate_d_term(
         x0 in 0usize..12, y0 in 0usize..12, w in 1usize..6, h in 1usize..6,
         deg in -80.0..80.0f64, retrace in any::<bool>(), void in any::<bool>(),
+        trim in any::<bool>(), extend in any::<bool>(), share in 0.0..0.6f64,
     ) {
         let f = vortex();
         let mut state = PlanState::new(f.clone(), PlanParams::default());
@@ -244,8 +245,12 @@ proptest! {
         let options = ReplanOptions {
             retrace_blocked: retrace,
             full_above: f64::INFINITY,
+            min_piece_share: share,
+            extend_blocked: extend,
+            trim_below: if trim { 1.0 } else { 0.0 },
         };
         let d = state.replan(&g, &ChangeTolerances::exact(), &options).unwrap();
+        prop_assert_eq!(d.stats.trimmed, trim);
         prop_assert!(d.stats.changed_elements > 0);
         check_spacing(&state)?;
         // The reference is now the new field exactly.

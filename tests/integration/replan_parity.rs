@@ -55,14 +55,15 @@ fn incremental(
             let s = &d.stats;
             eprintln!(
                 "  generation {:2}: changed {:3} elements, dirty {:3}, removed {:4} (+{:3} blocked), \
-                 added {:4}, paths {:4}",
+                 added {:4}, paths {:4}{}",
                 k + 1,
                 s.changed_elements,
                 s.dirty_elements,
                 s.removed_dirty,
                 s.removed_blocked,
                 s.added,
-                state.len()
+                state.len(),
+                if s.trimmed { ", cut" } else { "" }
             );
         }
         added += d.added.len();
@@ -139,7 +140,7 @@ fn incremental_variants_over_an_mbb_history() {
             ChangeTolerances::default(),
             ReplanOptions {
                 retrace_blocked: false,
-                full_above: f64::INFINITY,
+                ..ReplanOptions::always_incremental()
             },
         ),
         (
