@@ -12,6 +12,7 @@ mod export_stl;
 mod optimize;
 mod png;
 mod publish;
+mod replanning;
 mod send;
 mod serve;
 mod sink;

@@ -3,8 +3,9 @@
 //! Receives field blocks, assembles them into the next generation of the
 //! field, validates every block (a bad one is rejected on the status
 //! service and in the log; the previous field and plan stay), plans when a
-//! generation is complete, and publishes the plan as a delta (paths removed,
-//! paths added, generation complete). Answers hello and resync requests,
+//! generation is complete — incrementally on top of the previous plan by
+//! default (`--replan`, `replanning.rs`) — and publishes the plan as a
+//! delta (the paths removed, the paths added, generation complete). Answers hello and resync requests,
 //! and publishes a heartbeat (the last sequence number) so a streamer that
 //! missed the tail of a burst notices. With `--checkpoint` every accepted
 //! generation is saved, and a restarted daemon plans it again at once.
@@ -20,11 +21,12 @@
 //! `--assembly-timeout` seconds. Each is counted in the status.
 
 use crate::cli::{load_config, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
+use crate::replanning::{Planner, Policy, ReplanArgs};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use vdpg::{plan, Grid, OrientationField, PlanParams, Vec3};
+use vdpg::{Grid, OrientationField, PlanParams, Vec3};
 use vdpg_ipc::transport::{
     self, fresh_nonce, send_copy, send_slice, Endpoint, HeartbeatPublisher, Notifier,
     SegmentPublisher, StatusPublisher, StuckPeers, UpdateConnections, HEARTBEAT_INTERVAL,
@@ -59,6 +61,8 @@ pub(crate) struct ServeArgs {
     /// abandoned (its producer is gone).
     #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
     assembly_timeout: f64,
+    #[command(flatten)]
+    replan: ReplanArgs,
 }
 
 /// Most blocks taken in one pass of the loop before the newest complete
@@ -201,13 +205,6 @@ pub(crate) struct Current {
     pub cells: Vec<Cell>,
 }
 
-/// One published path.
-struct PlannedPath {
-    id: u64,
-    layer: u32,
-    points: Vec<Point>,
-}
-
 struct Daemon {
     params: PlanParams,
     quiet: bool,
@@ -219,8 +216,8 @@ struct Daemon {
     checkpoint: Option<PathBuf>,
     assembly: Option<Assembly>,
     current: Option<Current>,
-    plan: Vec<PlannedPath>,
-    next_path_id: u64,
+    /// The plan state and the published paths.
+    planner: Planner,
     sequence: u64,
     /// Segment sends failed since the last success.
     lost: u64,
@@ -499,13 +496,13 @@ impl Daemon {
     fn send_snapshot(&mut self, out: &Out<'_>) {
         self.before_burst(out);
         self.send_segment(out, OP_RESET, 0, 0, &[]);
-        let plan = std::mem::take(&mut self.plan);
-        for p in &plan {
-            self.send_segment(out, OP_PATH_ADDED, p.id, p.layer, &p.points);
+        let planner = std::mem::take(&mut self.planner);
+        for (id, p) in planner.paths() {
+            self.send_segment(out, OP_PATH_ADDED, id, p.layer, &p.points);
         }
-        self.plan = plan;
+        self.planner = planner;
         if self.status.plan_generation > 0 {
-            let n = self.plan.len() as u64;
+            let n = self.planner.len() as u64;
             self.send_segment(out, OP_GENERATION_COMPLETE, n, 0, &[]);
         }
         self.send_heartbeat(out);
@@ -542,38 +539,42 @@ impl Daemon {
     }
 
     /// Plans the completed (and accepted) generation and publishes the
-    /// delta.
+    /// delta: `path removed` for the removed paths only, `path added` for
+    /// the added ones, then `generation complete`. A planner failure is
+    /// logged and reported (status `rejected`); the previous plan stays.
     fn plan_and_publish(&mut self, out: &Out<'_>, done: Completed) {
         let started = Instant::now();
-        let result = plan::plan(&done.field, &self.params);
+        let result = self.planner.plan(done.field, done.final_flag);
         let micros = started.elapsed().as_micros() as u64;
+        let update = match result {
+            Ok(u) => u,
+            Err(e) => {
+                let text = format!(
+                    "field {} generation {} not planned: {e}; the previous plan stays",
+                    done.field_id, done.generation
+                );
+                eprintln!("vdpg serve: {text}");
+                self.status.rejected_field_id = done.field_id;
+                self.status.rejected_generation = done.generation;
+                self.status.rejected_count += 1;
+                self.status.set_message(&text);
+                self.send_status(out, STATUS_REJECTED, 0);
+                return;
+            }
+        };
         self.status.plan_generation += 1;
         self.before_burst(out);
-        let old = std::mem::take(&mut self.plan);
-        for p in &old {
-            self.send_segment(out, OP_PATH_REMOVED, p.id, 0, &[]);
+        for &id in &update.removed {
+            self.send_segment(out, OP_PATH_REMOVED, id, 0, &[]);
         }
-        let layer_height = crate::cli::layer_height(&self.params);
-        let z0 = done.field.grid().origin().z;
-        for path in &result.paths {
-            let mean_z = path.iter().map(|q| q.z).sum::<f64>() / path.len().max(1) as f64;
-            let layer = ((mean_z - z0) / layer_height)
-                .floor()
-                .clamp(0.0, u32::MAX as f64) as u32;
-            let points: Vec<Point> = path
-                .iter()
-                .map(|q| Point {
-                    x: q.x,
-                    y: q.y,
-                    z: q.z,
-                })
-                .collect();
-            self.next_path_id += 1;
-            let id = self.next_path_id;
-            self.send_segment(out, OP_PATH_ADDED, id, layer, &points);
-            self.plan.push(PlannedPath { id, layer, points });
+        let planner = std::mem::take(&mut self.planner);
+        for &id in &update.added {
+            if let Some(p) = planner.path(id) {
+                self.send_segment(out, OP_PATH_ADDED, id, p.layer, &p.points);
+            }
         }
-        let n = self.plan.len() as u64;
+        self.planner = planner;
+        let n = self.planner.len() as u64;
         self.send_segment(out, OP_GENERATION_COMPLETE, n, 0, &[]);
         self.send_heartbeat(out);
         self.status.path_count = n;
@@ -581,12 +582,13 @@ impl Daemon {
         self.status.set_message("");
         self.send_status(out, STATUS_PLANNED, 0);
         self.log(&format!(
-            "field {} generation {}: {} paths planned in {:.3} s{}",
+            "field {} generation {}: {} paths planned in {:.3} s{}: {}",
             done.field_id,
             done.generation,
             n,
             micros as f64 / 1e6,
-            if done.final_flag { " (final)" } else { "" }
+            if done.final_flag { " (final)" } else { "" },
+            update.describe(&self.planner)
         ));
     }
 }
@@ -649,13 +651,15 @@ pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
     let limits = Limits::of(&args).code(EXIT_INPUT)?;
-    serve(p, params, limits, args.checkpoint.clone()).code(EXIT_FAILURE)
+    let policy = Policy::of(&args.replan).code(EXIT_INPUT)?;
+    serve(p, params, limits, policy, args.checkpoint.clone()).code(EXIT_FAILURE)
 }
 
 fn serve(
     p: &PipelineArgs,
     params: PlanParams,
     limits: Limits,
+    policy: Policy,
     checkpoint: Option<PathBuf>,
 ) -> Result<()> {
     let ep = Endpoint::open(&p.prefix, "vdpg-serve").context("opening the pipeline")?;
@@ -677,6 +681,7 @@ fn serve(
         clients: &clients,
     };
     let mut d = Daemon {
+        planner: Planner::new(policy, params.clone()),
         params,
         quiet: p.quiet,
         limits,
@@ -685,8 +690,6 @@ fn serve(
         checkpoint,
         assembly: None,
         current: None,
-        plan: Vec::new(),
-        next_path_id: 0,
         sequence: 0,
         lost: 0,
         status: StatusMessage::default(),

@@ -1,0 +1,552 @@
+//! How `vdpg serve` plans a generation: incrementally on top of the
+//! previous plan (`vdpg::replan::PlanState`) or afresh, and which wire path
+//! ids the result gets (docs/incremental.md, "The daemon").
+//!
+//! Wire ids: the daemon holds one `PlanState` for its whole life and follows
+//! a grid change, `--replan full` and the final generation with
+//! [`PlanState::replace`], whose ids continue; so a path's wire id is its
+//! [`PathId`] plus a fixed offset (`base`, 1 for the first plan: wire ids
+//! start at 1). Only when the state is dropped (a planner failure) does the
+//! next plan start a new `PlanState` (ids from 0 again), with `base` moved
+//! past every wire id given so far: wire ids never repeat in one daemon's
+//! life.
+
+use anyhow::{bail, Result};
+use clap::{Args, ValueEnum};
+use std::collections::BTreeMap;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use vdpg::replan::{
+    ChangeTolerances, Delta, PathId, PlanState, ReplanOptions, ReplanStats,
+    DEFAULT_ANGLE_TOLERANCE_DEG, DEFAULT_DENSITY_TOLERANCE, DEFAULT_FULL_ABOVE,
+};
+use vdpg::{OrientationField, PlanParams, Vec3};
+use vdpg_ipc::wire::Point;
+
+/// How a generation is planned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum Mode {
+    /// Replan only where the field changed (`PlanState::replan`) and send
+    /// the delta.
+    Incremental,
+    /// Plan the whole field afresh (`PlanState::replace`): every old path
+    /// removed, every new one added.
+    Full,
+}
+
+/// Flags of `vdpg serve` that choose how generations are planned.
+#[derive(Args, Debug, Clone)]
+pub(crate) struct ReplanArgs {
+    /// How a generation on the planned grid is planned: `incremental`
+    /// replans only the region the change reaches and publishes only the
+    /// paths removed and added; `full` plans every generation afresh (every
+    /// path removed and added). A first plan, a new grid, a field from a
+    /// checkpoint are always planned in full.
+    #[arg(long, value_enum, default_value_t = Mode::Incremental, value_name = "MODE")]
+    replan: Mode,
+    /// Incremental: a solid element counts as changed when its density
+    /// changed by more than this (absolute, 0 ..= 1).
+    #[arg(long, default_value_t = DEFAULT_DENSITY_TOLERANCE, value_name = "DENSITY", allow_negative_numbers = true)]
+    change_density: f64,
+    /// Incremental: a solid element counts as changed when its orientation
+    /// line turned by more than this (degrees, 0 ..= 90).
+    #[arg(long, default_value_t = DEFAULT_ANGLE_TOLERANCE_DEG, value_name = "DEGREES", allow_negative_numbers = true)]
+    change_angle: f64,
+    /// Incremental: plan in full instead when more than this fraction of
+    /// the solid elements changed (0 always, 1 or more never).
+    #[arg(long, default_value_t = DEFAULT_FULL_ABOVE, value_name = "FRACTION", allow_negative_numbers = true)]
+    full_above: f64,
+    /// Incremental: do not also retrace the kept paths that ended near a
+    /// removed one (faster, the plan fragments more; docs/incremental.md).
+    #[arg(long)]
+    no_retrace_blocked: bool,
+    /// How the final generation (the producer's final flag) is planned:
+    /// `full` (default) makes the printed part equal `vdpg plan --field` of
+    /// the final field bit for bit; `incremental` follows `--replan`.
+    #[arg(long = "final", value_enum, default_value_t = Mode::Full, value_name = "MODE")]
+    final_mode: Mode,
+}
+
+/// The validated planning policy.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Policy {
+    mode: Mode,
+    final_mode: Mode,
+    tolerances: ChangeTolerances,
+    options: ReplanOptions,
+}
+
+impl Default for Policy {
+    /// The flags' defaults.
+    fn default() -> Self {
+        Self {
+            mode: Mode::Incremental,
+            final_mode: Mode::Full,
+            tolerances: ChangeTolerances::default(),
+            options: ReplanOptions::default(),
+        }
+    }
+}
+
+impl Policy {
+    /// Checks the flags.
+    pub(crate) fn of(args: &ReplanArgs) -> Result<Self> {
+        let tolerances = match ChangeTolerances::new(args.change_density, args.change_angle) {
+            Ok(t) => t,
+            Err(e) => bail!(
+                "--change-density {} / --change-angle {}: {e}",
+                args.change_density,
+                args.change_angle
+            ),
+        };
+        if args.full_above.is_nan() || args.full_above < 0.0 {
+            bail!(
+                "--full-above {} must be a fraction of at least 0 (0: always plan in full, 1 or more: never)",
+                args.full_above
+            );
+        }
+        Ok(Self {
+            mode: args.replan,
+            final_mode: args.final_mode,
+            tolerances,
+            options: ReplanOptions {
+                retrace_blocked: !args.no_retrace_blocked,
+                full_above: args.full_above,
+            },
+        })
+    }
+}
+
+/// One published path.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PlannedPath {
+    pub layer: u32,
+    pub points: Vec<Point>,
+}
+
+/// Why a generation was planned in full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum FullBecause {
+    /// No plan yet (or it was dropped after a planner failure).
+    First,
+    /// The grid differs from the planned one.
+    NewGrid,
+    /// `--replan full`.
+    Asked,
+    /// The final generation (`--final full`).
+    Final,
+    /// More than `--full-above` of the solid elements changed.
+    LargeChange,
+}
+
+impl FullBecause {
+    fn text(self) -> &'static str {
+        match self {
+            Self::First => "first plan",
+            Self::NewGrid => "new grid",
+            Self::Asked => "--replan full",
+            Self::Final => "final generation",
+            Self::LargeChange => "change above --full-above",
+        }
+    }
+}
+
+/// What one plan changed, in wire ids.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Update {
+    /// Wire ids removed, ascending.
+    pub removed: Vec<u64>,
+    /// Wire ids added, ascending (each in [`Planner::path`]).
+    pub added: Vec<u64>,
+    /// `Some` when planned in full, and why.
+    pub full: Option<FullBecause>,
+    /// The replan's counters (for a full plan: every element changed).
+    pub stats: ReplanStats,
+}
+
+/// Why a generation could not be planned; the previous plan stays.
+#[derive(Debug, thiserror::Error)]
+pub(crate) enum PlanFailure {
+    /// The replanner refused the field.
+    #[error("replan failed: {0}")]
+    Replan(#[from] vdpg::replan::ReplanError),
+    /// The planner panicked (a broken invariant); the state is dropped and
+    /// the next generation is planned in full.
+    #[error("the planner failed ({0}); the next generation is planned in full")]
+    Panicked(String),
+    /// More than 2^64 wire ids.
+    #[error("wire path ids exhausted")]
+    IdsExhausted,
+}
+
+/// The daemon's plan: the replanning state and the published paths.
+pub(crate) struct Planner {
+    policy: Policy,
+    params: PlanParams,
+    state: Option<PlanState>,
+    /// Wire id of `PathId(0)` of the current state.
+    base: u64,
+    /// Larger than every wire id given so far.
+    next_wire: u64,
+    /// The published plan, by wire id (ascending = plan order).
+    published: BTreeMap<u64, PlannedPath>,
+    /// Plans made incrementally / in full so far.
+    pub incremental_count: u64,
+    pub full_count: u64,
+}
+
+/// Above this many added paths the paths are taken from one
+/// `PlanState::plan()` rather than one `PlanState::path` (a scan of every
+/// path) each.
+const PATH_LOOKUPS: usize = 32;
+
+impl Default for Planner {
+    /// No plan, the default policy and parameters (what `mem::take` leaves
+    /// while the daemon sends the published paths).
+    fn default() -> Self {
+        Self::new(Policy::default(), PlanParams::default())
+    }
+}
+
+impl Planner {
+    pub(crate) fn new(policy: Policy, params: PlanParams) -> Self {
+        Self {
+            policy,
+            params,
+            state: None,
+            base: 1,
+            next_wire: 1,
+            published: BTreeMap::new(),
+            incremental_count: 0,
+            full_count: 0,
+        }
+    }
+
+    /// Number of published paths.
+    pub(crate) fn len(&self) -> usize {
+        self.published.len()
+    }
+
+    /// The published paths in plan order, with their wire ids.
+    pub(crate) fn paths(&self) -> impl Iterator<Item = (u64, &PlannedPath)> {
+        self.published.iter().map(|(&id, p)| (id, p))
+    }
+
+    /// The published path `id`.
+    pub(crate) fn path(&self, id: u64) -> Option<&PlannedPath> {
+        self.published.get(&id)
+    }
+
+    /// Plans `field` (`final_flag`: the producer's last generation) on top
+    /// of the current plan. On failure the published plan is unchanged.
+    pub(crate) fn plan(
+        &mut self,
+        field: OrientationField,
+        final_flag: bool,
+    ) -> Result<Update, PlanFailure> {
+        let policy = self.policy;
+        let full = match &self.state {
+            None => Some(FullBecause::First),
+            Some(s) if s.reference().grid() != field.grid() => Some(FullBecause::NewGrid),
+            Some(_) if final_flag && policy.final_mode == Mode::Full => Some(FullBecause::Final),
+            Some(_) if policy.mode == Mode::Full => Some(FullBecause::Asked),
+            Some(_) => None,
+        };
+        let params = &self.params;
+        let state = &mut self.state;
+        // A panic inside the planner must not end the daemon: the state may
+        // be half-updated, so it is dropped (the published plan stays).
+        let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<Delta, PlanFailure> {
+            match (state.as_mut(), full) {
+                (Some(s), None) => Ok(s.replan(&field, &policy.tolerances, &policy.options)?),
+                (Some(s), Some(_)) => Ok(s.replace(field)),
+                (None, _) => {
+                    let s = PlanState::new(field, params.clone());
+                    let added = s.ids();
+                    *state = Some(s);
+                    Ok(Delta {
+                        removed: Vec::new(),
+                        added,
+                        stats: ReplanStats::default(),
+                        placement: Default::default(),
+                        full: true,
+                    })
+                }
+            }
+        }));
+        let delta = match outcome {
+            Ok(Ok(d)) => d,
+            Ok(Err(e)) => {
+                // Every same-grid refusal of `replan` (`Field`) comes before
+                // it changes the state; `IdsExhausted` may come after.
+                if matches!(
+                    e,
+                    PlanFailure::Replan(vdpg::replan::ReplanError::IdsExhausted)
+                ) {
+                    self.drop_state();
+                }
+                return Err(e);
+            }
+            Err(panic) => {
+                self.drop_state();
+                let text = panic
+                    .downcast_ref::<&str>()
+                    .map(|s| (*s).to_owned())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "panic".to_owned());
+                return Err(PlanFailure::Panicked(text));
+            }
+        };
+        let full = full.or(delta.full.then_some(FullBecause::LargeChange));
+        let Some(state) = self.state.as_ref() else {
+            return Err(PlanFailure::Panicked("no plan state".to_owned()));
+        };
+        let wire = |base: u64, id: PathId| base.checked_add(id.0).ok_or(PlanFailure::IdsExhausted);
+        // A full plan removes every published path (the state's ids are the
+        // published ones unless the state was dropped and made anew).
+        let removed: Vec<u64> = if full.is_some() {
+            self.published.keys().copied().collect()
+        } else {
+            delta
+                .removed
+                .iter()
+                .map(|&id| wire(self.base, id))
+                .collect::<Result<_, _>>()?
+        };
+        let added: Vec<u64> = delta
+            .added
+            .iter()
+            .map(|&id| wire(self.base, id))
+            .collect::<Result<_, _>>()?;
+        let points = world_paths(state, &delta.added);
+        let layer_height = crate::cli::layer_height(&self.params);
+        let z0 = state.reference().grid().origin().z;
+        for id in &removed {
+            self.published.remove(id);
+        }
+        for (&id, path) in added.iter().zip(points) {
+            self.published.insert(
+                id,
+                PlannedPath {
+                    layer: layer_of(&path, z0, layer_height),
+                    points: path
+                        .iter()
+                        .map(|q| Point {
+                            x: q.x,
+                            y: q.y,
+                            z: q.z,
+                        })
+                        .collect(),
+                },
+            );
+        }
+        if let Some(&last) = added.last() {
+            self.next_wire = self.next_wire.max(last.saturating_add(1));
+        }
+        if full.is_some() {
+            self.full_count += 1;
+        } else {
+            self.incremental_count += 1;
+        }
+        Ok(Update {
+            removed,
+            added,
+            full,
+            stats: delta.stats,
+        })
+    }
+
+    /// Forgets the plan state (not the published plan): the next plan
+    /// starts a new state, its ids after every wire id given.
+    fn drop_state(&mut self) {
+        self.state = None;
+        self.base = self.next_wire;
+    }
+}
+
+/// The linearised paths `ids` (ascending) of `state`, world coordinates.
+fn world_paths(state: &PlanState, ids: &[PathId]) -> Vec<Vec<Vec3>> {
+    if ids.len() <= PATH_LOOKUPS {
+        return ids
+            .iter()
+            .filter_map(|&id| state.path(id).map(|(_, linear)| linear))
+            .collect();
+    }
+    // `plan()` lists the paths in id order, as `ids()` does.
+    let plan = state.plan();
+    let mut want = ids.iter().peekable();
+    let mut out = Vec::with_capacity(ids.len());
+    for (id, path) in state.ids().into_iter().zip(plan.paths) {
+        if want.peek() == Some(&&id) {
+            want.next();
+            out.push(path);
+        }
+    }
+    out
+}
+
+/// The layer of a path: the layer pitch band of its mean height.
+fn layer_of(path: &[Vec3], z0: f64, layer_height: f64) -> u32 {
+    let mean_z = path.iter().map(|q| q.z).sum::<f64>() / path.len().max(1) as f64;
+    ((mean_z - z0) / layer_height)
+        .floor()
+        .clamp(0.0, u32::MAX as f64) as u32
+}
+
+impl Update {
+    /// One line for the log: how the plan was made and what it changed.
+    pub(crate) fn describe(&self, planner: &Planner) -> String {
+        let how = match self.full {
+            Some(why) => format!("full plan ({})", why.text()),
+            None => format!(
+                "incremental replan: {} changed elements, {} dirty",
+                self.stats.changed_elements, self.stats.dirty_elements
+            ),
+        };
+        format!(
+            "{how}; {} removed, {} added; {} incremental / {} full so far",
+            self.removed.len(),
+            self.added.len(),
+            planner.incremental_count,
+            planner.full_count
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        r: ReplanArgs,
+    }
+
+    fn policy(args: &[&str]) -> Result<Policy> {
+        let cli = Cli::try_parse_from(std::iter::once("t").chain(args.iter().copied()))?;
+        Policy::of(&cli.r)
+    }
+
+    /// A 16 × 12 × 1 solid block along +x, with the elements in `turned`
+    /// along +y.
+    fn field(turned: &[usize]) -> OrientationField {
+        let g = vdpg::Grid::new(16, 12, 1, 1.0, Vec3::ZERO).unwrap();
+        let n = g.element_count();
+        let o = (0..n)
+            .map(|i| {
+                if turned.contains(&i) {
+                    Vec3::Y
+                } else {
+                    Vec3::X
+                }
+            })
+            .collect();
+        OrientationField::new(g, vec![1.0; n], o, 0.5).unwrap()
+    }
+
+    fn world(p: &PlannedPath) -> Vec<Vec3> {
+        p.points.iter().map(|q| Vec3::new(q.x, q.y, q.z)).collect()
+    }
+
+    #[test]
+    fn bad_flags_are_clear_errors() {
+        let e = policy(&["--change-density", "2"]).unwrap_err();
+        assert!(format!("{e:#}").contains("--change-density 2"), "{e:#}");
+        let e = policy(&["--change-angle", "-1"]).unwrap_err();
+        assert!(format!("{e:#}").contains("angle_deg"), "{e:#}");
+        let e = policy(&["--full-above", "-0.5"]).unwrap_err();
+        assert!(format!("{e:#}").contains("--full-above -0.5"), "{e:#}");
+        assert!(policy(&["--full-above", "NaN"]).is_err());
+        assert!(policy(&["--replan", "partial"]).is_err());
+        let p = policy(&[]).unwrap();
+        assert_eq!((p.mode, p.final_mode), (Mode::Incremental, Mode::Full));
+        assert_eq!(p.options, ReplanOptions::default());
+        assert_eq!(p.tolerances, ChangeTolerances::default());
+        let d = Policy::default();
+        assert_eq!((d.mode, d.final_mode), (p.mode, p.final_mode));
+        assert_eq!((d.options, d.tolerances), (p.options, p.tolerances));
+        let p = policy(&["--no-retrace-blocked", "--final", "incremental"]).unwrap();
+        assert!(!p.options.retrace_blocked);
+        assert_eq!(p.final_mode, Mode::Incremental);
+    }
+
+    /// The published plan after each update equals the library's
+    /// `PlanState` driven with the same fields (same paths, same order),
+    /// the update names exactly the library delta's paths, and wire ids
+    /// never repeat — across replans, a forced full plan and a new grid.
+    #[test]
+    fn the_published_plan_follows_the_library_state() {
+        let params = PlanParams::default();
+        let pol = policy(&["--full-above", "1"]).unwrap();
+        let mut planner = Planner::new(pol, params.clone());
+        let fields = [field(&[]), field(&[18]), field(&[18, 150]), field(&[150])];
+        let mut oracle = PlanState::new(fields[0].clone(), params.clone());
+        let u = planner.plan(fields[0].clone(), false).unwrap();
+        assert_eq!(u.full, Some(FullBecause::First));
+        let mut seen: Vec<u64> = u.added.clone();
+        for f in &fields[1..] {
+            let d = oracle
+                .replan(f, &pol.tolerances, &pol.options)
+                .expect("replan");
+            let u = planner.plan(f.clone(), false).unwrap();
+            assert_eq!(u.full, None);
+            assert_eq!(
+                (u.removed.len(), u.added.len()),
+                (d.removed.len(), d.added.len())
+            );
+            assert!(
+                u.removed.len() < oracle.len(),
+                "the delta removed the whole plan: {} of {}",
+                u.removed.len(),
+                oracle.len()
+            );
+            let got: Vec<Vec<Vec3>> = planner.paths().map(|(_, p)| world(p)).collect();
+            assert_eq!(got, oracle.plan().paths);
+            seen.extend(&u.added);
+        }
+        // The final generation: in full, equal to `plan::plan`.
+        let last = field(&[3]);
+        let before = planner.len();
+        let u = planner.plan(last.clone(), true).unwrap();
+        assert_eq!(u.full, Some(FullBecause::Final));
+        assert_eq!((u.removed.len(), u.added.len()), (before, planner.len()));
+        let got: Vec<Vec<Vec3>> = planner.paths().map(|(_, p)| world(p)).collect();
+        assert_eq!(got, vdpg::plan::plan(&last, &params).paths);
+        seen.extend(&u.added);
+        // Another grid.
+        let g = vdpg::Grid::new(8, 4, 1, 1.0, Vec3::ZERO).unwrap();
+        let small = OrientationField::new(g, vec![1.0; 32], vec![Vec3::X; 32], 0.5).unwrap();
+        let before = planner.len();
+        let u = planner.plan(small, false).unwrap();
+        assert_eq!(u.full, Some(FullBecause::NewGrid));
+        assert_eq!(u.removed.len(), before);
+        seen.extend(&u.added);
+        let n = seen.len();
+        seen.sort_unstable();
+        seen.dedup();
+        assert_eq!(seen.len(), n, "a wire id was given twice");
+        assert_eq!((planner.incremental_count, planner.full_count), (3, 3));
+    }
+
+    #[test]
+    fn full_mode_and_the_large_change_fallback_plan_in_full() {
+        let params = PlanParams::default();
+        let mut full = Planner::new(policy(&["--replan", "full"]).unwrap(), params.clone());
+        full.plan(field(&[]), false).unwrap();
+        let before = full.len();
+        let u = full.plan(field(&[18]), false).unwrap();
+        assert_eq!(u.full, Some(FullBecause::Asked));
+        assert_eq!(u.removed.len(), before);
+        let got: Vec<Vec<Vec3>> = full.paths().map(|(_, p)| world(p)).collect();
+        assert_eq!(got, vdpg::plan::plan(&field(&[18]), &params).paths);
+        // Two elements of 192 are 1.04 %: above --full-above 0.01.
+        let mut fallback = Planner::new(policy(&["--full-above", "0.01"]).unwrap(), params);
+        fallback.plan(field(&[]), false).unwrap();
+        let u = fallback.plan(field(&[18, 19]), false).unwrap();
+        assert_eq!(u.full, Some(FullBecause::LargeChange));
+        // An unchanged field: nothing sent but the commit.
+        let u = fallback.plan(field(&[18, 19]), false).unwrap();
+        assert_eq!((u.full, u.removed.len(), u.added.len()), (None, 0, 0));
+    }
+}
