@@ -2,6 +2,7 @@
 
 mod baseline;
 mod cli;
+mod daemon_replan;
 mod fuzz_replay;
 mod gcode_output;
 mod gcode_safety;

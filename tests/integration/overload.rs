@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use vdpg_ipc::wire::{Cell, FieldBlockHeader, FLAG_END_OF_GENERATION, PROTOCOL_VERSION};
 
 /// `vdpg plan --gcode` of `field` (a file in the pipeline's folder).
-fn reference_gcode(p: &Pipeline, field: &str) -> String {
+pub(crate) fn reference_gcode(p: &Pipeline, field: &str) -> String {
     let out = vdpg(
         &p.dir,
         &[
@@ -33,7 +33,10 @@ fn reference_gcode(p: &Pipeline, field: &str) -> String {
 
 /// A field as one block covering its grid: header and cells (`f32`, as
 /// the wire carries it).
-fn whole_block(f: &vdpg::OrientationField, field_id: u64) -> (FieldBlockHeader, Vec<Cell>) {
+pub(crate) fn whole_block(
+    f: &vdpg::OrientationField,
+    field_id: u64,
+) -> (FieldBlockHeader, Vec<Cell>) {
     let g = f.grid();
     let dims = g.dims().map(|d| d as u32);
     let cells = f
