@@ -6,7 +6,9 @@
 //!
 //! The fast-producer test prints the daemon's peak resident memory
 //! (`VmHWM`); `VDPG_OVERLOAD_GENERATIONS` sets how many generations it
-//! sends (docs/reliability.md has the figures for 10 and 100).
+//! sends and `VDPG_OVERLOAD_REPLAN` the daemon's `--replan` mode
+//! (`incremental`, the default, or `full`; docs/reliability.md has the
+//! figures for 10 and 100).
 
 use crate::pipeline::{signal, status_json, wait_until, Pipeline, RawProducer};
 use crate::util::{block_json, text, vdpg};
@@ -102,10 +104,11 @@ fn a_producer_faster_than_the_planner_is_coalesced_to_the_newest_generation() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(12)
         .max(3);
+    let mode = std::env::var("VDPG_OVERLOAD_REPLAN").unwrap_or_else(|_| "incremental".into());
     let mut p = Pipeline::new("coalesce");
     std::fs::write(p.dir.join("last.json"), block_json(24, 8, 4, 2.0, None)).unwrap();
     let want = reference_gcode(&p, "last.json");
-    p.spawn("serve", &["serve"]);
+    p.spawn("serve", &["serve", "--replan", &mode]);
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
     let (producer, _) = RawProducer::connect(&p.prefix);
     let mbb = vdpg::cases::mbb(0.5).expect("mbb");
@@ -140,7 +143,7 @@ fn a_producer_faster_than_the_planner_is_coalesced_to_the_newest_generation() {
     assert!(coalesced >= 1 && planned < n, "nothing coalesced: {s}");
     assert!(p.log("serve").contains("(coalesced)"), "{}", p.logs());
     println!(
-        "coalescing: {n} generations, {planned} planned, {coalesced} coalesced; daemon VmHWM {} kB",
+        "coalescing (--replan {mode}): {n} generations, {planned} planned, {coalesced} coalesced; daemon VmHWM {} kB",
         peak_rss_kb(p.pid("serve")).unwrap_or(0)
     );
     drop(producer);
