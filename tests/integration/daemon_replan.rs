@@ -9,7 +9,7 @@
 //! `--replan full` must send whole plans, each equal to `plan::plan`.
 
 use crate::overload::{reference_gcode, whole_block};
-use crate::pipeline::{wait_until, Pipeline, RawProducer};
+use crate::pipeline::{status_json, wait_until, Pipeline, RawProducer};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
@@ -135,7 +135,9 @@ impl Watcher {
     }
 
     /// Applies segment messages until plan generation `generation` is
-    /// committed; every message must follow the previous one (no gap).
+    /// committed; every message must follow the previous one (no gap). A
+    /// snapshot (the answer to a resync, ours or the streamer's) before it
+    /// replaces the mirror and restarts the counts.
     fn until_commit(&mut self, generation: u64) -> Commit {
         let (mut removed, mut added) = (0, 0);
         let start = Instant::now();
@@ -146,6 +148,15 @@ impl Watcher {
                 assert_eq!(h.sequence, self.last_sequence + 1, "sequence gap");
                 self.last_sequence = h.sequence;
                 match h.op {
+                    OP_RESET => {
+                        self.paths.clear();
+                        (removed, added) = (0, 0);
+                    }
+                    OP_GENERATION_COMPLETE if h.plan_generation < generation => {
+                        // The end of a snapshot of the previous plan.
+                        assert_eq!(h.path_id, self.paths.len() as u64, "snapshot count");
+                        (removed, added) = (0, 0);
+                    }
                     OP_PATH_ADDED => {
                         let pts = s.payload().iter().map(|p| Vec3::new(p.x, p.y, p.z));
                         let old = self.paths.insert(h.path_id, pts.collect());
@@ -188,6 +199,19 @@ fn run_series(test: &str, serve_args: &[&str], mut check: impl FnMut(usize, &Com
     args.extend(serve_args);
     p.spawn("serve", &args);
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
+    // The streamer attached (its resync was answered) before the watcher
+    // asks for its own: fewer snapshots in the middle of the counts.
+    let start = Instant::now();
+    let mut k = 0;
+    while status_json(&mut p, &format!("s{k}"))["last_sequence"] == 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "streamer never attached\n{}",
+            p.logs()
+        );
+        k += 1;
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let mut watcher = Watcher::connect(&p.prefix);
     let (producer, _) = RawProducer::connect(&p.prefix);
     let mut before = 0;

@@ -2,14 +2,17 @@
 //! previous plan (`vdpg::replan::PlanState`) or afresh, and which wire path
 //! ids the result gets (docs/incremental.md, "The daemon").
 //!
-//! Wire ids: the daemon holds one `PlanState` for its whole life and follows
-//! a grid change, `--replan full` and the final generation with
-//! [`PlanState::replace`], whose ids continue; so a path's wire id is its
-//! [`PathId`] plus a fixed offset (`base`, 1 for the first plan: wire ids
-//! start at 1). Only when the state is dropped (a planner failure) does the
-//! next plan start a new `PlanState` (ids from 0 again), with `base` moved
-//! past every wire id given so far: wire ids never repeat in one daemon's
-//! life.
+//! Wire ids: a path's wire id is its [`PathId`] plus the offset `base` of
+//! the `PlanState` it belongs to. Every full plan known to be one before
+//! planning (first plan, new grid, `--replan full`, final generation) and
+//! every plan after a planner failure starts a new `PlanState` (`PathId`s
+//! from 0) with `base` moved past every wire id given so far (1 for the
+//! first: wire ids start at 1); within one state `PathId`s only increase,
+//! also across the `--full-above` fallback (`PlanState::replace` inside
+//! `replan`). So wire ids never repeat in one daemon's life, and ascending
+//! wire ids are the plan's order. A new state rather than
+//! `PlanState::replace` because `replace` holds the old and the new state
+//! at once (a higher peak memory, measured in docs/reliability.md).
 
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
@@ -28,7 +31,7 @@ pub(crate) enum Mode {
     /// Replan only where the field changed (`PlanState::replan`) and send
     /// the delta.
     Incremental,
-    /// Plan the whole field afresh (`PlanState::replace`): every old path
+    /// Plan the whole field afresh (as `vdpg plan` does): every old path
     /// removed, every new one added.
     Full,
 }
@@ -251,15 +254,22 @@ impl Planner {
             Some(_) if policy.mode == Mode::Full => Some(FullBecause::Asked),
             Some(_) => None,
         };
+        if full.is_some() {
+            // A full plan starts a new state instead of
+            // `PlanState::replace`, which holds the old and the new state
+            // at once: measured 58.7 MB against 44.4 MB peak RSS of the
+            // daemon (docs/reliability.md, "Overload"). The wire ids
+            // continue after the old ones all the same.
+            self.drop_state();
+        }
         let params = &self.params;
         let state = &mut self.state;
         // A panic inside the planner must not end the daemon: the state may
         // be half-updated, so it is dropped (the published plan stays).
         let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<Delta, PlanFailure> {
-            match (state.as_mut(), full) {
-                (Some(s), None) => Ok(s.replan(&field, &policy.tolerances, &policy.options)?),
-                (Some(s), Some(_)) => Ok(s.replace(field)),
-                (None, _) => {
+            match state.as_mut() {
+                Some(s) => Ok(s.replan(&field, &policy.tolerances, &policy.options)?),
+                None => {
                     let s = PlanState::new(field, params.clone());
                     let added = s.ids();
                     *state = Some(s);
