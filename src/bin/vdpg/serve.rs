@@ -5,9 +5,9 @@
 //! service and in the log; the previous field and plan stay), plans when a
 //! generation is complete — incrementally on top of the previous plan by
 //! default (`--replan`, `replanning.rs`) — and publishes the plan as a
-//! delta (the paths removed, the paths added, generation complete). Answers hello and resync requests,
-//! and publishes a heartbeat (the last sequence number) so a streamer that
-//! missed the tail of a burst notices. With `--checkpoint` every accepted
+//! delta (the paths removed, the paths added, generation complete).
+//! Answers hello and resync requests, and publishes a heartbeat (the last
+//! sequence number) so a streamer that missed the tail of a burst notices. With `--checkpoint` every accepted
 //! generation is saved, and a restarted daemon plans it again at once.
 //! Runs until SIGINT or SIGTERM.
 //!
