@@ -6,8 +6,10 @@
 # messages published (removed + added + 1 commit, from the daemon's log),
 # then a summary: generations, incremental / full plans, mean and median
 # plan time, mean messages, the same per kind of plan
-# (scripts/daemon-to-loop-summary.awk), and the daemon's peak RSS (VmHWM of
-# /proc/PID/status, read just before it is stopped).
+# (scripts/daemon-to-loop-summary.awk), the daemon's peak RSS (VmHWM of
+# /proc/PID/status, read once the final generation is planned, just before
+# it is stopped) and whether the streamer's final G-code equals
+# `vdpg plan --field` of the final field byte for byte.
 #
 #   scripts/daemon-to-loop.sh [MODE [ITERATIONS [SERVE-FLAGS...]]]
 #                                    # default: incremental 240
@@ -37,8 +39,13 @@ start=$(date +%s.%N)
 "$bin" optimize --prefix "$prefix" --case mbb --max-iter "$iters" --tol 1e-12 --publish --every 2 \
     --timeout 120 -o final.json >optimize.out 2>optimize.err || {
     echo "vdpg optimize failed (logs in $dir):" >&2; tail -n 5 optimize.err >&2; exit 1; }
+# The optimiser exits once the final field is accepted: wait for its plan
+# and for the streamer's G-code of it.
+for _ in $(seq 600); do grep -q "(final)" serve.err && break; sleep 0.2; done
 end=$(date +%s.%N)
-sleep 1
+"$bin" plan --field final.json --gcode ref.gcode --no-metrics -q
+same=no
+for _ in $(seq 100); do cmp -s out.gcode ref.gcode && { same=yes; break; }; sleep 0.2; done
 rss=$(awk '/^VmHWM:/ { print $2 }' /proc/$serve/status)
 kill -TERM $serve
 wait $serve || true
@@ -63,3 +70,4 @@ printf 'plan time: mean %s s, median %s s, mean after the first %s s; messages p
     "$mean" "$median" "$later" "$msgs" "$later_msgs"
 awk -f "$root/scripts/daemon-to-loop-summary.awk" gens.txt
 printf 'daemon peak RSS: %s kB\n' "$rss"
+printf 'final G-code equals vdpg plan --field final.json: %s\n' "$same"
