@@ -114,6 +114,7 @@ impl Policy {
             options: ReplanOptions {
                 retrace_blocked: !args.no_retrace_blocked,
                 full_above: args.full_above,
+                ..ReplanOptions::default()
             },
         })
     }
