@@ -192,16 +192,61 @@ struct Half {
     length: Real,
 }
 
-/// The mutable state of a placement run: `placed` holds every path an
-/// obstacle (earlier paths, and any kept by an incremental replan),
-/// `current` the path being traced.
-struct Placer<'a, P, I> {
+/// What a trace reads and never changes: the field, the parameters, the
+/// admissible region and the index of the paths placed before it.
+struct Context<'a, P> {
     df: &'a DirectionField<'a>,
     params: &'a PlanParams,
     domain: Domain<'a>,
     placed: P,
+}
+
+/// The mutable state of a placement run: `ctx.placed` holds every path an
+/// obstacle (earlier paths, and any kept by an incremental replan),
+/// `current` the path being traced, `current_bwd` the backward half alone
+/// while it is traced beside the forward one (see [`Placer::trace_parallel`]).
+struct Placer<'a, P, I> {
+    ctx: Context<'a, P>,
     current: I,
+    current_bwd: I,
+    log: SpeculationLog,
     stats: PlacementStats,
+    /// Backward halves traced again after a speculative trace
+    /// ([`Placer::trace_parallel`]).
+    retraced: usize,
+}
+
+/// What a backward half traced without the forward half (see
+/// [`Placer::trace_parallel`]) would have seen differently: every
+/// near-self query that found nothing, and the length and step size at
+/// every step taken.
+#[derive(Default)]
+struct SpeculationLog {
+    /// Segment `a`–`b` and the signed arc interval `[ga, gb]` it covers.
+    near_self_misses: Vec<(Vec3, Vec3, Real, Real)>,
+    /// `(half.length, h)` at every step attempted.
+    steps: Vec<(Real, Real)>,
+}
+
+impl SpeculationLog {
+    fn clear(&mut self) {
+        self.near_self_misses.clear();
+        self.steps.clear();
+    }
+}
+
+impl PlacementStats {
+    /// Adds the counters a trace changes (steps and ends) of `other`.
+    fn absorb_trace(&mut self, other: &PlacementStats) {
+        self.integration_steps += other.integration_steps;
+        self.refused_steps += other.refused_steps;
+        let (e, o) = (&mut self.ends, &other.ends);
+        e.left_solid += o.left_solid;
+        e.degenerate += o.degenerate;
+        e.near_other += o.near_other;
+        e.near_self += o.near_self;
+        e.max_length += o.max_length;
+    }
 }
 
 /// Smallest gap between arc-length intervals `[a0, a1]` and `[b0, b1]`
@@ -219,15 +264,19 @@ enum Refusal {
     NearSelf,
 }
 
-impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
+impl<P: SegmentIndex> Context<'_, P> {
     /// Checks a candidate step's stage points and curve pieces; on success
     /// returns the new curve points.
-    fn check_step(
+    /// `current` holds the path being traced; with `log`, near-self
+    /// queries that find nothing are recorded in it.
+    fn check_step<I: SegmentIndex>(
         &self,
+        current: &I,
         (x, tx, arc): (Vec3, Vec3, Real),
         step: &crate::integrate::Step,
         (sign, path): (Real, u32),
         out: &mut Vec<(Vec3, Real)>,
+        log: &mut Option<&mut SpeculationLog>,
     ) -> Result<(), Refusal> {
         let d_term = self.params.d_term();
         let any = |_: &SegmentRecord| true;
@@ -259,8 +308,11 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
                 debug_assert_eq!(r.path, path);
                 arc_gap(r.arc_a, r.arc_b, ga, gb) > self_gap
             };
-            if self.current.any_within(prev, q, d_term, &far_behind) {
+            if current.any_within(prev, q, d_term, &far_behind) {
                 return Err(Refusal::NearSelf);
+            }
+            if let Some(log) = log {
+                log.near_self_misses.push((prev, q, ga, gb));
             }
             out.push((q, s_next));
             prev = q;
@@ -270,8 +322,20 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
     }
 
     /// Traces one half from `seed` along `dir`; `sign` is +1 forward and −1
-    /// backward (arc coordinates of the backward half are negative).
-    fn trace_half(&mut self, seed: Vec3, dir: Vec3, sign: Real, path: u32, budget: Real) -> Half {
+    /// backward (arc coordinates of the backward half are negative). Its
+    /// segments go into `current` (which may hold the other half), its
+    /// counters into `stats`; with `log`, what it would have to see again
+    /// with the other half present (see [`SpeculationLog`]).
+    #[allow(clippy::too_many_arguments)]
+    fn trace_half<I: SegmentIndex>(
+        &self,
+        current: &mut I,
+        stats: &mut PlacementStats,
+        (seed, dir, sign): (Vec3, Vec3, Real),
+        path: u32,
+        budget: Real,
+        mut log: Option<&mut SpeculationLog>,
+    ) -> Half {
         let p = self.params;
         let mut half = Half {
             points: Vec::new(),
@@ -287,23 +351,33 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         let domain_inside = |q: Vec3| self.domain.inside(q);
         loop {
             if half.length >= budget {
-                self.stats.ends.max_length += 1;
+                stats.ends.max_length += 1;
                 break;
+            }
+            if let Some(log) = &mut log {
+                log.steps.push((half.length, h));
             }
             let h_now = h.min(budget - half.length);
             let result = rk4_step(self.df, &domain_inside, x, d, h_now)
                 .map_err(Refusal::Step)
                 .and_then(|step| {
-                    self.check_step((x, tx, half.length), &step, (sign, path), &mut new_points)
-                        .map(|()| step)
+                    self.check_step(
+                        current,
+                        (x, tx, half.length),
+                        &step,
+                        (sign, path),
+                        &mut new_points,
+                        &mut log,
+                    )
+                    .map(|()| step)
                 });
             match result {
                 Ok(step) => {
-                    self.stats.integration_steps += 1;
+                    stats.integration_steps += 1;
                     let mut prev = x;
                     let mut prev_s = half.length;
                     for &(q, s) in &new_points {
-                        self.current.insert(SegmentRecord {
+                        current.insert(SegmentRecord {
                             a: prev,
                             b: q,
                             path,
@@ -322,13 +396,13 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
                     x = step.end;
                 }
                 Err(why) => {
-                    self.stats.refused_steps += 1;
+                    stats.refused_steps += 1;
                     if retries > 0 {
                         retries -= 1;
                         h *= 0.5;
                         continue;
                     }
-                    let e = &mut self.stats.ends;
+                    let e = &mut stats.ends;
                     match why {
                         Refusal::Step(StepFailure::Outside) => e.left_solid += 1,
                         Refusal::Step(StepFailure::Degenerate) => e.degenerate += 1,
@@ -341,28 +415,115 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         }
         half
     }
+}
 
-    /// Traces a full path from `seed`, or says why the seed was refused.
-    fn trace(&mut self, seed: Vec3, path: u32) -> Option<(Streamline, Vec<Vec3>)> {
-        let p = self.params;
-        if !self.domain.inside(seed) {
+impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
+    /// The seed's direction if a path may start at `seed`; otherwise counts
+    /// why not.
+    fn admit(&mut self, seed: Vec3) -> Option<Vec3> {
+        let ctx = &self.ctx;
+        if !ctx.domain.inside(seed) {
             self.stats.seeds_outside += 1;
             return None;
         }
-        if self
+        if ctx
             .placed
-            .any_within(seed, seed, p.seed_clearance(), &|_| true)
+            .any_within(seed, seed, ctx.params.seed_clearance(), &|_| true)
         {
             self.stats.seeds_too_close += 1;
             return None;
         }
-        let Some(dir) = self.df.seed_direction(seed) else {
+        let dir = ctx.df.seed_direction(seed);
+        if dir.is_none() {
             self.stats.seeds_degenerate += 1;
-            return None;
-        };
+        }
+        dir
+    }
+
+    /// Traces a full path from `seed`, or says why the seed was refused:
+    /// the forward half, then the backward half beside it.
+    fn trace(&mut self, seed: Vec3, path: u32) -> Option<(Streamline, Vec<Vec3>)> {
+        let dir = self.admit(seed)?;
+        let max = self.ctx.params.max_path_length();
         self.current.clear();
-        let fwd = self.trace_half(seed, dir, 1.0, path, p.max_path_length());
-        let bwd = self.trace_half(seed, -dir, -1.0, path, p.max_path_length() - fwd.length);
+        let (ctx, cur, stats) = (&self.ctx, &mut self.current, &mut self.stats);
+        let fwd = ctx.trace_half(cur, stats, (seed, dir, 1.0), path, max, None);
+        let bwd = ctx.trace_half(cur, stats, (seed, -dir, -1.0), path, max - fwd.length, None);
+        self.join(seed, dir, fwd, bwd)
+    }
+
+    /// The path of [`Placer::trace`], bit for bit, with its two halves
+    /// traced at once (`rayon::join`).
+    ///
+    /// The forward half never sees the backward one, so it is traced as in
+    /// [`Placer::trace`]. The backward half is traced into its own index,
+    /// without the forward half's segments and with the whole
+    /// `max_path_length` as budget, and logs every near-self query that
+    /// found nothing and every step's length and step size
+    /// ([`SpeculationLog`]). It would have been traced the same way beside
+    /// the forward half unless one of those queries hits a forward segment
+    /// under the same arc filter, or one of its steps was longer than what
+    /// the real budget (`max_path_length` − forward length) leaves — then
+    /// it is traced again, sequentially, and its first counters are
+    /// dropped. Either way the path and the counters equal
+    /// [`Placer::trace`]'s.
+    fn trace_parallel(&mut self, seed: Vec3, path: u32) -> Option<(Streamline, Vec<Vec3>)>
+    where
+        P: Sync,
+        I: Send + Sync,
+    {
+        let dir = self.admit(seed)?;
+        let max = self.ctx.params.max_path_length();
+        self.current.clear();
+        self.current_bwd.clear();
+        self.log.clear();
+        let ctx = &self.ctx;
+        let (cur, cur_bwd, log) = (&mut self.current, &mut self.current_bwd, &mut self.log);
+        let ((fwd, fwd_stats), (bwd, bwd_stats)) = rayon::join(
+            || {
+                let mut st = PlacementStats::default();
+                let h = ctx.trace_half(cur, &mut st, (seed, dir, 1.0), path, max, None);
+                (h, st)
+            },
+            || {
+                let mut st = PlacementStats::default();
+                let h = ctx.trace_half(cur_bwd, &mut st, (seed, -dir, -1.0), path, max, Some(log));
+                (h, st)
+            },
+        );
+        self.stats.absorb_trace(&fwd_stats);
+        let budget = max - fwd.length;
+        let self_gap = ctx.params.self_gap();
+        let d_term = ctx.params.d_term();
+        let over_budget = self.log.steps.iter().any(|&(len, h)| h > budget - len);
+        let sees_fwd = || {
+            self.log.near_self_misses.iter().any(|&(a, b, ga, gb)| {
+                self.current.any_within(a, b, d_term, &|r: &SegmentRecord| {
+                    arc_gap(r.arc_a, r.arc_b, ga, gb) > self_gap
+                })
+            })
+        };
+        let bwd = if over_budget || sees_fwd() {
+            self.retraced += 1;
+            let (ctx, cur, stats) = (&self.ctx, &mut self.current, &mut self.stats);
+            ctx.trace_half(cur, stats, (seed, -dir, -1.0), path, budget, None)
+        } else {
+            self.stats.absorb_trace(&bwd_stats);
+            bwd
+        };
+        self.join(seed, dir, fwd, bwd)
+    }
+
+    /// Joins the two halves traced from `seed` into a path and its seeds,
+    /// or drops it if it is too short.
+    fn join(
+        &mut self,
+        seed: Vec3,
+        dir: Vec3,
+        fwd: Half,
+        bwd: Half,
+    ) -> Option<(Streamline, Vec<Vec3>)> {
+        let p = self.ctx.params;
         let length = fwd.length + bwd.length;
         if length < p.l_min() || length == 0.0 {
             self.stats.paths_too_short += 1;
@@ -402,21 +563,14 @@ pub fn place(
         ProximityKind::Grid => {
             let cell = grid_cell(params);
             let placed = GridIndex::new(cell);
-            place_with(
-                df,
-                params,
-                placed,
-                Vec::new(),
-                initial_seeds,
-                progress,
-                || GridIndex::new(cell),
-            )
+            place_with(df, params, placed, initial_seeds, progress, || {
+                GridIndex::new(cell)
+            })
         }
         ProximityKind::KdTree => place_with(
             df,
             params,
             KdIndex::new(),
-            Vec::new(),
             initial_seeds,
             progress,
             KdIndex::new,
@@ -441,7 +595,8 @@ pub fn grid_cell(params: &PlanParams) -> Real {
 /// [`SeedOrder::NewestFirst`], the first under the other orders). New
 /// paths are inserted into `placed` with ids counted from 0 in the order
 /// returned. The index of the path being traced is always a
-/// [`GridIndex`].
+/// [`GridIndex`]. Unlike [`place`], it traces on the calling thread alone
+/// (`placed` need not be `Sync`).
 pub fn place_around<P: SegmentIndex>(
     df: &DirectionField<'_>,
     params: &PlanParams,
@@ -451,7 +606,7 @@ pub fn place_around<P: SegmentIndex>(
     progress: &mut dyn FnMut(Progress),
 ) -> (Vec<Streamline>, PlacementStats, P) {
     let cell = grid_cell(params);
-    place_with_index(
+    let done = place_with_index(
         df,
         params,
         placed,
@@ -459,51 +614,71 @@ pub fn place_around<P: SegmentIndex>(
         initial_seeds,
         progress,
         || GridIndex::new(cell),
-    )
+        Placer::trace,
+    );
+    (done.lines, done.stats, done.placed)
 }
 
-fn place_with<P: SegmentIndex, I: SegmentIndex>(
+/// [`place_with_index`] into an empty part, with the two halves of each
+/// path traced at once when rayon's current pool has more than one thread
+/// ([`Placer::trace_parallel`]; the plan is the same either way).
+fn place_with<P: SegmentIndex + Sync, I: SegmentIndex + Send + Sync>(
     df: &DirectionField<'_>,
     params: &PlanParams,
     placed: P,
-    path_seeds: Vec<Vec<Vec3>>,
     initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
     new_index: impl Fn() -> I,
 ) -> (Vec<Streamline>, PlacementStats) {
-    let (lines, stats, _) = place_with_index(
+    let trace = if rayon::current_num_threads() > 1 {
+        Placer::trace_parallel
+    } else {
+        Placer::trace
+    };
+    let done = place_with_index(
         df,
         params,
         placed,
-        path_seeds,
+        Vec::new(),
         initial_seeds,
         progress,
         new_index,
+        trace,
     );
-    (lines, stats)
+    (done.lines, done.stats)
 }
 
-fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
-    df: &DirectionField<'_>,
-    params: &PlanParams,
+/// A path traced from a seed with a given id, and its seeds.
+type TraceFn<'a, P, I> = fn(&mut Placer<'a, P, I>, Vec3, u32) -> Option<(Streamline, Vec<Vec3>)>;
+
+#[allow(clippy::too_many_arguments)]
+fn place_with_index<'a, P: SegmentIndex, I: SegmentIndex>(
+    df: &'a DirectionField<'a>,
+    params: &'a PlanParams,
     placed: P,
     path_seeds: Vec<Vec<Vec3>>,
     mut initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
     new_index: impl Fn() -> I,
-) -> (Vec<Streamline>, PlacementStats, P) {
+    trace: TraceFn<'a, P, I>,
+) -> Placed<P> {
     crate::seed::sort_canonical(&mut initial_seeds);
     let initial_total = initial_seeds.len();
     let mut placer = Placer {
-        df,
-        params,
-        domain: Domain {
-            field: df.field(),
-            inset: params.boundary_inset(),
+        ctx: Context {
+            df,
+            params,
+            domain: Domain {
+                field: df.field(),
+                inset: params.boundary_inset(),
+            },
+            placed,
         },
-        placed,
         current: new_index(),
+        current_bwd: new_index(),
+        log: SpeculationLog::default(),
         stats: PlacementStats::default(),
+        retraced: 0,
     };
     let mut queue = SeedQueue::new(params.seed_order(), initial_seeds);
     for seeds in path_seeds {
@@ -515,9 +690,9 @@ fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
         placer.stats.seeds_considered += 1;
         initial_done += usize::from(initial);
         let id = u32::try_from(lines.len()).unwrap_or(u32::MAX);
-        if let Some((line, seeds)) = placer.trace(seed, id) {
+        if let Some((line, seeds)) = trace(&mut placer, seed, id) {
             for w in line.points.windows(2) {
-                placer.placed.insert(SegmentRecord {
+                placer.ctx.placed.insert(SegmentRecord {
                     a: w[0],
                     b: w[1],
                     path: id,
@@ -541,7 +716,23 @@ fn place_with_index<P: SegmentIndex, I: SegmentIndex>(
             });
         }
     }
-    (lines, placer.stats, placer.placed)
+    Placed {
+        lines,
+        stats: placer.stats,
+        placed: placer.ctx.placed,
+        retraced: placer.retraced,
+    }
+}
+
+/// What [`place_with_index`] returns.
+struct Placed<P> {
+    lines: Vec<Streamline>,
+    stats: PlacementStats,
+    placed: P,
+    /// Backward halves traced twice (see [`Placer::trace_parallel`]);
+    /// read by the tests.
+    #[cfg_attr(not(test), expect(dead_code))]
+    retraced: usize,
 }
 
 #[cfg(test)]
@@ -593,6 +784,107 @@ mod tests {
         let kd = place(&df, &PlanParams::new(cfg).unwrap(), seeds, &mut |_| {});
         assert_eq!(grid.0, kd.0, "grid and k-d tree placements differ");
         grid
+    }
+
+    /// Places `seeds` in `field` with both halves of each path traced one
+    /// after the other and at once (on a two-thread pool); the two must
+    /// agree bit for bit. Returns the plan and the number of backward
+    /// halves traced twice.
+    fn sequential_and_parallel(
+        field: &OrientationField,
+        params: &PlanParams,
+        seeds: Vec<Vec3>,
+    ) -> (Vec<Streamline>, PlacementStats, usize) {
+        fn run<'a>(
+            df: &'a DirectionField<'a>,
+            params: &'a PlanParams,
+            seeds: Vec<Vec3>,
+            trace: TraceFn<'a, GridIndex, GridIndex>,
+        ) -> Placed<GridIndex> {
+            let cell = grid_cell(params);
+            place_with_index(
+                df,
+                params,
+                GridIndex::new(cell),
+                Vec::new(),
+                seeds,
+                &mut |_| {},
+                || GridIndex::new(cell),
+                trace,
+            )
+        }
+        let df = DirectionField::new(field);
+        let seq = run(&df, params, seeds.clone(), Placer::trace);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let par = pool.install(|| run(&df, params, seeds, Placer::trace_parallel));
+        assert_eq!(seq.retraced, 0);
+        assert!(!seq.lines.is_empty());
+        assert_eq!(seq.lines, par.lines, "paths differ");
+        assert_eq!(seq.stats, par.stats, "counters differ");
+        (par.lines, par.stats, par.retraced)
+    }
+
+    #[test]
+    fn parallel_halves_give_the_sequential_plan_on_a_vortex() {
+        let f = vortex();
+        let seeds = crate::seed::element_centres(&f);
+        let (_, stats, _) = sequential_and_parallel(&f, &PlanParams::default(), seeds);
+        assert!(stats.ends.near_self > 0, "{stats:?}");
+    }
+
+    #[test]
+    fn parallel_halves_retrace_a_closed_orbit() {
+        // The two halves of an orbit meet each other: the backward half,
+        // traced without the forward one, must be traced again.
+        let f = vortex();
+        let seed = Vec3::new(6.0, 4.0, 0.5);
+        let (lines, stats, retraced) =
+            sequential_and_parallel(&f, &PlanParams::default(), vec![seed]);
+        // The first path is the orbit; the budget never bites here.
+        assert!(lines[0].length > 10.0, "{}", lines[0].length);
+        assert!(stats.ends.near_self >= 1, "{stats:?}");
+        assert_eq!(stats.ends.max_length, 0, "{stats:?}");
+        assert!(retraced >= 1);
+    }
+
+    #[test]
+    fn parallel_halves_respect_a_biting_length_budget() {
+        // 20 mm straight roads capped at 6 mm: the forward half takes 6 mm
+        // from the middle seeds and leaves the backward half nothing; from
+        // seeds near the left end the forward half stops at 6 mm too.
+        let f = block(10, 2, 1, 2.0, Vec3::X);
+        let cfg = crate::PlanConfig {
+            max_path_length: 6.0,
+            l_min: 1.0,
+            ..Default::default()
+        };
+        let params = PlanParams::new(cfg).unwrap();
+        let seeds = crate::seed::element_centres(&f);
+        let (lines, stats, retraced) = sequential_and_parallel(&f, &params, seeds);
+        assert!(stats.ends.max_length > 0, "{stats:?}");
+        assert!(retraced > 0, "the budget never bit: {stats:?}");
+        assert!(lines.iter().all(|l| l.length <= 6.0 + 1e-9));
+        // A budget that bites in the middle of the backward half.
+        let cfg = crate::PlanConfig {
+            max_path_length: 13.0,
+            l_min: 1.0,
+            ..Default::default()
+        };
+        let params = PlanParams::new(cfg).unwrap();
+        let seeds = crate::seed::element_centres(&f);
+        let (_, stats, retraced) = sequential_and_parallel(&f, &params, seeds);
+        assert!(stats.ends.max_length > 0 && retraced > 0, "{stats:?}");
+    }
+
+    #[test]
+    fn parallel_halves_give_the_sequential_plan_in_3d() {
+        let f = crate::cases::bench3d(16, 8, 6, 0.5).unwrap();
+        let seeds = crate::seed::element_centres(&f);
+        let (lines, _, _) = sequential_and_parallel(&f, &PlanParams::default(), seeds);
+        assert!(lines.len() > 20, "{} paths", lines.len());
     }
 
     #[test]

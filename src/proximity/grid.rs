@@ -122,8 +122,9 @@ impl SegmentIndex for GridIndex {
         keep: &dyn Fn(&SegmentRecord) -> bool,
     ) -> bool {
         let r_sq = radius * radius;
+        // The filter first: it is cheaper than the exact distance.
         self.for_each_candidate(a, b, radius, |_, s| {
-            s.distance_sq_to(a, b) < r_sq && keep(s)
+            keep(s) && s.distance_sq_to(a, b) < r_sq
         })
     }
 
@@ -139,9 +140,11 @@ impl SegmentIndex for GridIndex {
         // A segment spanning several cells is met once per cell: keep ids.
         let mut hits: Vec<(u32, Real)> = Vec::new();
         self.for_each_candidate(a, b, radius, |i, s| {
-            let d = s.distance_sq_to(a, b);
-            if d < r_sq && keep(s) {
-                hits.push((i, d));
+            if keep(s) {
+                let d = s.distance_sq_to(a, b);
+                if d < r_sq {
+                    hits.push((i, d));
+                }
             }
             false
         });

@@ -177,6 +177,12 @@ struct PlanArgs {
     /// at Table 1).
     #[arg(long, value_name = "MM")]
     baseline_spacing: Option<f64>,
+    /// Threads for planning and metrics: 0 for one per core (or
+    /// RAYON_NUM_THREADS), 1 for the sequential planner. The plan is the
+    /// same bit for bit whatever the count (docs/benchmarks.md, "Both
+    /// cores").
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    threads: usize,
     /// Print nothing but errors.
     #[arg(long, short)]
     quiet: bool,
@@ -397,6 +403,11 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build_global()
+        .context("starting the worker threads")
+        .code(EXIT_FAILURE)?;
     let loaded = load(&args.input).code(EXIT_INPUT)?;
     let Loaded { params, field, .. } = &loaded;
     let bar = if args.quiet {
@@ -451,6 +462,7 @@ fn cmd_plan(args: PlanArgs) -> std::result::Result<(), Failure> {
         "plan": loaded.config.plan,
         "metrics_settings": loaded.config.metrics,
         "plan_seconds": plan_seconds,
+        "threads": rayon::current_num_threads(),
         "stats": result.stats,
         "metrics": figures.as_ref().map(|f| &f.1),
         "spacing_before_linearization": figures.as_ref().map(|f| json!({
