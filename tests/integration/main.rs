@@ -15,6 +15,7 @@ mod python_producer;
 mod replan_parity;
 mod serial;
 mod soak;
+mod threads;
 mod upload;
 mod util;
 mod vtk_python;
