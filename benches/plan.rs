@@ -1,7 +1,9 @@
 //! Plan time of the whole pipeline (node mapping, placement,
 //! linearisation) on named fixtures, with throughput in integration steps.
 //!
-//! Run: `cargo bench --bench plan`. Figures: docs/benchmarks.md.
+//! Run: `cargo bench --bench plan`; the group "throughput" alone (the
+//! `bench3d` plan on 1 and on 2 threads, same run) with `cargo bench
+//! --bench plan -- throughput`. Figures: docs/benchmarks.md.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::time::Duration;
@@ -41,5 +43,46 @@ fn bench_plan(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_plan);
+/// The 3-D benchmark plan on one thread (the sequential planner, the
+/// baseline) and on two, in the same run. Criterion reports integration
+/// steps per second; the printed path length per second is the length
+/// printed here over the median time (the plans are identical, so both
+/// counts are the same for every thread count, which this checks).
+fn bench_throughput(c: &mut Criterion) {
+    let params = PlanParams::default();
+    let field = cases::bench3d(120, 60, 20, 0.5).expect("bench3d");
+    let mut group = c.benchmark_group("throughput");
+    group.sample_size(10);
+    group.warm_up_time(Duration::from_secs(1));
+    group.measurement_time(Duration::from_secs(30));
+    let mut reference = None;
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool");
+        let plan = pool.install(|| plan::plan(&field, &params));
+        let steps = plan.stats.integration_steps;
+        let printed_mm: f64 = plan
+            .paths
+            .iter()
+            .map(|p| p.windows(2).map(|w| (w[1] - w[0]).length()).sum::<f64>())
+            .sum();
+        match &reference {
+            None => reference = Some(plan),
+            Some(r) => assert!(*r == plan, "the plan on {threads} threads differs"),
+        }
+        eprintln!(
+            "throughput/bench3d-120x60x20/{threads}-thread: {steps} integration steps, \
+             {printed_mm:.1} mm printed path per plan"
+        );
+        group.throughput(Throughput::Elements(steps as u64));
+        group.bench_function(format!("bench3d-120x60x20/{threads}-thread"), |b| {
+            b.iter(|| pool.install(|| plan::plan(&field, &params)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_plan, bench_throughput);
 criterion_main!(benches);

@@ -22,7 +22,10 @@ fn same_on_any_thread_count(field: &OrientationField, params: &PlanParams) -> Pl
     for k in [2, 3] {
         let many = plan_on(k, field, params);
         assert_eq!(one.stats, many.stats, "counters on {k} threads");
-        assert_eq!(one.streamlines, many.streamlines, "streamlines on {k} threads");
+        assert_eq!(
+            one.streamlines, many.streamlines,
+            "streamlines on {k} threads"
+        );
         assert_eq!(one.paths, many.paths, "paths on {k} threads");
     }
     one
@@ -83,8 +86,17 @@ fn plan_threads_flag_gives_the_same_paths() {
         let out = vdpg(
             &dir,
             &[
-                "plan", "--case", "mbb-beam", "--no-metrics", "-q", "--threads", t, "--paths",
-                &paths, "--summary", &summary,
+                "plan",
+                "--case",
+                "mbb-beam",
+                "--no-metrics",
+                "-q",
+                "--threads",
+                t,
+                "--paths",
+                &paths,
+                "--summary",
+                &summary,
             ],
         );
         assert!(out.status.success(), "{}", text(&out));
