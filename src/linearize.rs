@@ -91,41 +91,59 @@ pub fn linearize_frozen(
     let d_lin_sq = d_lin * d_lin;
     let clearance_sq = clearance * clearance;
     let mut out = Vec::with_capacity(lines.len());
-    // Per piece of the current path: ids of the segments near it, in
-    // `original` (even) or `done` (odd: 2·id + 1).
-    let mut near: Vec<Vec<u32>> = Vec::new();
-    let mut ids: Vec<u32> = Vec::new();
+    let frozen_of = |k: usize| {
+        frozen
+            .get(k)
+            .and_then(Option::as_ref)
+            .filter(|f| f.start < f.end && f.end < lines[k].len() && f.chords.len() >= 2)
+    };
+    // Every point of a chord whose vertices lie within d_lin of it is
+    // within d_lin of the original polyline between them (the polyline
+    // crosses the chord's normal plane there, at a distance from the chord
+    // no larger than its vertices'). So the only pieces of other paths that
+    // can come within `clearance` of the chord lie within `clearance +
+    // d_lin` of a piece of the polyline it spans: collect those once per
+    // piece, and test chords against them alone.
+    let reach = clearance + d_lin + 1e-9;
+    // Per line of `range` and piece: the ids (as `2·id`, see `take`) of
+    // the later lines' original pieces near it. They depend on the
+    // original geometry alone, so the next batch is gathered on another
+    // thread while this one's chords are chosen (same lists, same plan).
+    let gather = |range: std::ops::Range<usize>| -> Vec<Vec<Vec<u32>>> {
+        range
+            .map(|k| {
+                let (line, k32, f) = (&lines[k], k as u32, frozen_of(k));
+                let later = |r: &SegmentRecord| r.path > k32;
+                let mut ids = Vec::new();
+                line.windows(2)
+                    .enumerate()
+                    .map(|(s, w)| {
+                        if f.is_some_and(|f| s >= f.start && s < f.end) {
+                            return Vec::new();
+                        }
+                        ids.clear();
+                        original.all_within_ids(w[0], w[1], reach, &later, &mut ids);
+                        ids.iter().map(|&i| 2 * i).collect()
+                    })
+                    .collect()
+            })
+            .collect()
+    };
     // Neighbouring pieces share most of their neighbours: keep each once,
     // with a stamp per id (the stamp of the chord start that took it).
     let mut stamp_orig: Vec<u32> = vec![0; original.len()];
     let mut stamp_done: Vec<u32> = Vec::new();
     let mut stamp = 0u32;
     let mut candidates: Vec<Candidate> = Vec::new();
-    for (k, line) in lines.iter().enumerate() {
-        let k32 = k as u32;
-        let later = |r: &SegmentRecord| r.path > k32;
+    let mut ids: Vec<u32> = Vec::new();
+    let mut process = |k: usize, mut near: Vec<Vec<u32>>| {
+        let (line, k32, frozen) = (&lines[k], k as u32, frozen_of(k));
         let other = |r: &SegmentRecord| r.path != k32;
-        let frozen = frozen
-            .get(k)
-            .and_then(Option::as_ref)
-            .filter(|f| f.start < f.end && f.end < line.len() && f.chords.len() >= 2);
-        // Every point of a chord whose vertices lie within d_lin of it is
-        // within d_lin of the original polyline between them (the polyline
-        // crosses the chord's normal plane there, at a distance from the
-        // chord no larger than its vertices'). So the only pieces of other
-        // paths that can come within `clearance` of the chord lie within
-        // `clearance + d_lin` of a piece of the polyline it spans: collect
-        // those once per piece, and test chords against them alone.
-        let reach = clearance + d_lin + 1e-9;
-        near.resize_with(line.len().saturating_sub(1), Vec::new);
+        // Per piece: ids near it in `original` (even) or `done` (odd).
         for (s, w) in line.windows(2).enumerate() {
-            near[s].clear();
             if frozen.is_some_and(|f| s >= f.start && s < f.end) {
                 continue;
             }
-            ids.clear();
-            original.all_within_ids(w[0], w[1], reach, &later, &mut ids);
-            near[s].extend(ids.iter().map(|&i| 2 * i));
             ids.clear();
             done.all_within_ids(w[0], w[1], reach, &other, &mut ids);
             near[s].extend(ids.iter().map(|&i| 2 * i + 1));
@@ -194,6 +212,23 @@ pub fn linearize_frozen(
             done.insert(record(w[0], w[1], k));
         }
         out.push(kept);
+    };
+    const BATCH: usize = 256;
+    let mut next = gather(0..BATCH.min(lines.len()));
+    let mut k0 = 0;
+    while k0 < lines.len() {
+        let k1 = (k0 + BATCH).min(lines.len());
+        let this = std::mem::take(&mut next);
+        let (n, ()) = rayon::join(
+            || gather(k1..(k1 + BATCH).min(lines.len())),
+            || {
+                for (k, near) in (k0..k1).zip(this) {
+                    process(k, near);
+                }
+            },
+        );
+        next = n;
+        k0 = k1;
     }
     out
 }
