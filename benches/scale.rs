@@ -8,7 +8,10 @@
 //! (replans of small changes: the median of 3). Run:
 //! `cargo bench --bench scale` (scales 1 and 8, then the replan table on 8),
 //! `VDPG_SCALES=1,8,64` for the 64× point, `VDPG_REPLAN_SCALE=0` to skip
-//! the replan table. Figures: docs/scale.md.
+//! the replan table, `VDPG_SEQUENCE_SCALE=0` to skip the sequence of ten
+//! 1 % changes (at scale 1 by default) whose final plan is compared with a
+//! full plan (quality of cutting over generations). Figures:
+//! docs/scale.md and docs/incremental.md.
 
 use std::process::Command;
 use std::time::Instant;
@@ -69,6 +72,11 @@ fn child_plan(scale: usize) {
 /// The field with a compact box of about `fraction` of the elements turned
 /// by 20° about z (as benches/replan.rs).
 fn perturbed(field: &OrientationField, fraction: Real) -> OrientationField {
+    perturbed_at(field, fraction, [0.4, 0.5, 0.5])
+}
+
+/// [`perturbed`] with the box centred at `centre` (fractions of the grid).
+fn perturbed_at(field: &OrientationField, fraction: Real, centre: [Real; 3]) -> OrientationField {
     let g = *field.grid();
     let dims = g.dims();
     let n = g.element_count() as Real;
@@ -82,7 +90,6 @@ fn perturbed(field: &OrientationField, fraction: Real) -> OrientationField {
             .expect("the whole grid holds every fraction <= 1");
         side[a] += 1;
     }
-    let centre = [0.4, 0.5, 0.5];
     let lo: [usize; 3] = std::array::from_fn(|a| {
         let c = (centre[a] * dims[a] as Real) as usize;
         c.saturating_sub(side[a] / 2).min(dims[a] - side[a])
@@ -155,10 +162,73 @@ fn child_replan(scale: usize) {
     }
 }
 
+/// A sequence of 10 generations at `scale`, each turning another 1 % box
+/// (the turns add up), replanned incrementally from the first plan; then
+/// the figures of the final plan against a full plan of the final field.
+fn child_sequence(scale: usize) {
+    use vdpg::metrics::{compute, MetricsConfig};
+    let mut f = field(scale);
+    let params = vdpg::PlanParams::default();
+    let mut state = PlanState::new(f.clone(), params.clone());
+    let (tol, options) = (ChangeTolerances::default(), ReplanOptions::default());
+    let mut total = 0.0;
+    for k in 0..10 {
+        let centre = [
+            0.15 + 0.07 * ((k * 37) % 11) as Real,
+            0.2 + 0.1 * ((k * 13) % 7) as Real,
+            0.5,
+        ];
+        f = perturbed_at(&f, 0.01, centre);
+        let t = Instant::now();
+        let d = state.replan(&f, &tol, &options).expect("replan");
+        let secs = t.elapsed().as_secs_f64();
+        total += secs;
+        println!(
+            "  generation {:2}: {:.3} s, {} removed, {} added, {} paths{}",
+            k + 1,
+            secs,
+            d.removed.len(),
+            d.added.len(),
+            state.len(),
+            if d.full {
+                ", full"
+            } else if d.stats.trimmed {
+                ", cut"
+            } else {
+                ", whole"
+            }
+        );
+    }
+    let t = Instant::now();
+    let full = plan::plan(&f, &params);
+    let full_secs = t.elapsed().as_secs_f64();
+    let cfg = MetricsConfig::default();
+    for (name, paths, secs) in [
+        ("incremental", state.plan().paths, total / 10.0),
+        ("full", full.paths, full_secs),
+    ] {
+        let m = compute(&f, &paths, &cfg).expect("metrics");
+        println!(
+            "  {name:>11}: {} paths, coverage {:.4}, overlap {:.4}, over-deposition {:.4}, \
+             min spacing {:.4}, alignment {:.3}°; {secs:.3} s per plan",
+            m.path_count,
+            m.coverage,
+            m.overlap,
+            m.over_deposition,
+            m.min_spacing.unwrap_or(f64::NAN),
+            m.alignment_error_deg.unwrap_or(f64::NAN),
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--child-plan") {
         child_plan(args[i + 1].parse().expect("scale"));
+        return;
+    }
+    if let Some(i) = args.iter().position(|a| a == "--child-sequence") {
+        child_sequence(args[i + 1].parse().expect("scale"));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--child-replan") {
@@ -177,6 +247,15 @@ fn main() {
             .status()
             .expect("spawn a plan");
         assert!(status.success(), "plan at scale {s} failed");
+    }
+    let sequence_scale = std::env::var("VDPG_SEQUENCE_SCALE").unwrap_or_else(|_| "1".into());
+    if sequence_scale != "0" {
+        println!("sequence of 1 % changes at scale {sequence_scale}:");
+        let status = Command::new(&exe)
+            .args(["--child-sequence", sequence_scale.trim()])
+            .status()
+            .expect("spawn the sequence");
+        assert!(status.success(), "sequence failed");
     }
     let replan_scale = std::env::var("VDPG_REPLAN_SCALE").unwrap_or_else(|_| "8".into());
     if replan_scale != "0" {

@@ -23,33 +23,37 @@
 //!    shape-function interpolation uses a dirty node — and, with a
 //!    `boundary_inset`, the `⌈inset / e⌉`-ring around each flip (the
 //!    admissible region near a point depends on the elements that far).
-//! 4. **Removed paths**: every path whose streamline or linearised polyline
-//!    comes within `margin = max(d_step, d_term)` of a dirty element
-//!    (tested on segment bounding boxes, so a superset).
+//! 4. **Cut paths**: the streamline segments of a path that come within
+//!    `margin = max(d_step, d_term)` of a dirty element are cut away
+//!    (tested on boxes of segment runs, so a superset). When at most
+//!    [`ReplanOptions::trim_below`] of the paths are touched, the runs left
+//!    are kept as pieces (trimmed back to their old chord vertices) and
+//!    extended at their cut ends; otherwise touched paths are removed
+//!    whole.
 //!
 //! **Why that is sufficient.** Everything the placement loop reads from the
 //! field for one path — RK stage points `x + h/2·k`, `x + h·k`, end
 //! tangents, the Hermite samples and the admissible-region checks, for
 //! accepted and refused steps alike — lies within `d_step` of the path's
 //! polyline (every stage is at most one step `h ≤ d_step` from the step's
-//! start). A kept path is farther than `d_step` from every dirty element,
-//! so each of its field evaluations gives bit for bit the value it gave
-//! when the path was traced: it is the path the planner would trace again
-//! from its seed given the same obstacles. The `d_term` part of the margin
-//! removes paths that hug the region, which would otherwise wall new paths
-//! out of it. Spacing is exact: kept paths were `d_term` apart, and new
-//! paths are placed with every kept path's streamline *and* linearised
-//! polyline as obstacles, then linearised against the kept polylines
-//! ([`crate::linearize::linearize_among`]), so no two distinct paths of the
-//! result come closer than `d_term`, before or after linearisation.
+//! start). A kept path, and every segment of a piece, is farther than
+//! `d_step` from every dirty element, so each of its field evaluations
+//! gives bit for bit the value it gave when it was traced: a kept path is
+//! the path the planner would trace again from its seed given the same
+//! obstacles, and a piece is an integral curve of the new field. Ends that
+//! may have stopped at cut-away geometry are re-opened
+//! ([`ReplanOptions::retrace_blocked`]). Spacing is exact: pieces keep
+//! their old chords, and extensions and new paths are placed with every
+//! kept streamline, polyline and chord as obstacles, then linearised
+//! against them ([`crate::linearize::linearize_frozen`]), so no two
+//! distinct paths of the result come closer than `d_term`, before or
+//! after linearisation.
 //!
 //! **What is not guaranteed.** The result is not the plan a full replan
-//! would give: a kept path that ended at `d_term` of a removed path could
-//! now be longer, and new paths fill the gap in another order than a full
-//! run would. With [`ReplanOptions::retrace_blocked`] such paths (an end
-//! within `d_term + d_step` of a removed path) are removed too and the gap
-//! is refilled around them; the parity test and `docs/incremental.md`
-//! measure both choices.
+//! would give: new paths fill the gap in another order than a full run
+//! would, and extensions start where their pieces end rather than at
+//! `d_sep` from a neighbour; `docs/incremental.md` measures the
+//! difference.
 //!
 //! **Tolerances and drift.** Elements below the tolerances keep their
 //! *reference* values (the values the paths were traced with), so changes
@@ -67,7 +71,7 @@
 //! kept paths are found through a per-element list of the paths near each
 //! element, and enter the placement's proximity index only when a query
 //! comes near them ([`ReplanStats::obstacle_paths`] counts them). The gap
-//! to refill is the dirty elements and the elements the removed paths
+//! to refill is the dirty elements and the elements the cut-away segments
 //! passed through; its solid element centres and the hexagon seeds of kept
 //! paths that fall in it are the only seeds.
 //!
@@ -168,10 +172,11 @@ impl ChangeTolerances {
 /// Options of [`PlanState::replan`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReplanOptions {
-    /// Also remove kept paths with an end within `d_term + d_step` of a
-    /// removed path (they may have ended because of it) and refill the gap
-    /// around them. Default on: measured closer to a full replan
-    /// (docs/incremental.md).
+    /// Re-open kept paths with an end within `d_term + d_step` of a
+    /// cut-away segment (they may have ended because of it): extend them
+    /// there, or remove them and refill around them (see
+    /// [`ReplanOptions::extend_blocked`]). Default on: measured closer to a
+    /// full replan (docs/incremental.md).
     pub retrace_blocked: bool,
     /// Plan the whole field afresh ([`PlanState::replace`]) when more than
     /// this fraction of the solid elements changed: a large change costs an
@@ -190,7 +195,7 @@ pub struct ReplanOptions {
     /// at most this share of the plan's paths comes near the change;
     /// above it every such path is removed whole and blocked paths are
     /// retraced, which keeps a plan that is mostly replanned anyway closer
-    /// to a full plan (docs/incremental.md, "Cutting or removing").
+    /// to a full plan (docs/incremental.md, "The rule", step 5).
     pub trim_below: Real,
 }
 
@@ -749,10 +754,7 @@ impl PlanState {
 
         // The gap: dirty elements and the elements the cut-away segments
         // passed through.
-        let mut removed_ids = Vec::with_capacity(removed_slots.len());
-        for &s in &removed_slots {
-            removed_ids.push(self.unstore(s).id);
-        }
+        let mut removed_ids = self.unstore_all(&removed_slots);
         removed_ids.sort_unstable();
         let cut_lines: Vec<&[Vec3]> = cut_away.iter().map(|w| w.as_slice()).collect();
         for e in self.elements_near(&cut_lines, 0.0) {
@@ -880,15 +882,31 @@ impl PlanState {
         Ok(id)
     }
 
-    fn unstore(&mut self, slot: u32) -> Stored {
-        let stored = self.slots[slot as usize]
-            .take()
-            .expect("a removed slot holds a path");
-        for &e in &stored.elements {
-            self.element_paths[e as usize].retain(|&s| s != slot);
+    /// Removes the paths in `slots` (distinct, set) and returns their ids.
+    /// Each element list they were registered in is filtered once, however
+    /// many of them it held (neighbouring paths share most elements).
+    fn unstore_all(&mut self, slots: &[u32]) -> Vec<PathId> {
+        let mut gone = vec![false; self.slots.len()];
+        let mut touched = vec![false; self.element_paths.len()];
+        let mut elements: Vec<u32> = Vec::new();
+        let mut ids = Vec::with_capacity(slots.len());
+        for &slot in slots {
+            let stored = self.slots[slot as usize]
+                .take()
+                .expect("a removed slot holds a path");
+            gone[slot as usize] = true;
+            for e in stored.elements {
+                if !std::mem::replace(&mut touched[e as usize], true) {
+                    elements.push(e);
+                }
+            }
+            ids.push(stored.id);
+            self.free.push(slot);
         }
-        self.free.push(slot);
-        stored
+        for e in elements {
+            self.element_paths[e as usize].retain(|&s| !gone[s as usize]);
+        }
+        ids
     }
 
     /// Distinct elements whose cube meets the bounding box, grown by
@@ -933,7 +951,21 @@ impl PlanState {
             }
             let mut i = 0;
             while i + 1 < line.len() {
-                let (mut lo, mut hi) = (line[i].min(line[i + 1]), line[i].max(line[i + 1]));
+                let (a, b) = (line[i], line[i + 1]);
+                let len = (b - a).length();
+                if len > extent {
+                    // A long chord: its box would hold far more elements
+                    // than it passes; cover it piece by piece instead.
+                    let pieces = ((len / extent).ceil() as usize).clamp(1, 1 << 20);
+                    for k in 0..pieces {
+                        let p = a.lerp(b, k as Real / pieces as Real);
+                        let q = a.lerp(b, (k + 1) as Real / pieces as Real);
+                        visit(p.min(q), p.max(q));
+                    }
+                    i += 1;
+                    continue;
+                }
+                let (mut lo, mut hi) = (a.min(b), a.max(b));
                 let mut j = i + 1;
                 while j + 1 < line.len() {
                     let (l, h) = (lo.min(line[j + 1]), hi.max(line[j + 1]));
