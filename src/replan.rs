@@ -206,7 +206,7 @@ pub const DEFAULT_TRIM_BELOW: Real = 0.25;
 pub const DEFAULT_MIN_PIECE_SHARE: Real = 0.0;
 
 /// Default of [`ReplanOptions::full_above`].
-pub const DEFAULT_FULL_ABOVE: Real = 0.05;
+pub const DEFAULT_FULL_ABOVE: Real = 0.3;
 
 impl ReplanOptions {
     /// The defaults without the full-plan fallback: every replan is
