@@ -16,6 +16,9 @@
 use std::process::Command;
 use std::time::Instant;
 use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
+mod common;
+
+use common::{perturbed, perturbed_at};
 use vdpg::{cases, plan, OrientationField, Real, Vec3};
 
 /// The bench3d field at `scale` (1, 8, 64: the sides doubled per factor 8).
@@ -69,47 +72,6 @@ fn child_plan(scale: usize) {
     );
 }
 
-/// The field with a compact box of about `fraction` of the elements turned
-/// by 20° about z (as benches/replan.rs).
-fn perturbed(field: &OrientationField, fraction: Real) -> OrientationField {
-    perturbed_at(field, fraction, [0.4, 0.5, 0.5])
-}
-
-/// [`perturbed`] with the box centred at `centre` (fractions of the grid).
-fn perturbed_at(field: &OrientationField, fraction: Real, centre: [Real; 3]) -> OrientationField {
-    let g = *field.grid();
-    let dims = g.dims();
-    let n = g.element_count() as Real;
-    let want = (fraction * n).max(1.0);
-    let s = (want / n).cbrt();
-    let mut side = dims.map(|d| ((d as Real * s).round() as usize).clamp(1, d));
-    while ((side[0] * side[1] * side[2]) as Real) < want {
-        let a = (0..3)
-            .filter(|&a| side[a] < dims[a])
-            .min_by_key(|&a| side[a] * 1000 / dims[a])
-            .expect("the whole grid holds every fraction <= 1");
-        side[a] += 1;
-    }
-    let lo: [usize; 3] = std::array::from_fn(|a| {
-        let c = (centre[a] * dims[a] as Real) as usize;
-        c.saturating_sub(side[a] / 2).min(dims[a] - side[a])
-    });
-    let (sn, cs) = 20f64.to_radians().sin_cos();
-    let o = (0..g.element_count())
-        .map(|i| {
-            let c = g.element_coords(i);
-            let v = field.orientations()[i];
-            if (0..3).all(|a| c[a] >= lo[a] && c[a] < lo[a] + side[a]) {
-                Vec3::new(cs * v.x - sn * v.y, sn * v.x + cs * v.y, v.z)
-            } else {
-                v
-            }
-        })
-        .collect();
-    OrientationField::new(g, field.densities().to_vec(), o, field.solid_threshold())
-        .expect("a rotated valid field is valid")
-}
-
 /// Incremental replans against the changed fraction at `scale`.
 fn child_replan(scale: usize) {
     let f = field(scale);
@@ -125,7 +87,7 @@ fn child_replan(scale: usize) {
     let tol = ChangeTolerances::default();
     let options = ReplanOptions::always_incremental();
     for fraction in [0.001, 0.01, 0.1, 0.5, 1.0] {
-        let next = perturbed(&f, fraction);
+        let next = perturbed(&f, fraction).0;
         let reps = if fraction <= 0.01 { 3 } else { 1 };
         let mut times = Vec::new();
         let mut last = None;
@@ -178,7 +140,7 @@ fn child_sequence(scale: usize) {
             0.2 + 0.1 * ((k * 13) % 7) as Real,
             0.5,
         ];
-        f = perturbed_at(&f, 0.01, centre);
+        f = perturbed_at(&f, 0.01, centre).0;
         let t = Instant::now();
         let d = state.replan(&f, &tol, &options).expect("replan");
         let secs = t.elapsed().as_secs_f64();
