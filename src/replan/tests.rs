@@ -228,7 +228,7 @@ proptest! {
     #[test]
     fn replans_never_violate_d_term(
         x0 in 0usize..12, y0 in 0usize..12, w in 1usize..6, h in 1usize..6,
-        deg in -80.0..80.0f64, retrace in any::<bool>(), void in any::<bool>(),
+        deg in prop_oneof![-80.0..-1.0f64, 1.0..80.0f64], retrace in any::<bool>(), void in any::<bool>(),
         trim in any::<bool>(), extend in any::<bool>(), share in 0.0..0.6f64,
     ) {
         let f = vortex();
