@@ -9,7 +9,7 @@
 //! `--replan full` must send whole plans, each equal to `plan::plan`.
 
 use crate::overload::{reference_gcode, whole_block};
-use crate::pipeline::{status_json, wait_until, Pipeline, RawProducer};
+use crate::pipeline::{wait_until, wait_until_streamer_attached, Pipeline, RawProducer};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
@@ -201,17 +201,7 @@ fn run_series(test: &str, serve_args: &[&str], mut check: impl FnMut(usize, &Com
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
     // The streamer attached (its resync was answered) before the watcher
     // asks for its own: fewer snapshots in the middle of the counts.
-    let start = Instant::now();
-    let mut k = 0;
-    while status_json(&mut p, &format!("s{k}"))["last_sequence"] == 0 {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "streamer never attached\n{}",
-            p.logs()
-        );
-        k += 1;
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_until_streamer_attached(&mut p);
     let mut watcher = Watcher::connect(&p.prefix);
     let (producer, _) = RawProducer::connect(&p.prefix);
     let mut before = 0;

@@ -490,6 +490,22 @@ pub(crate) fn wait_until(
 }
 
 /// `vdpg status --json` run as the child `name`.
+/// Waits (30 s at most) until a streamer is attached: its first resync
+/// answer is a reset, after which `vdpg status` shows a sequence number.
+pub(crate) fn wait_until_streamer_attached(p: &mut Pipeline) {
+    let start = Instant::now();
+    let mut k = 0;
+    while status_json(p, &format!("attach{k}"))["last_sequence"] == 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "streamer never attached\n{}",
+            p.logs()
+        );
+        k += 1;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 pub(crate) fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
     // The daemon may stall up to the backpressure timeout (5 s) on a
     // stopped streamer, on top of planning: wait longer than that.
@@ -531,20 +547,9 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
     let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
     p.spawn("serve", &["serve"]);
     p.spawn("stuck", &["stream", "-o", "stuck.gcode"]);
-    // Wait until the streamer is attached: its first resync answer is a
-    // reset, after which `vdpg status` shows a sequence number.
-    let mut k = 0;
-    let start = Instant::now();
-    while status_json(&mut p, &format!("s{k}"))["last_sequence"] == 0 {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "streamer never attached\n{}",
-            p.logs()
-        );
-        k += 1;
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_until_streamer_attached(&mut p);
     signal(p.pid("stuck"), "STOP");
+    let mut k = 0;
     assert!(
         p.run("publish", &["publish", "--field", "field.json"])
             .success(),
