@@ -630,10 +630,10 @@ impl PlanState {
         let mut pieces: Vec<Piece> = Vec::new();
         let mut cut_away: Vec<[Vec3; 2]> = Vec::new();
         for &s in &touched {
-            let line = &self.slots[s as usize]
+            let stored = self.slots[s as usize]
                 .as_ref()
-                .expect("registered slot is set")
-                .streamline;
+                .expect("registered slot is set");
+            let line = &stored.streamline;
             let taint: Vec<bool> = line
                 .windows(2)
                 .map(|w| self.meets(&dirty, w[0], w[1], self.margin))
@@ -643,9 +643,6 @@ impl PlanState {
                 continue;
             }
             removed_slots.push(s);
-            let stored = self.slots[s as usize]
-                .as_ref()
-                .expect("registered slot is set");
             let vertices = vertex_indices(line, &stored.linear);
             let arc = |lo: usize, hi: usize| -> Real {
                 line[lo..=hi]
