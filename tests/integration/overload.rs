@@ -224,7 +224,13 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
     assert_eq!(s.accepted_generation, 1);
     drop(producer);
     // The daemon serves on: the next generation plans as `vdpg plan` does.
-    std::fs::remove_file(p.dir.join("out.gcode")).unwrap();
+    // The streamer writes generation 1's G-code on its own time: wait for
+    // it before removing it, so the file checked below is generation 2's.
+    let out = p.dir.join("out.gcode");
+    wait_until(&p, "generation 1's G-code", Duration::from_secs(30), || {
+        std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
+    });
+    std::fs::remove_file(&out).unwrap();
     assert!(
         p.run(
             "publish2",
@@ -234,7 +240,6 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
         "{}",
         p.logs()
     );
-    let out = p.dir.join("out.gcode");
     wait_until(&p, "the G-code", Duration::from_secs(30), || {
         std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
     });
