@@ -2,7 +2,9 @@
 //! laid on the planned layers, printed beside the plan, and written as
 //! G-code with the same layer heights.
 
-use crate::util::{scratch_dir, text, vdpg};
+use crate::harness::fixtures::tilted_json;
+use crate::harness::gcode::assert_safe_default;
+use crate::harness::proc::{text, vdpg};
 
 /// Z values of the layer changes (`;Z:` comments) of a vdpg G-code file.
 fn layer_zs(gcode: &str) -> Vec<String> {
@@ -15,7 +17,7 @@ fn layer_zs(gcode: &str) -> Vec<String> {
 
 #[test]
 fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
-    let dir = scratch_dir("baseline_block");
+    let dir = scratch!();
     let out = vdpg(
         &dir,
         &[
@@ -52,8 +54,8 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
     // The same layer Zs in both files, so the comparison is fair.
     let plan = std::fs::read_to_string(dir.join("plan.gcode")).unwrap();
     let base = std::fs::read_to_string(dir.join("base.gcode")).unwrap();
-    crate::gcode_safety::assert_safe_default(&dir.join("plan.gcode"));
-    crate::gcode_safety::assert_safe_default(&dir.join("base.gcode"));
+    assert_safe_default(&dir.join("plan.gcode"));
+    assert_safe_default(&dir.join("base.gcode"));
     let zs = layer_zs(&plan);
     assert!(zs.len() >= 2, "{zs:?}");
     assert_eq!(layer_zs(&base), zs);
@@ -97,7 +99,7 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
 
 #[test]
 fn baseline_gcode_without_compare_skips_its_metrics() {
-    let dir = scratch_dir("baseline_gcode_only");
+    let dir = scratch!();
     let out = vdpg(
         &dir,
         &[
@@ -114,7 +116,7 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
     );
     assert!(out.status.success(), "{}", text(&out));
     assert!(dir.join("out/base.gcode").exists());
-    crate::gcode_safety::assert_safe_default(&dir.join("out/base.gcode"));
+    assert_safe_default(&dir.join("out/base.gcode"));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(summary["baseline"]["metrics"].is_null());
@@ -177,7 +179,7 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
 
 #[test]
 fn export_stl_writes_the_closed_solid() {
-    let dir = scratch_dir("export_stl");
+    let dir = scratch!();
     let out = vdpg(&dir, &["export-stl", "--case", "mbb", "-o", "out/mbb.stl"]);
     assert!(out.status.success(), "{}", text(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -191,7 +193,7 @@ fn export_stl_writes_the_closed_solid() {
 
 #[test]
 fn metrics_offset_flag_explicit_fit_and_bad() {
-    let dir = scratch_dir("metrics_offset");
+    let dir = scratch!();
     let out = vdpg(
         &dir,
         &[
@@ -206,7 +208,7 @@ fn metrics_offset_flag_explicit_fit_and_bad() {
     );
     assert!(out.status.success(), "{}", text(&out));
     let gcode = std::fs::read_to_string(dir.join("b.gcode")).unwrap();
-    crate::gcode_safety::assert_safe_default(&dir.join("b.gcode"));
+    assert_safe_default(&dir.join("b.gcode"));
     let off = vdpg::gcode::emit::read_offset(&gcode).unwrap();
     let run = |extra: &[&str]| -> serde_json::Value {
         let mut args = vec!["metrics", "--case", "block", "--gcode", "b.gcode", "--json"];
@@ -243,16 +245,9 @@ fn metrics_offset_flag_explicit_fit_and_bad() {
 
 #[test]
 fn a_non_planar_plan_has_no_baseline_but_its_other_outputs() {
-    let dir = scratch_dir("baseline_non_planar");
+    let dir = scratch!();
     // A solid block whose orientation climbs at 45° in XZ: paths change Z.
-    let (nx, ny, nz) = (4, 2, 4);
-    let n = nx * ny * nz;
-    let field = format!(
-        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":2.0,"origin":[0,0,0],"densities":[{}],"orientations":[{}]}}"#,
-        vec!["1.0"; n].join(","),
-        vec!["[0.70710678,0.0,0.70710678]"; n].join(",")
-    );
-    std::fs::write(dir.join("tilted.json"), field).unwrap();
+    std::fs::write(dir.join("tilted.json"), tilted_json()).unwrap();
     let out = vdpg(
         &dir,
         &[
@@ -279,7 +274,7 @@ fn a_non_planar_plan_has_no_baseline_but_its_other_outputs() {
 
 #[test]
 fn png_preview_is_a_png_of_the_svgs_size() {
-    let dir = scratch_dir("png_preview");
+    let dir = scratch!();
     let out = vdpg(
         &dir,
         &[

@@ -1,10 +1,12 @@
 //! The `vdpg` binary end to end: outputs, exit codes, error messages.
 
-use crate::util::{block_json, scratch_dir, text, vdpg};
+use crate::harness::fixtures::block_json;
+use crate::harness::gcode::assert_safe_default;
+use crate::harness::proc::{text, vdpg};
 
 #[test]
 fn plan_builtin_mbb_writes_every_output() {
-    let dir = scratch_dir("cli_plan_mbb");
+    let dir = scratch!();
     let out = vdpg(
         &dir,
         &[
@@ -48,7 +50,7 @@ fn plan_builtin_mbb_writes_every_output() {
     );
     assert!(svg.contains("<polyline"));
     let gcode = std::fs::read_to_string(dir.join("out/plan.gcode")).unwrap();
-    crate::gcode_safety::assert_safe_default(&dir.join("out/plan.gcode"));
+    assert_safe_default(&dir.join("out/plan.gcode"));
     assert!(gcode.lines().filter(|l| l.starts_with("G1")).count() > 100);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap())
@@ -101,7 +103,7 @@ fn plan_builtin_mbb_writes_every_output() {
 
 #[test]
 fn plan_reads_a_field_file() {
-    let dir = scratch_dir("cli_field_file");
+    let dir = scratch!();
     std::fs::write(dir.join("f.json"), block_json(4, 2, 1, 2.0, None)).unwrap();
     let out = vdpg(&dir, &["plan", "--field", "f.json", "--paths", "p.json"]);
     assert!(out.status.success(), "{}", text(&out));
@@ -112,7 +114,7 @@ fn plan_reads_a_field_file() {
 
 #[test]
 fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
-    let dir = scratch_dir("cli_bad_inputs");
+    let dir = scratch!();
     let cases: Vec<(&str, String, &[&str], &str)> = vec![
         ("nan.json", block_json(2, 2, 1, 1.0, Some((3, "[1.0,null,0.0]"))), &[], "orientations[3]"),
         ("zero.json", block_json(2, 2, 1, 1.0, Some((1, "[0,0,0]"))), &[], "element 1"),
@@ -157,7 +159,7 @@ fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
 
 #[test]
 fn unwritable_output_fails_with_code_4() {
-    let dir = scratch_dir("cli_unwritable");
+    let dir = scratch!();
     std::fs::write(dir.join("blocker"), "a file, not a folder").unwrap();
     let out = vdpg(
         &dir,
@@ -176,7 +178,7 @@ fn unwritable_output_fails_with_code_4() {
 
 #[test]
 fn optimize_writes_iterations_and_a_plannable_field() {
-    let dir = scratch_dir("cli_optimize");
+    let dir = scratch!();
     let out = vdpg(
         &dir,
         &[

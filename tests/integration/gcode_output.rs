@@ -2,7 +2,9 @@
 //! readable back into the plan's paths and figures, and parsed by an
 //! independent reader (Printrun's `gcoder`) when one is installed.
 
-use crate::util::{scratch_dir, text, vdpg};
+use crate::harness::fixtures::tilted_json;
+use crate::harness::gcode::{assert_safe, volume_of_profile};
+use crate::harness::proc::{text, vdpg};
 use std::path::Path;
 use std::process::Command;
 
@@ -63,7 +65,7 @@ fn trace(gcode: &str) -> Vec<(String, [f64; 4])> {
 
 #[test]
 fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
-    let dir = scratch_dir("gcode_mbb");
+    let dir = scratch!();
     let profile = absolute_e_profile(&dir);
     let out = vdpg(
         &dir,
@@ -88,11 +90,9 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
     assert!(out.status.success(), "{}", text(&out));
     vtk_has_layers_and_ids(&std::fs::read_to_string(dir.join("out/mbb.vtk")).unwrap());
     let gcode = std::fs::read_to_string(dir.join("out/mbb.gcode")).unwrap();
-    crate::gcode_safety::assert_safe(
+    assert_safe(
         &gcode,
-        crate::gcode_safety::volume_of_profile(
-            &std::fs::read_to_string(dir.join(&profile)).unwrap(),
-        ),
+        volume_of_profile(&std::fs::read_to_string(dir.join(&profile)).unwrap()),
     );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap())
@@ -292,16 +292,9 @@ print(json.dumps({"zs": sorted(g.all_zs), "filament": g.filament_length,
 
 #[test]
 fn non_planar_plans_are_refused_but_other_outputs_written() {
-    let dir = scratch_dir("gcode_non_planar");
+    let dir = scratch!();
     // A solid block whose orientation climbs at 45° in XZ: paths change Z.
-    let (nx, ny, nz) = (4, 2, 4);
-    let n = nx * ny * nz;
-    let field = format!(
-        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":2.0,"origin":[0,0,0],"densities":[{}],"orientations":[{}]}}"#,
-        vec!["1.0"; n].join(","),
-        vec!["[0.70710678,0.0,0.70710678]"; n].join(",")
-    );
-    std::fs::write(dir.join("tilted.json"), field).unwrap();
+    std::fs::write(dir.join("tilted.json"), tilted_json()).unwrap();
     let out = vdpg(
         &dir,
         &[
@@ -330,7 +323,7 @@ fn non_planar_plans_are_refused_but_other_outputs_written() {
 
 #[test]
 fn printer_profiles_by_name_and_refusals() {
-    let dir = scratch_dir("gcode_printers");
+    let dir = scratch!();
     let out = vdpg(&dir, &["printers"]);
     assert!(out.status.success(), "{}", text(&out));
     let list = String::from_utf8_lossy(&out.stdout);

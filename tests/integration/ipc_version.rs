@@ -13,9 +13,10 @@
 // ipc/src/wire.rs: only primitives and arrays of them, `#[repr(C)]`).
 #![allow(unsafe_code)]
 
+use crate::harness::rig::IpcPrefix;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
-use vdpg_ipc::transport::{files_of_prefix, Endpoint};
+use vdpg_ipc::transport::Endpoint;
 
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("vdpg.Cell.v1")]
@@ -67,33 +68,15 @@ struct SegmentHeaderV1 {
     reserved: u32,
 }
 
-/// Removes the prefix's files on drop, however the test ends.
-struct Cleanup(String);
-
-impl Drop for Cleanup {
-    fn drop(&mut self) {
-        for f in files_of_prefix(&self.0) {
-            let _ = std::fs::remove_file(f);
-        }
-    }
-}
-
-fn prefix(test: &str) -> (String, Cleanup) {
-    let p = format!("v{}{test}", std::process::id() % 100_000);
-    for f in files_of_prefix(&p) {
-        let _ = std::fs::remove_file(f);
-    }
-    (p.clone(), Cleanup(p))
-}
-
 #[test]
 fn a_version_1_producer_cannot_open_the_current_block_or_segment_service() {
-    let (p, _cleanup) = prefix("v1open");
-    let daemon = Endpoint::open(&p, "current-daemon").unwrap();
+    let prefix = IpcPrefix::for_test(test_name!());
+    let p = prefix.as_str();
+    let daemon = Endpoint::open(p, "current-daemon").unwrap();
     let _blocks = daemon.block_subscriber().unwrap();
     let _segments = daemon.segment_publisher(&Default::default()).unwrap();
 
-    let old = Endpoint::open(&p, "v1-peer").unwrap();
+    let old = Endpoint::open(p, "v1-peer").unwrap();
     let name = ServiceName::new(&old.names().field()).unwrap();
     let r = old
         .node()
@@ -130,8 +113,9 @@ fn a_version_1_producer_cannot_open_the_current_block_or_segment_service() {
 
 #[test]
 fn the_current_daemon_refuses_a_service_a_version_1_peer_created() {
-    let (p, _cleanup) = prefix("v1first");
-    let old = Endpoint::open(&p, "v1-peer").unwrap();
+    let prefix = IpcPrefix::for_test(test_name!());
+    let p = prefix.as_str();
+    let old = Endpoint::open(p, "v1-peer").unwrap();
     let name = ServiceName::new(&old.names().field()).unwrap();
     let _v1 = old
         .node()
@@ -140,7 +124,7 @@ fn the_current_daemon_refuses_a_service_a_version_1_peer_created() {
         .user_header::<FieldBlockHeaderV1>()
         .create()
         .unwrap();
-    let daemon = Endpoint::open(&p, "current-daemon").unwrap();
+    let daemon = Endpoint::open(p, "current-daemon").unwrap();
     let Err(e) = daemon.block_subscriber() else {
         panic!("the current daemon attached to a v1 service");
     };

@@ -1,4 +1,10 @@
-//! Integration tests: one binary, a module per concern.
+//! Integration tests: one binary, a module per concern, and the harness
+//! they share (`harness/`: processes, the pipeline rig, fixtures, G-code
+//! checks, and the macros that name scratch folders after their test).
+
+// First: its macros (`test_name!`, `scratch!`) are textually scoped.
+#[macro_use]
+mod harness;
 
 mod baseline;
 mod cli;
@@ -18,6 +24,5 @@ mod serial;
 mod soak;
 mod threads;
 mod upload;
-mod util;
 mod vtk_python;
 mod wire_layout;

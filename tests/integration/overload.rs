@@ -10,62 +10,11 @@
 //! (`incremental`, the default, or `full`; docs/reliability.md has the
 //! figures for 10 and 100).
 
-use crate::pipeline::{signal, status_json, wait_until, Pipeline, RawProducer};
-use crate::util::{block_json, text, vdpg};
+use crate::harness::fixtures::{block_header, solid_cells, whole_block, write_block};
+use crate::harness::proc::{signal, text, vdpg, Signal};
+use crate::harness::rig::{Pipeline, RawProducer};
 use std::time::{Duration, Instant};
-use vdpg_ipc::wire::{Cell, FieldBlockHeader, FLAG_END_OF_GENERATION, PROTOCOL_VERSION};
-
-/// `vdpg plan --gcode` of `field` (a file in the pipeline's folder).
-pub(crate) fn reference_gcode(p: &Pipeline, field: &str) -> String {
-    let out = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            field,
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(out.status.success(), "{}", text(&out));
-    std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap()
-}
-
-/// A field as one block covering its grid: header and cells (`f32`, as
-/// the wire carries it).
-pub(crate) fn whole_block(
-    f: &vdpg::OrientationField,
-    field_id: u64,
-) -> (FieldBlockHeader, Vec<Cell>) {
-    let g = f.grid();
-    let dims = g.dims().map(|d| d as u32);
-    let cells = f
-        .densities()
-        .iter()
-        .zip(f.orientations())
-        .map(|(&d, o)| Cell {
-            density: d as f32,
-            orientation: [o.x as f32, o.y as f32, o.z as f32],
-        })
-        .collect();
-    let h = FieldBlockHeader {
-        protocol_version: PROTOCOL_VERSION,
-        flags: FLAG_END_OF_GENERATION,
-        field_id,
-        generation: 1,
-        grid_dims: dims,
-        block_index: 0,
-        element_size: g.element_size(),
-        origin: g.origin().to_array(),
-        block_origin: [0; 3],
-        block_dims: dims,
-        block_count: 1,
-        reserved: 0,
-    };
-    (h, cells)
-}
+use vdpg_ipc::wire::{Cell, FieldBlockHeader};
 
 /// Sends a block, retrying while the daemon's buffer stays full (it is
 /// planning): a producer that never waits for the planner.
@@ -105,12 +54,12 @@ fn a_producer_faster_than_the_planner_is_coalesced_to_the_newest_generation() {
         .unwrap_or(12)
         .max(3);
     let mode = std::env::var("VDPG_OVERLOAD_REPLAN").unwrap_or_else(|_| "incremental".into());
-    let mut p = Pipeline::new("coalesce");
-    std::fs::write(p.dir.join("last.json"), block_json(24, 8, 4, 2.0, None)).unwrap();
-    let want = reference_gcode(&p, "last.json");
+    let mut p = Pipeline::new(test_name!());
+    write_block(&p.dir, "last.json", [24, 8, 4], 2.0);
+    let want = p.reference_gcode("last.json");
     p.spawn("serve", &["serve", "--replan", &mode]);
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
-    let (producer, _) = RawProducer::connect(&p.prefix);
+    let (producer, _) = RawProducer::connect(p.prefix());
     let mbb = vdpg::cases::mbb(0.5).expect("mbb");
     let (h, cells) = whole_block(&mbb, 3);
     for generation in 1..n {
@@ -127,14 +76,13 @@ fn a_producer_faster_than_the_planner_is_coalesced_to_the_newest_generation() {
         },
         &cl,
     );
-    let out = p.dir.join("out.gcode");
-    wait_until(
-        &p,
+    p.wait_for_text(
         "the last generation's G-code",
+        "out.gcode",
+        &want,
         Duration::from_secs(50),
-        || std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str()),
     );
-    let s = status_json(&mut p, "status");
+    let s = p.status_json("status");
     let planned = s["plan_generation"].as_u64().unwrap();
     let coalesced = s["coalesced_count"].as_u64().unwrap();
     assert_eq!(s["accepted_generation"], n, "{s}");
@@ -154,9 +102,9 @@ fn a_producer_faster_than_the_planner_is_coalesced_to_the_newest_generation() {
 /// plan, counts them apart, and plans the next good generation.
 #[test]
 fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
-    let mut p = Pipeline::new("oversize");
-    std::fs::write(p.dir.join("field.json"), block_json(10, 4, 2, 4.0, None)).unwrap();
-    let want = reference_gcode(&p, "field.json");
+    let mut p = Pipeline::new(test_name!());
+    write_block(&p.dir, "field.json", [10, 4, 2], 4.0);
+    let want = p.reference_gcode("field.json");
     p.spawn(
         "serve",
         &[
@@ -177,28 +125,14 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
         "{}",
         p.logs()
     );
-    let (producer, ready) = RawProducer::connect(&p.prefix);
+    let (producer, ready) = RawProducer::connect(p.prefix());
     assert_eq!(ready.plan_generation, 1);
-    let cell = Cell {
-        density: 1.0,
-        orientation: [1.0, 0.0, 0.0],
-    };
     // A block of 4096 elements (64 × the limit) in a grid within limits.
     let big = FieldBlockHeader {
-        protocol_version: PROTOCOL_VERSION,
-        flags: FLAG_END_OF_GENERATION,
-        field_id: 1,
         generation: 2,
-        grid_dims: [64, 64, 1],
-        block_index: 0,
-        element_size: 1.0,
-        origin: [0.0; 3],
-        block_origin: [0; 3],
-        block_dims: [64, 64, 1],
-        block_count: 1,
-        reserved: 0,
+        ..block_header([64, 64, 1], 1.0)
     };
-    producer.send(big, &vec![cell; 4096]);
+    producer.send(big, &solid_cells(4096, [1.0, 0.0, 0.0]));
     let s = producer.status_until(|s| s.rejected_count == 1);
     assert!(
         s.message_text().contains("--max-block-elements"),
@@ -213,7 +147,7 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
         block_count: 2,
         ..big
     };
-    producer.send(huge_grid, &vec![cell; 64]);
+    producer.send(huge_grid, &solid_cells(64, [1.0, 0.0, 0.0]));
     let s = producer.status_until(|s| s.rejected_count == 2);
     assert!(
         s.message_text().contains("--max-grid-elements"),
@@ -227,9 +161,12 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
     // The streamer writes generation 1's G-code on its own time: wait for
     // it before removing it, so the file checked below is generation 2's.
     let out = p.dir.join("out.gcode");
-    wait_until(&p, "generation 1's G-code", Duration::from_secs(30), || {
-        std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
-    });
+    p.wait_for_text(
+        "generation 1's G-code",
+        "out.gcode",
+        &want,
+        Duration::from_secs(30),
+    );
     std::fs::remove_file(&out).unwrap();
     assert!(
         p.run(
@@ -240,10 +177,8 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
         "{}",
         p.logs()
     );
-    wait_until(&p, "the G-code", Duration::from_secs(30), || {
-        std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
-    });
-    let s = status_json(&mut p, "status");
+    p.wait_for_text("the G-code", "out.gcode", &want, Duration::from_secs(30));
+    let s = p.status_json("status");
     assert_eq!(s["accepted_generation"], 2, "{s}");
     assert_eq!(s["oversize_count"], 2, "{s}");
     assert_eq!(s["rejected_count"], 2, "{s}");
@@ -257,9 +192,9 @@ fn blocks_over_the_size_limits_are_rejected_and_the_daemon_keeps_its_plan() {
 /// exactly as the whole field.
 #[test]
 fn thousands_of_tiny_blocks_plan_like_one_field() {
-    let mut p = Pipeline::new("tiny");
-    std::fs::write(p.dir.join("field.json"), block_json(32, 16, 4, 2.0, None)).unwrap();
-    let want = reference_gcode(&p, "field.json");
+    let mut p = Pipeline::new(test_name!());
+    write_block(&p.dir, "field.json", [32, 16, 4], 2.0);
+    let want = p.reference_gcode("field.json");
     p.spawn("serve", &["serve"]);
     p.spawn(
         "stream",
@@ -273,7 +208,7 @@ fn thousands_of_tiny_blocks_plan_like_one_field() {
     assert!(p.wait("stream").success(), "{}", p.logs());
     let got = std::fs::read_to_string(p.dir.join("out.gcode")).unwrap();
     assert!(got == want, "G-code of 2048 blocks differs\n{}", p.logs());
-    let s = status_json(&mut p, "status");
+    let s = p.status_json("status");
     assert_eq!(s["blocks_received"], 2048, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
@@ -290,44 +225,28 @@ fn thousands_of_tiny_blocks_plan_like_one_field() {
 /// assembly timeout. Both show in the status.
 #[test]
 fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
-    let mut p = Pipeline::new("vanish");
+    let mut p = Pipeline::new(test_name!());
     let (nx, ny, nz) = (10u32, 4u32, 2u32);
-    std::fs::write(p.dir.join("field.json"), block_json(10, 4, 2, 4.0, None)).unwrap();
-    let want = reference_gcode(&p, "field.json");
+    write_block(&p.dir, "field.json", [10, 4, 2], 4.0);
+    let want = p.reference_gcode("field.json");
     p.spawn("serve", &["serve", "--assembly-timeout", "1"]);
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
     let half = |generation, dims: [u32; 3]| FieldBlockHeader {
-        protocol_version: PROTOCOL_VERSION,
         flags: 0,
-        field_id: 1,
         generation,
-        grid_dims: dims,
-        block_index: 0,
-        element_size: 4.0,
-        origin: [0.0; 3],
-        block_origin: [0; 3],
         block_dims: [dims[0], dims[1], 1],
         block_count: dims[2],
-        reserved: 0,
+        ..block_header(dims, 4.0)
     };
     // Slightly different content than the field file: a mixture would show.
-    let cells = vec![
-        Cell {
-            density: 1.0,
-            orientation: [0.0, 1.0, 0.0],
-        };
-        (nx * ny) as usize
-    ];
-    let (producer, _) = RawProducer::connect(&p.prefix);
+    let cells = solid_cells((nx * ny) as usize, [0.0, 1.0, 0.0]);
+    let (producer, _) = RawProducer::connect(p.prefix());
     producer.send(half(1, [nx, ny, nz]), &cells);
     // Gone only once the daemon holds the block (iceoryx2 drops the
     // samples of a publisher that disappears before they are taken).
-    let start = Instant::now();
-    let mut k = 0;
-    while status_json(&mut p, &format!("s0-{k}"))["blocks_received"] != 1 {
-        assert!(start.elapsed() < Duration::from_secs(30), "{}", p.logs());
-        k += 1;
-    }
+    p.status_until("the daemon to hold the block", Duration::ZERO, |s| {
+        s["blocks_received"] == 1
+    });
     drop(producer);
     assert!(
         p.run("publish", &["publish", "--field", "field.json"])
@@ -340,15 +259,12 @@ fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
         "{}",
         p.logs()
     );
-    let out = p.dir.join("out.gcode");
-    wait_until(&p, "the G-code", Duration::from_secs(30), || {
-        std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str())
-    });
-    let s = status_json(&mut p, "s1");
+    p.wait_for_text("the G-code", "out.gcode", &want, Duration::from_secs(30));
+    let s = p.status_json("s1");
     assert_eq!(s["abandoned_count"], 1, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
     // Nobody takes over: abandoned after the timeout (1 s here).
-    let (producer, _) = RawProducer::connect(&p.prefix);
+    let (producer, _) = RawProducer::connect(p.prefix());
     producer.send(half(2, [nx, ny, nz]), &cells);
     let m = producer.status_until(|s| s.abandoned_count == 2);
     assert!(
@@ -362,7 +278,7 @@ fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
         peak_rss_kb(p.pid("serve")).unwrap_or(0)
     );
     drop(producer);
-    signal(p.pid("serve"), "TERM");
+    signal(p.pid("serve"), Signal::Term);
     assert!(p.wait("serve").success(), "{}", p.logs());
 }
 
@@ -371,7 +287,7 @@ fn a_producer_vanishing_mid_generation_is_abandoned_and_the_next_plans() {
 /// (`..`, `/`, spaces, too long) is refused before anything is created.
 #[test]
 fn a_prefix_that_could_leave_the_pipeline_files_is_refused() {
-    let dir = crate::util::scratch_dir("overload_prefix");
+    let dir = scratch!();
     for bad in ["../etc", "a/b", "a b", "x234567890123456789012345"] {
         for args in [
             vec!["serve", "-q"],

@@ -1,197 +1,18 @@
 //! Multi-process tests of the shared-memory pipeline: the real `vdpg serve`,
 //! `vdpg publish`, `vdpg stream` and `vdpg status` as separate processes.
 //!
-//! Every test has its own service prefix (so tests in parallel never see
-//! each other), a watchdog that SIGKILLs its children after
-//! [`WATCHDOG`] (a deadlock fails the test instead of hanging CI; no test
+//! Every test runs in a `harness::rig::Pipeline`: its own service prefix
+//! (so tests in parallel never see each other), a watchdog that SIGKILLs
+//! its children (a deadlock fails the test instead of hanging CI; no test
 //! asserts a run time), and a guard that kills the children and removes
 //! the prefix's shared-memory files however the test ends.
 
-use crate::util::{scratch_dir, text, vdpg};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
-
-/// Children still running after this are killed.
-pub(crate) const WATCHDOG: Duration = Duration::from_secs(60);
-
-/// The children of one test, killed (and the prefix's files removed) on
-/// drop, and by the watchdog if the test hangs.
-pub(crate) struct Pipeline {
-    pub(crate) prefix: String,
-    pub(crate) dir: PathBuf,
-    children: Vec<(String, Child)>,
-    pids: Arc<Mutex<Vec<u32>>>,
-    done: Arc<AtomicBool>,
-}
-
-impl Pipeline {
-    pub(crate) fn new(test: &str) -> Self {
-        let prefix = format!("t{}{}", std::process::id() % 100_000, test);
-        let dir = scratch_dir(&format!("pipeline_{test}"));
-        remove_ipc_files(&prefix);
-        let pids: Arc<Mutex<Vec<u32>>> = Arc::default();
-        let done: Arc<AtomicBool> = Arc::default();
-        crate::util::watchdog(pids.clone(), done.clone(), WATCHDOG, "the pipeline");
-        Self {
-            prefix,
-            dir,
-            children: Vec::new(),
-            pids,
-            done,
-        }
-    }
-
-    /// Starts `vdpg ARGS --prefix P`, output to `NAME.out` / `NAME.err`.
-    pub(crate) fn spawn(&mut self, name: &str, args: &[&str]) {
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_vdpg"));
-        cmd.args(args).args(["--prefix", &self.prefix]);
-        self.spawn_command(name, cmd);
-    }
-
-    /// Starts `cmd` in the test's folder under the watchdog, output to
-    /// `NAME.out` / `NAME.err`.
-    pub(crate) fn spawn_command(&mut self, name: &str, mut cmd: Command) {
-        let out = std::fs::File::create(self.dir.join(format!("{name}.out"))).unwrap();
-        let err = std::fs::File::create(self.dir.join(format!("{name}.err"))).unwrap();
-        let child = cmd
-            .current_dir(&self.dir)
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(err)
-            .spawn()
-            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
-        self.pids.lock().unwrap().push(child.id());
-        self.children.push((name.to_owned(), child));
-    }
-
-    /// Runs `vdpg ARGS --prefix P` to completion (under the watchdog).
-    pub(crate) fn run(&mut self, name: &str, args: &[&str]) -> ExitStatus {
-        self.spawn(name, args);
-        self.wait(name)
-    }
-
-    /// Waits for the child `name` to exit.
-    pub(crate) fn wait(&mut self, name: &str) -> ExitStatus {
-        let (_, child) = self
-            .children
-            .iter_mut()
-            .find(|(n, _)| n == name)
-            .expect("no such child");
-        child.wait().expect("wait")
-    }
-
-    /// The exit status of the child `name` if it has exited.
-    pub(crate) fn try_wait(&mut self, name: &str) -> Option<ExitStatus> {
-        let (_, child) = self
-            .children
-            .iter_mut()
-            .find(|(n, _)| n == name)
-            .expect("no such child");
-        child.try_wait().expect("try_wait")
-    }
-
-    /// Asserts that `out.gcode` (the streamer's) is byte-identical to
-    /// `ref.gcode` (written by `vdpg plan`), which must be a real file.
-    pub(crate) fn assert_streamed_equals_reference(&self) {
-        let want = std::fs::read_to_string(self.dir.join("ref.gcode")).unwrap();
-        let got = std::fs::read_to_string(self.dir.join("out.gcode")).unwrap();
-        assert!(want.lines().count() > 100, "reference G-code is too short");
-        assert!(
-            got == want,
-            "streamed G-code differs from plan's\n{}",
-            self.logs()
-        );
-    }
-
-    pub(crate) fn pid(&self, name: &str) -> u32 {
-        self.children
-            .iter()
-            .find(|(n, _)| n == name)
-            .unwrap()
-            .1
-            .id()
-    }
-
-    /// A child's stderr, for assertion messages.
-    pub(crate) fn log(&self, name: &str) -> String {
-        let read = |ext| std::fs::read_to_string(self.dir.join(format!("{name}.{ext}")));
-        format!(
-            "--- {name} stdout\n{}\n--- {name} stderr\n{}",
-            read("out").unwrap_or_default(),
-            read("err").unwrap_or_default()
-        )
-    }
-
-    pub(crate) fn logs(&self) -> String {
-        self.children
-            .iter()
-            .map(|(n, _)| self.log(n))
-            .collect::<Vec<_>>()
-            .join("\n")
-    }
-}
-
-impl Drop for Pipeline {
-    fn drop(&mut self) {
-        self.done.store(true, Ordering::Relaxed);
-        for (_, c) in &mut self.children {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        remove_ipc_files(&self.prefix);
-    }
-}
-
-pub(crate) fn signal(pid: u32, sig: &str) {
-    let _ = Command::new("kill")
-        .args([&format!("-{sig}"), &pid.to_string()])
-        .status();
-}
-
-/// The prefix's shared-memory files (the transport's own listing).
-pub(crate) fn ipc_files(prefix: &str) -> Vec<PathBuf> {
-    vdpg_ipc::transport::files_of_prefix(prefix)
-}
-
-fn remove_ipc_files(prefix: &str) {
-    for f in ipc_files(prefix) {
-        let _ = std::fs::remove_file(f);
-    }
-}
-
-/// The MBB field with every value rounded to `f32` (what the wire carries),
-/// written with exact decimal forms, so that `vdpg plan --field` and the
-/// daemon plan bit-identical fields.
-pub(crate) fn write_wire_exact_mbb(path: &Path) {
-    let f = vdpg::cases::mbb(0.5).expect("mbb");
-    let g = f.grid();
-    let [nx, ny, nz] = g.dims();
-    let q = |v: f64| f64::from(v as f32);
-    let dens: Vec<String> = f
-        .densities()
-        .iter()
-        .map(|&d| format!("{:?}", q(d)))
-        .collect();
-    let ors: Vec<String> = f
-        .orientations()
-        .iter()
-        .map(|o| format!("[{:?},{:?},{:?}]", q(o.x), q(o.y), q(o.z)))
-        .collect();
-    let o = g.origin();
-    let text = format!(
-        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":{:?},"origin":[{:?},{:?},{:?}],"densities":[{}],"orientations":[{}]}}"#,
-        g.element_size(),
-        o.x,
-        o.y,
-        o.z,
-        dens.join(","),
-        ors.join(",")
-    );
-    std::fs::write(path, text).expect("write field");
-}
+use crate::harness::fixtures::{block_json, write_block, write_wire_exact_mbb};
+use crate::harness::gcode::{assert_safe_default, plan_reference};
+use crate::harness::proc::{signal, text, vdpg_command, Signal};
+use crate::harness::rig::{Pipeline, RawProducer};
+use std::path::PathBuf;
+use std::time::Duration;
 
 /// The whole loop: a daemon, a streamer that waits for the first commit,
 /// a producer that exits once the daemon acknowledged. The streamer's
@@ -199,22 +20,10 @@ pub(crate) fn write_wire_exact_mbb(path: &Path) {
 /// SIGTERM stops the daemon cleanly and leaves none of the prefix's files.
 #[test]
 fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
-    let mut p = Pipeline::new("gc");
+    let mut p = Pipeline::new(test_name!());
     let field = p.dir.join("field.json");
     write_wire_exact_mbb(&field);
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
+    p.reference_gcode("field.json");
 
     p.spawn("serve", &["serve"]);
     p.spawn("stream", &["stream", "-o", "out.gcode", "--once"]);
@@ -225,113 +34,23 @@ fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
     assert!(published.success(), "{}", p.logs());
     let streamed = p.wait("stream");
     assert!(streamed.success(), "{}", p.logs());
-    crate::gcode_safety::assert_safe_default(&p.dir.join("out.gcode"));
+    assert_safe_default(&p.dir.join("out.gcode"));
     p.assert_streamed_equals_reference();
 
     // A status query sees the plan.
-    let s = status_json(&mut p, "status");
+    let s = p.status_json("status");
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
 
-    signal(p.pid("serve"), "TERM");
+    signal(p.pid("serve"), Signal::Term);
     let served = p.wait("serve");
     assert!(served.success(), "daemon exit after SIGTERM\n{}", p.logs());
     // iceoryx2 keeps one persistent node counter per prefix
     // (`…node.<version>.global_mgmt`, never owned by a node); everything
     // else must be gone.
-    let left: Vec<_> = ipc_files(&p.prefix)
-        .into_iter()
-        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
-        .collect();
+    let left = p.files_left();
     assert!(left.is_empty(), "files left behind: {left:?}");
-}
-
-/// A producer inside the test process, speaking the wire protocol directly
-/// so it can send malformed blocks.
-pub(crate) struct RawProducer {
-    // Kept alive with the ports.
-    _ep: vdpg_ipc::transport::Endpoint,
-    listener: vdpg_ipc::transport::Listener,
-    status: vdpg_ipc::transport::StatusSubscriber,
-    _control: vdpg_ipc::transport::ControlPublisher,
-    daemon: vdpg_ipc::transport::Notifier,
-    blocks: vdpg_ipc::transport::BlockPublisher,
-}
-
-impl RawProducer {
-    pub(crate) fn connect(prefix: &str) -> (Self, vdpg_ipc::wire::StatusMessage) {
-        use vdpg_ipc::transport::*;
-        let ep = Endpoint::open(prefix, "test-producer").expect("endpoint");
-        let listener = ep.client_listener().unwrap();
-        let status = ep.status_subscriber().unwrap();
-        let control = ep.control_publisher().unwrap();
-        let daemon = ep.daemon_notifier().unwrap();
-        let blocks = ep.block_publisher(64).unwrap();
-        let ready = {
-            let ports = ClientPorts {
-                endpoint: &ep,
-                control: &control,
-                daemon: &daemon,
-                status: &status,
-                listener: &listener,
-            };
-            request_ready(
-                &ports,
-                vdpg_ipc::wire::CONTROL_HELLO,
-                fresh_nonce(),
-                Duration::from_secs(30),
-                &mut |_| {},
-            )
-            .expect("daemon ready")
-        };
-        let _ = blocks.update_connections();
-        let me = Self {
-            _ep: ep,
-            listener,
-            status,
-            _control: control,
-            daemon,
-            blocks,
-        };
-        (me, ready)
-    }
-
-    /// Sends one block; `Err` when the daemon's buffer stayed full for the
-    /// backpressure timeout (the block was not delivered).
-    pub(crate) fn try_send(
-        &self,
-        h: vdpg_ipc::wire::FieldBlockHeader,
-        cells: &[vdpg_ipc::wire::Cell],
-    ) -> Result<usize, vdpg_ipc::transport::TransportError> {
-        let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells)?;
-        vdpg_ipc::transport::notify(&self.daemon);
-        Ok(n)
-    }
-
-    pub(crate) fn send(&self, h: vdpg_ipc::wire::FieldBlockHeader, cells: &[vdpg_ipc::wire::Cell]) {
-        let n = vdpg_ipc::transport::send_slice(&self.blocks, "field", h, cells).expect("send");
-        assert_eq!(n, 1, "block not delivered to the daemon");
-        vdpg_ipc::transport::notify(&self.daemon);
-    }
-
-    /// The next status message satisfying `want` (panics after 30 s: the
-    /// watchdog of an in-process wait).
-    pub(crate) fn status_until(
-        &self,
-        want: impl Fn(&vdpg_ipc::wire::StatusMessage) -> bool,
-    ) -> vdpg_ipc::wire::StatusMessage {
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(30) {
-            vdpg_ipc::transport::wait(&self.listener, Duration::from_millis(100));
-            while let Ok(Some(s)) = self.status.receive() {
-                if want(s.payload()) {
-                    return *s.payload();
-                }
-            }
-        }
-        panic!("no matching status message");
-    }
 }
 
 /// Malformed blocks (wrong length, outside the grid, NaN, wrong version,
@@ -342,29 +61,13 @@ impl RawProducer {
 #[test]
 fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     use vdpg_ipc::wire::*;
-    let mut p = Pipeline::new("bad");
+    let mut p = Pipeline::new(test_name!());
     let (nx, ny, nz) = (10u32, 4u32, 2u32);
-    std::fs::write(
-        p.dir.join("field.json"),
-        crate::util::block_json(nx as usize, ny as usize, nz as usize, 4.0, None),
-    )
-    .unwrap();
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
+    write_block(&p.dir, "field.json", [nx, ny, nz].map(|n| n as usize), 4.0);
+    p.reference_gcode("field.json");
 
     p.spawn("serve", &["serve"]);
-    let (producer, ready) = RawProducer::connect(&p.prefix);
+    let (producer, ready) = RawProducer::connect(p.prefix());
     assert_eq!(ready.rejected_count, 0);
 
     // Two blocks: z = 0 and z = 1 planes.
@@ -459,64 +162,15 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
     );
     let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
     let got = std::fs::read_to_string(p.dir.join("late.gcode")).unwrap();
-    crate::gcode_safety::assert_safe_default(&p.dir.join("late.gcode"));
+    assert_safe_default(&p.dir.join("late.gcode"));
     assert!(got == want, "late streamer's G-code differs\n{}", p.logs());
 
-    let j = status_json(&mut p, "status");
+    let j = p.status_json("status");
     assert_eq!(j["rejected_count"], 5, "{j}");
     assert_eq!(j["accepted_generation"], 2, "{j}");
     let log = p.log("serve");
     assert!(log.contains("block rejected"), "{log}");
     drop(producer);
-}
-
-/// Polls `ready` every 100 ms until it holds; panics (with the logs) after
-/// `limit`, so a wait that never ends fails instead of hanging.
-pub(crate) fn wait_until(
-    p: &Pipeline,
-    what: &str,
-    limit: Duration,
-    mut ready: impl FnMut() -> bool,
-) {
-    let start = Instant::now();
-    while !ready() {
-        assert!(
-            start.elapsed() < limit,
-            "gave up after {limit:?} waiting for {what}\n{}",
-            p.logs()
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-/// `vdpg status --json` run as the child `name`.
-/// Waits (30 s at most) until a streamer is attached: its first resync
-/// answer is a reset, after which `vdpg status` shows a sequence number.
-pub(crate) fn wait_until_streamer_attached(p: &mut Pipeline) {
-    let start = Instant::now();
-    let mut k = 0;
-    while status_json(p, &format!("attach{k}"))["last_sequence"] == 0 {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "streamer never attached\n{}",
-            p.logs()
-        );
-        k += 1;
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-pub(crate) fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
-    // The daemon may stall up to the backpressure timeout (5 s) on a
-    // stopped streamer, on top of planning: wait longer than that.
-    assert!(
-        p.run(name, &["status", "--json", "--timeout", "30"])
-            .success(),
-        "{}",
-        p.logs()
-    );
-    let out = std::fs::read_to_string(p.dir.join(format!("{name}.out"))).unwrap();
-    serde_json::from_str(&out).expect("status JSON")
 }
 
 /// Fault cases of streamers (the regression of issue 5's stuck streamer).
@@ -529,27 +183,13 @@ pub(crate) fn status_json(p: &mut Pipeline, name: &str) -> serde_json::Value {
 /// G-code, and the daemon keeps serving.
 #[test]
 fn stuck_and_killed_streamers_recover_the_complete_gcode() {
-    let mut p = Pipeline::new("kill");
+    let mut p = Pipeline::new(test_name!());
     write_wire_exact_mbb(&p.dir.join("field.json"));
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
-    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    let want = p.reference_gcode("field.json");
     p.spawn("serve", &["serve"]);
     p.spawn("stuck", &["stream", "-o", "stuck.gcode"]);
-    wait_until_streamer_attached(&mut p);
-    signal(p.pid("stuck"), "STOP");
-    let mut k = 0;
+    p.wait_until_streamer_attached();
+    signal(p.pid("stuck"), Signal::Stop);
     assert!(
         p.run("publish", &["publish", "--field", "field.json"])
             .success(),
@@ -557,26 +197,15 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
         p.logs()
     );
     // The daemon finishes the plan despite the stopped streamer.
-    let start = Instant::now();
-    loop {
-        k += 1;
-        if status_json(&mut p, &format!("s{k}"))["plan_generation"] == 1 {
-            break;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "no plan\n{}",
-            p.logs()
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    signal(p.pid("stuck"), "CONT");
-    let stuck = p.dir.join("stuck.gcode");
-    wait_until(
-        &p,
+    p.status_until("a plan", Duration::from_millis(200), |s| {
+        s["plan_generation"] == 1
+    });
+    signal(p.pid("stuck"), Signal::Cont);
+    p.wait_for_text(
         "the resumed streamer's complete G-code",
+        "stuck.gcode",
+        &want,
         Duration::from_secs(30),
-        || std::fs::read_to_string(&stuck).ok().as_deref() == Some(want.as_str()),
     );
     // The heartbeat is what revealed the gap: nothing after the prefix
     // arrived on the segment service itself.
@@ -588,7 +217,7 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
     assert!(p.log("serve").contains("not delivered"), "{}", p.logs());
 
     // Killed and restarted.
-    signal(p.pid("stuck"), "KILL");
+    signal(p.pid("stuck"), Signal::Kill);
     p.wait("stuck");
     let streamed = p.run(
         "again",
@@ -596,7 +225,7 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
     );
     assert!(streamed.success(), "{}", p.logs());
     let got = std::fs::read_to_string(p.dir.join("again.gcode")).unwrap();
-    crate::gcode_safety::assert_safe_default(&p.dir.join("again.gcode"));
+    assert_safe_default(&p.dir.join("again.gcode"));
     assert!(
         got == want,
         "restarted streamer's G-code differs\n{}",
@@ -614,27 +243,10 @@ fn stuck_and_killed_streamers_recover_the_complete_gcode() {
 /// no files.
 #[test]
 fn killed_daemon_restarts_from_its_checkpoint() {
-    let mut p = Pipeline::new("restart");
+    let mut p = Pipeline::new(test_name!());
     // A small part (plans in milliseconds; every value exact in f32).
-    std::fs::write(
-        p.dir.join("field.json"),
-        crate::util::block_json(24, 8, 4, 2.0, None),
-    )
-    .unwrap();
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
-    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    write_block(&p.dir, "field.json", [24, 8, 4], 2.0);
+    let want = p.reference_gcode("field.json");
     p.spawn("serve", &["serve", "--checkpoint", "state/daemon.ckpt"]);
     // A streamer that lives through the restart.
     p.spawn("live", &["stream", "-o", "live.gcode"]);
@@ -648,31 +260,20 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         p.logs()
     );
     let live = p.dir.join("live.gcode");
-    wait_until(
-        &p,
+    p.wait_for_text(
         "the live streamer's G-code",
+        "live.gcode",
+        &want,
         Duration::from_secs(30),
-        || std::fs::read_to_string(&live).ok().as_deref() == Some(want.as_str()),
     );
-    let mut k = 0;
-    let start = Instant::now();
-    while status_json(&mut p, &format!("s{k}"))["plan_generation"] != 1 {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "no plan\n{}",
-            p.logs()
-        );
-        k += 1;
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    p.status_until("a plan", Duration::from_millis(100), |s| {
+        s["plan_generation"] == 1
+    });
     assert!(p.dir.join("state/daemon.ckpt").is_file());
 
-    signal(p.pid("serve"), "KILL");
+    signal(p.pid("serve"), Signal::Kill);
     p.wait("serve");
-    let stale: Vec<PathBuf> = ipc_files(&p.prefix)
-        .into_iter()
-        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
-        .collect();
+    let stale = p.files_left();
     assert!(!stale.is_empty(), "SIGKILL left no files to clean up");
 
     std::fs::remove_file(&live).unwrap();
@@ -690,7 +291,7 @@ fn killed_daemon_restarts_from_its_checkpoint() {
     );
     assert!(streamed.success(), "{}", p.logs());
     let got = std::fs::read_to_string(p.dir.join("restarted.gcode")).unwrap();
-    crate::gcode_safety::assert_safe_default(&p.dir.join("restarted.gcode"));
+    assert_safe_default(&p.dir.join("restarted.gcode"));
     assert!(
         got == want,
         "G-code after the restart differs\n{}",
@@ -703,11 +304,11 @@ fn killed_daemon_restarts_from_its_checkpoint() {
     );
     // The streamer that lived through it noticed the new daemon, resynced
     // and wrote the restored plan again.
-    wait_until(
-        &p,
+    p.wait_for_text(
         "the live streamer's G-code after the restart",
+        "live.gcode",
+        &want,
         Duration::from_secs(30),
-        || std::fs::read_to_string(&live).ok().as_deref() == Some(want.as_str()),
     );
     assert!(p.log("live").contains("another daemon"), "{}", p.logs());
     // The files the dead daemon's node owned go (its services' files may
@@ -718,7 +319,7 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         .filter(|f| f.to_string_lossy().contains("/nodes/"))
         .collect();
     assert!(!dead_node.is_empty(), "{stale:?}");
-    let s = status_json(&mut p, "after");
+    let s = p.status_json("after");
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["plan_generation"], 1, "{s}");
     // The producer continues where the dead daemon stopped.
@@ -737,21 +338,18 @@ fn killed_daemon_restarts_from_its_checkpoint() {
         p.logs()
     );
 
-    signal(p.pid("live"), "TERM");
+    signal(p.pid("live"), Signal::Term);
     assert!(p.wait("live").success(), "{}", p.logs());
     // Gone while the new daemon still runs. (Seen here: removed by the
     // time the second producer ran; in one run where only the new daemon
     // and the live streamer ran, they were still there 15 s after the
     // restart, so the check waits for the later point.)
-    wait_until(&p, "dead-node cleanup", Duration::from_secs(15), || {
+    p.wait_until("dead-node cleanup", Duration::from_secs(15), || {
         dead_node.iter().all(|f| !f.exists())
     });
-    signal(p.pid("serve2"), "TERM");
+    signal(p.pid("serve2"), Signal::Term);
     assert!(p.wait("serve2").success(), "{}", p.logs());
-    let left: Vec<_> = ipc_files(&p.prefix)
-        .into_iter()
-        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
-        .collect();
+    let left = p.files_left();
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
 
@@ -762,8 +360,7 @@ fn killed_daemon_restarts_from_its_checkpoint() {
 /// the streamer's last G-code equals `vdpg plan` of the last file.
 #[test]
 fn a_numbered_series_is_published_as_generations_with_deltas() {
-    use crate::util::block_json;
-    let mut p = Pipeline::new("series");
+    let mut p = Pipeline::new(test_name!());
     let series = p.dir.join("series");
     std::fs::create_dir_all(&series).unwrap();
     let files = [
@@ -774,20 +371,7 @@ fn a_numbered_series_is_published_as_generations_with_deltas() {
     for (k, f) in files.iter().enumerate() {
         std::fs::write(series.join(format!("field-{:04}.json", k + 1)), f).unwrap();
     }
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "series/field-0003.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
-    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    let want = p.reference_gcode("series/field-0003.json");
 
     p.spawn("serve", &["serve"]);
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
@@ -818,14 +402,13 @@ fn a_numbered_series_is_published_as_generations_with_deltas() {
         lines[2].contains("generation 3: accepted") && lines[2].contains("1 of 8 blocks"),
         "{said}"
     );
-    let out = p.dir.join("out.gcode");
-    wait_until(
-        &p,
+    p.wait_for_text(
         "the last generation's G-code",
+        "out.gcode",
+        &want,
         Duration::from_secs(30),
-        || std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str()),
     );
-    let s = status_json(&mut p, "status");
+    let s = p.status_json("status");
     assert_eq!(s["accepted_generation"], 3, "{s}");
     assert_eq!(s["plan_generation"], 3, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
@@ -838,7 +421,7 @@ fn a_numbered_series_is_published_as_generations_with_deltas() {
 /// what the wire carries).
 #[test]
 fn the_optimiser_publishes_its_iterations_and_the_final_field() {
-    let mut p = Pipeline::new("opt");
+    let mut p = Pipeline::new(test_name!());
     p.spawn("serve", &["serve"]);
     p.spawn("stream", &["stream", "-o", "out.gcode"]);
     let optimized = p.run(
@@ -880,29 +463,15 @@ fn the_optimiser_publishes_its_iterations_and_the_final_field() {
         "{said}"
     );
 
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "final.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
-    let want = std::fs::read_to_string(p.dir.join("ref.gcode")).unwrap();
+    let want = p.reference_gcode("final.json");
     assert!(want.lines().count() > 100, "reference G-code is too short");
-    let out = p.dir.join("out.gcode");
-    wait_until(
-        &p,
+    p.wait_for_text(
         "the final generation's G-code",
+        "out.gcode",
+        &want,
         Duration::from_secs(30),
-        || std::fs::read_to_string(&out).ok().as_deref() == Some(want.as_str()),
     );
-    let s = status_json(&mut p, "status");
+    let s = p.status_json("status");
     assert_eq!(s["accepted_generation"], 3, "{s}");
     assert_eq!(s["plan_generation"], 3, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
@@ -912,7 +481,7 @@ fn the_optimiser_publishes_its_iterations_and_the_final_field() {
 /// before optimising.
 #[test]
 fn the_optimiser_without_a_daemon_fails_clearly() {
-    let mut p = Pipeline::new("optnod");
+    let mut p = Pipeline::new(test_name!());
     let status = p.run(
         "optimize",
         &["optimize", "--publish", "--timeout", "1", "-q"],
@@ -927,9 +496,9 @@ fn the_optimiser_without_a_daemon_fails_clearly() {
 /// preview SVG, stops the daemon with SIGTERM and leaves no shared memory.
 #[test]
 fn demo_runs_the_whole_pipeline_and_cleans_up() {
-    let p = Pipeline::new("demo");
-    let out = Command::new(env!("CARGO_BIN_EXE_vdpg"))
-        .args(["demo", "--out", "demo-out", "--prefix", &p.prefix])
+    let p = Pipeline::new(test_name!());
+    let out = vdpg_command()
+        .args(["demo", "--out", "demo-out", "--prefix", p.prefix()])
         .args(["--timeout", "50"])
         .current_dir(&p.dir)
         .output()
@@ -944,27 +513,10 @@ fn demo_runs_the_whole_pipeline_and_cleans_up() {
         "not an SVG"
     );
     assert!(svg.contains("paths"), "no title in the preview");
-    let reference = vdpg(
-        &d,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
-    let want = std::fs::read_to_string(d.join("ref.gcode")).unwrap();
+    let want = plan_reference(&d, "field.json");
     let got = std::fs::read_to_string(d.join("mbb.gcode")).unwrap();
     assert!(got == want, "the demo's G-code differs from vdpg plan's");
-    assert!(
-        ipc_files(&p.prefix).is_empty(),
-        "{:?}",
-        ipc_files(&p.prefix)
-    );
+    assert!(p.ipc_files().is_empty(), "{:?}", p.ipc_files());
 }
 
 /// `vdpg demo` stopped with SIGTERM while its pipeline runs: it stops its
@@ -972,17 +524,14 @@ fn demo_runs_the_whole_pipeline_and_cleans_up() {
 /// shared memory of its prefix is left.
 #[test]
 fn demo_stopped_by_sigterm_stops_its_processes_and_cleans_up() {
-    let mut p = Pipeline::new("demoterm");
+    let mut p = Pipeline::new(test_name!());
     // The MBB plan takes seconds: time enough to stop the demo mid-way.
     p.spawn("demo", &["demo", "--out", "demo-out", "--timeout", "50"]);
     let out = p.dir.join("demo.out");
-    wait_until(
-        &p,
-        "the demo's producer step",
-        Duration::from_secs(30),
-        || std::fs::read_to_string(&out).is_ok_and(|t| t.contains("[3/6")),
-    );
-    signal(p.pid("demo"), "TERM");
+    p.wait_until("the demo's producer step", Duration::from_secs(30), || {
+        std::fs::read_to_string(&out).is_ok_and(|t| t.contains("[3/6"))
+    });
+    signal(p.pid("demo"), Signal::Term);
     let status = p.wait("demo");
     let log = p.log("demo");
     if status.success() && log.contains("[6/6") {
@@ -991,7 +540,7 @@ fn demo_stopped_by_sigterm_stops_its_processes_and_cleans_up() {
     }
     assert!(!status.success(), "{log}");
     assert!(log.contains("interrupted"), "{log}");
-    let left = ipc_files(&p.prefix);
+    let left = p.ipc_files();
     assert!(left.is_empty(), "files left behind: {left:?}\n{log}");
     let serve = std::fs::read_to_string(p.dir.join("demo-out/logs/serve.err")).unwrap_or_default();
     assert!(!serve.contains("panicked"), "{serve}");
@@ -1002,15 +551,11 @@ fn demo_stopped_by_sigterm_stops_its_processes_and_cleans_up() {
 /// a producer sends — and checkpoints it, so the file is good again.
 #[test]
 fn a_corrupt_checkpoint_is_reported_and_the_daemon_serves_on() {
-    let mut p = Pipeline::new("badckpt");
-    std::fs::write(
-        p.dir.join("field.json"),
-        crate::util::block_json(10, 4, 2, 4.0, None),
-    )
-    .unwrap();
+    let mut p = Pipeline::new(test_name!());
+    write_block(&p.dir, "field.json", [10, 4, 2], 4.0);
     std::fs::write(p.dir.join("daemon.ckpt"), b"VDPGCKPT but not really").unwrap();
     p.spawn("serve", &["serve", "--checkpoint", "daemon.ckpt"]);
-    let s = status_json(&mut p, "s0");
+    let s = p.status_json("s0");
     assert_eq!(s["plan_generation"], 0, "{s}");
     let e = s["last_error"].as_str().unwrap_or_default().to_owned();
     assert!(e.contains("checkpoint") && e.contains("ignored"), "{s}");

@@ -7,8 +7,9 @@
 //! them). Without them the test is skipped on a developer machine and
 //! fails under `CI=true`.
 
-use crate::pipeline::{ipc_files, signal, write_wire_exact_mbb, Pipeline};
-use crate::util::{text, vdpg};
+use crate::harness::fixtures::write_wire_exact_mbb;
+use crate::harness::proc::{signal, text, vdpg, Signal};
+use crate::harness::rig::Pipeline;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -47,7 +48,7 @@ fn replay(p: &mut Pipeline, name: &str, file: &str, args: &[&str]) -> std::proce
     let mut cmd = Command::new("python3");
     cmd.env("PYTHONDONTWRITEBYTECODE", "1")
         .arg(producer_script())
-        .args(["replay", file, "--prefix", &p.prefix])
+        .args(["replay", file, "--prefix", p.prefix()])
         .args(args);
     p.spawn_command(name, cmd);
     p.wait(name)
@@ -58,22 +59,10 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
     if !python_ready() {
         return;
     }
-    let mut p = Pipeline::new("py");
+    let mut p = Pipeline::new(test_name!());
     let field = p.dir.join("field.json");
     write_wire_exact_mbb(&field);
-    let reference = vdpg(
-        &p.dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(reference.status.success(), "{}", text(&reference));
+    p.reference_gcode("field.json");
 
     p.spawn("serve", &["serve"]);
     p.spawn("stream", &["stream", "-o", "out.gcode", "--once"]);
@@ -91,7 +80,7 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
     p.assert_streamed_equals_reference();
 
     // The daemon saw exactly the Python producer's 8 blocks, no rejection.
-    let s = crate::pipeline::status_json(&mut p, "status");
+    let s = p.status_json("status");
     assert_eq!(s["accepted_generation"], 1, "{s}");
     assert_eq!(s["blocks_received"], 8, "{s}");
     assert_eq!(s["rejected_count"], 0, "{s}");
@@ -111,13 +100,10 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
         p.logs()
     );
 
-    signal(p.pid("serve"), "TERM");
+    signal(p.pid("serve"), Signal::Term);
     let served = p.wait("serve");
     assert!(served.success(), "daemon exit after SIGTERM\n{}", p.logs());
-    let left: Vec<_> = ipc_files(&p.prefix)
-        .into_iter()
-        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
-        .collect();
+    let left = p.files_left();
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
 
@@ -151,7 +137,7 @@ fn the_numpy_simp_reproduces_vdpg_optimize_on_the_mbb() {
         eprintln!("python3 with numpy not available: skipped");
         return;
     }
-    let dir = crate::util::scratch_dir("python_simp");
+    let dir = scratch!();
     let rust = vdpg(
         &dir,
         &[

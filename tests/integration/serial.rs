@@ -5,43 +5,33 @@
 //! and that both processes end. A watchdog kills them after [`WATCHDOG`];
 //! no test asserts a run time.
 
-use crate::util::scratch_dir;
+use crate::harness::fixtures::write_block;
+use crate::harness::gcode::plan_reference;
+use crate::harness::proc::{signal, vdpg_command, Procs, Signal, WATCHDOG};
+use crate::harness::rig::IpcPrefix;
 use std::io::{BufRead, BufReader};
+use std::ops::{Deref, DerefMut};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::process::{ExitStatus, Stdio};
+use std::time::Duration;
 
-/// Processes still running after this are killed (a hang fails the test).
-const WATCHDOG: Duration = Duration::from_secs(60);
-
-/// One virtual printer and the processes that talk to it.
+/// One virtual printer (the child `printer`) and the processes that talk
+/// to it ([`Procs`], which this derefs to).
 struct Rig {
     dir: PathBuf,
     tty: String,
-    printer: Child,
-    children: Vec<(String, Child)>,
-    pids: Arc<Mutex<Vec<u32>>>,
-    done: Arc<AtomicBool>,
-}
-
-fn signal(pid: u32, sig: &str) {
-    let _ = Command::new("kill")
-        .args([&format!("-{sig}"), &pid.to_string()])
-        .status();
+    procs: Procs,
 }
 
 impl Rig {
-    /// Starts `vdpg virtual-printer --log exec.log PRINTER_ARGS` in a fresh
-    /// directory and reads the terminal's path.
-    fn new(test: &str, printer_args: &[&str]) -> Self {
-        let dir = scratch_dir(&format!("serial_{test}"));
-        let pids: Arc<Mutex<Vec<u32>>> = Arc::default();
-        let done: Arc<AtomicBool> = Arc::default();
-        crate::util::watchdog(pids.clone(), done.clone(), WATCHDOG, "the processes");
+    /// Starts `vdpg virtual-printer --log exec.log PRINTER_ARGS` in the
+    /// scratch folder of the test (or part of a test) `name` and reads the
+    /// terminal's path.
+    fn new(name: &str, printer_args: &[&str]) -> Self {
+        let dir = crate::harness::scratch_dir(name);
+        let mut procs = Procs::new(dir.clone(), "the processes");
         let err = std::fs::File::create(dir.join("printer.err")).unwrap();
-        let mut printer = Command::new(env!("CARGO_BIN_EXE_vdpg"))
+        let mut printer = vdpg_command()
             .args(["virtual-printer", "--log", "exec.log", "--timeout", "50"])
             .args(printer_args)
             .current_dir(&dir)
@@ -50,37 +40,15 @@ impl Rig {
             .stderr(err)
             .spawn()
             .expect("spawn vdpg virtual-printer");
-        pids.lock().unwrap().push(printer.id());
+        let stdout = printer.stdout.take().unwrap();
+        procs.adopt("printer", printer);
         let mut tty = String::new();
-        BufReader::new(printer.stdout.take().unwrap())
+        BufReader::new(stdout)
             .read_line(&mut tty)
             .expect("read the terminal path");
         let tty = tty.trim().to_owned();
         assert!(tty.starts_with("/dev/"), "virtual printer said {tty:?}");
-        Self {
-            dir,
-            tty,
-            printer,
-            children: Vec::new(),
-            pids,
-            done,
-        }
-    }
-
-    /// Starts `vdpg ARGS` with output to `NAME.out` / `NAME.err`.
-    fn spawn(&mut self, name: &str, args: &[&str]) {
-        let out = std::fs::File::create(self.dir.join(format!("{name}.out"))).unwrap();
-        let err = std::fs::File::create(self.dir.join(format!("{name}.err"))).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_vdpg"))
-            .args(args)
-            .current_dir(&self.dir)
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(err)
-            .spawn()
-            .expect("spawn vdpg");
-        self.pids.lock().unwrap().push(child.id());
-        self.children.push((name.to_owned(), child));
+        Self { dir, tty, procs }
     }
 
     /// Starts `vdpg send prog.gcode --to serial:TTY --poll-after 0.3 ARGS`.
@@ -88,85 +56,48 @@ impl Rig {
         let to = format!("serial:{}@115200", self.tty);
         let mut all = vec!["send", "prog.gcode", "--to", &to, "--poll-after", "0.3"];
         all.extend_from_slice(args);
-        self.spawn("send", &all);
-    }
-
-    fn pid(&self, name: &str) -> u32 {
-        self.children
-            .iter()
-            .find(|(n, _)| n == name)
-            .unwrap()
-            .1
-            .id()
-    }
-
-    fn wait(&mut self, name: &str) -> ExitStatus {
-        let (_, c) = self.children.iter_mut().find(|(n, _)| n == name).unwrap();
-        c.wait().expect("wait")
+        self.spawn_vdpg("send", &all);
     }
 
     /// Waits for the printer (it exits when the host closes the port).
     fn wait_printer(&mut self) -> ExitStatus {
-        self.printer.wait().expect("wait for the virtual printer")
-    }
-
-    fn read(&self, file: &str) -> String {
-        std::fs::read_to_string(self.dir.join(file)).unwrap_or_default()
+        self.wait("printer")
     }
 
     fn executed(&self) -> Vec<String> {
         self.read("exec.log").lines().map(str::to_owned).collect()
     }
 
-    fn logs(&self) -> String {
-        let mut s = format!("--- printer\n{}", self.read("printer.err"));
-        for (n, _) in &self.children {
-            s += &format!(
-                "\n--- {n}\n{}{}",
-                self.read(&format!("{n}.out")),
-                self.read(&format!("{n}.err"))
-            );
-        }
-        s
-    }
-
     /// Waits until `file` contains `needle`; fails after [`WATCHDOG`].
     fn wait_for(&self, file: &str, needle: &str) {
-        let start = Instant::now();
-        while !self.read(file).contains(needle) {
-            assert!(
-                start.elapsed() < WATCHDOG,
-                "no {needle:?} in {file}\n{}",
-                self.logs()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        self.wait_until(&format!("{needle:?} in {file}"), WATCHDOG, POLL, || {
+            self.read(file).contains(needle)
+        });
     }
 
     /// Waits until the printer executed at least `n` commands; fails after
     /// [`WATCHDOG`].
     fn wait_executed(&self, n: usize) {
-        let start = Instant::now();
-        while self.executed().len() < n {
-            assert!(
-                start.elapsed() < WATCHDOG,
-                "fewer than {n} executed\n{}",
-                self.logs()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        self.wait_until(&format!("{n} executed"), WATCHDOG, POLL, || {
+            self.executed().len() >= n
+        });
     }
 }
 
-impl Drop for Rig {
-    fn drop(&mut self) {
-        for (_, c) in &mut self.children {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        let _ = self.printer.kill();
-        let _ = self.printer.wait();
-        self.done.store(true, Ordering::Relaxed);
+/// How often the rig looks at the printer's log (often: a test signals the
+/// sender a number of lines into the print).
+const POLL: Duration = Duration::from_millis(10);
+
+impl Deref for Rig {
+    type Target = Procs;
+    fn deref(&self) -> &Procs {
+        &self.procs
+    }
+}
+
+impl DerefMut for Rig {
+    fn deref_mut(&mut self) -> &mut Procs {
+        &mut self.procs
     }
 }
 
@@ -218,7 +149,7 @@ fn summary(rig: &Rig) -> String {
 #[test]
 fn clean_run_executes_every_line_once_in_order() {
     for window in ["1", "4"] {
-        let mut rig = Rig::new(&format!("clean{window}"), &[]);
+        let mut rig = Rig::new(&format!("{}/window{window}", test_name!()), &[]);
         let prog = write_program(&rig.dir, 300, 0);
         rig.send(&["--window", window]);
         assert!(rig.wait("send").success(), "{}", rig.logs());
@@ -251,7 +182,7 @@ fn each_fault_type_is_recovered() {
             // Busy spells of 3 × 150 ms outlast --poll-after 0.3: the busy
             // reports must keep the sink from taking an ok as lost.
             let mut rig = Rig::new(
-                &format!("fault_{kind}_{window}"),
+                &format!("{}/{kind}-window{window}", test_name!()),
                 &["--faults", &faults, "--report-ms", "150"],
             );
             let prog = write_program(&rig.dir, 300, 0);
@@ -286,7 +217,7 @@ fn each_fault_type_is_recovered() {
 #[test]
 fn random_fault_mixture_with_a_fixed_seed() {
     let mut rig = Rig::new(
-        "random",
+        test_name!(),
         &["--random-rate", "0.03", "--seed", "42", "--report-ms", "5"],
     );
     let prog = write_program(&rig.dir, 1500, 0);
@@ -305,13 +236,13 @@ fn random_fault_mixture_with_a_fixed_seed() {
 
 #[test]
 fn sigterm_cancels_and_sends_the_stop_sequence() {
-    let mut rig = Rig::new("cancel", &[]);
+    let mut rig = Rig::new(test_name!(), &[]);
     let prog = write_program(&rig.dir, 400, 10);
     rig.send(&[]);
     rig.wait_for("send.err", "handshake");
     // Some lines in.
     rig.wait_executed(30);
-    signal(rig.pid("send"), "TERM");
+    signal(rig.pid("send"), Signal::Term);
     let status = rig.wait("send");
     assert_eq!(status.code(), Some(1), "{}", rig.logs());
     assert!(
@@ -346,12 +277,12 @@ fn sigterm_cancels_and_sends_the_stop_sequence() {
 
 #[test]
 fn sigusr1_pauses_and_sigusr2_resumes() {
-    let mut rig = Rig::new("pause", &[]);
+    let mut rig = Rig::new(test_name!(), &[]);
     let prog = write_program(&rig.dir, 200, 10);
     rig.send(&[]);
     rig.wait_for("send.err", "handshake");
     rig.wait_executed(20);
-    signal(rig.pid("send"), "USR1");
+    signal(rig.pid("send"), Signal::Usr1);
     rig.wait_for("send.err", "paused after line");
     // The line in flight finishes; after that nothing runs while paused.
     std::thread::sleep(Duration::from_millis(200));
@@ -364,7 +295,7 @@ fn sigusr1_pauses_and_sigusr2_resumes() {
         rig.logs()
     );
     assert!(held < prog.len(), "{}", rig.logs());
-    signal(rig.pid("send"), "USR2");
+    signal(rig.pid("send"), Signal::Usr2);
     assert!(rig.wait("send").success(), "{}", rig.logs());
     assert!(rig.wait_printer().success(), "{}", rig.logs());
     assert!(rig.read("send.err").contains("resumed"), "{}", rig.logs());
@@ -376,14 +307,14 @@ fn a_silent_printer_is_an_error_after_the_give_up_time() {
     // Every line's ok dropped and nothing else said: the sink takes oks as
     // lost every 0.3 s; with --give-up-after 0.6 it stops on the first
     // spell of silence longer than that.
-    let mut rig = Rig::new("silent", &["--no-reset", "--random-rate", "0"]);
+    let mut rig = Rig::new(test_name!(), &["--no-reset", "--random-rate", "0"]);
     std::fs::write(rig.dir.join("prog.gcode"), "G28\n").unwrap();
     // Nothing answers: send to a terminal nobody serves.
     let (_master, slave) = serialport::TTYPort::pair().expect("pty");
     let tty = serialport::SerialPort::name(&slave).unwrap();
     drop(slave);
     let to = format!("serial:{tty}");
-    rig.spawn(
+    rig.spawn_vdpg(
         "send",
         &[
             "send",
@@ -411,50 +342,24 @@ fn a_silent_printer_is_an_error_after_the_give_up_time() {
 /// line once, in order, and the streamer exits by itself.
 #[test]
 fn stream_prints_the_first_generation_on_the_printer() {
-    let mut rig = Rig::new("stream", &[]);
-    let prefix = format!("t{}serial", std::process::id() % 100_000);
-    let remove_ipc = |p: &str| {
-        for f in vdpg_ipc::transport::files_of_prefix(p) {
-            let _ = std::fs::remove_file(f);
-        }
-    };
-    remove_ipc(&prefix);
-    std::fs::write(
-        rig.dir.join("field.json"),
-        crate::util::block_json(12, 4, 2, 2.0, None),
-    )
-    .unwrap();
-    let reference = crate::util::vdpg(
-        &rig.dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(
-        reference.status.success(),
-        "{}",
-        crate::util::text(&reference)
-    );
-    let want = vdpg::host::prepare(&rig.read("ref.gcode")).unwrap();
+    let mut rig = Rig::new(test_name!(), &[]);
+    let ipc = IpcPrefix::for_test(test_name!());
+    let prefix = ipc.as_str();
+    write_block(&rig.dir, "field.json", [12, 4, 2], 2.0);
+    let want = vdpg::host::prepare(&plan_reference(&rig.dir, "field.json")).unwrap();
     assert!(want.len() > 20, "reference G-code is too short");
     let to = format!("serial:{}", rig.tty);
-    rig.spawn("serve", &["serve", "--prefix", &prefix]);
-    rig.spawn("stream", &["stream", "--prefix", &prefix, "--to", &to]);
-    rig.spawn(
+    rig.spawn_vdpg("serve", &["serve", "--prefix", prefix]);
+    rig.spawn_vdpg("stream", &["stream", "--prefix", prefix, "--to", &to]);
+    rig.spawn_vdpg(
         "publish",
-        &["publish", "--prefix", &prefix, "--field", "field.json"],
+        &["publish", "--prefix", prefix, "--field", "field.json"],
     );
     let streamed = rig.wait("stream");
     let published = rig.wait("publish");
-    signal(rig.pid("serve"), "TERM");
+    signal(rig.pid("serve"), Signal::Term);
     let served = rig.wait("serve");
-    remove_ipc(&prefix);
+    drop(ipc);
     assert!(published.success(), "{}", rig.logs());
     assert!(streamed.success(), "{}", rig.logs());
     assert!(served.success(), "{}", rig.logs());

@@ -15,8 +15,10 @@
 //! `VDPG_SOAK_RUNS` (default 5) choose them; `scripts/soak.sh RUNS SEED`
 //! runs the long version (the `#[ignore]`d test below).
 
-use crate::pipeline::{ipc_files, signal, status_json, Pipeline};
-use crate::util::{block_json, text, vdpg};
+use crate::harness::fixtures::block_json;
+use crate::harness::gcode::plan_reference;
+use crate::harness::proc::{signal, Signal};
+use crate::harness::rig::Pipeline;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -98,20 +100,7 @@ static FIELD: std::sync::LazyLock<String> =
 /// The reference G-code of the soak field, planned in one process.
 fn reference(dir: &Path) -> String {
     std::fs::write(dir.join("field.json"), FIELD.as_bytes()).unwrap();
-    let out = vdpg(
-        dir,
-        &[
-            "plan",
-            "--field",
-            "field.json",
-            "--gcode",
-            "ref.gcode",
-            "--no-metrics",
-            "-q",
-        ],
-    );
-    assert!(out.status.success(), "{}", text(&out));
-    let want = std::fs::read_to_string(dir.join("ref.gcode")).unwrap();
+    let want = plan_reference(dir, "field.json");
     assert!(
         path_multiset(&want).len() > 10,
         "reference plan too small to test"
@@ -131,19 +120,19 @@ const PUBLISH: &[&str] = &[
     "5",
 ];
 
-/// One run: start, kill one process, restart it, check.
-fn soak_run(tag: &str, run: u32, rng: &mut Rng, want: &str) -> RunReport {
+/// One run of the test `test`: start, kill one process, restart it, check.
+fn soak_run(test: &str, run: u32, rng: &mut Rng, want: &str) -> RunReport {
     let started = Instant::now();
     let victim = VICTIMS[rng.below(3) as usize];
     let delay_ms = rng.below(KILL_WINDOW_MS);
-    let mut p = Pipeline::new(&format!("{tag}{run}"));
+    let mut p = Pipeline::new(&format!("{test}/run{run}"));
     std::fs::write(p.dir.join("field.json"), FIELD.as_bytes()).unwrap();
     p.spawn("serve", SERVE);
     p.spawn("stream", STREAM);
     p.spawn("publish", PUBLISH);
     std::thread::sleep(Duration::from_millis(delay_ms));
     let landed = p.try_wait(victim).is_none();
-    signal(p.pid(victim), "KILL");
+    signal(p.pid(victim), Signal::Kill);
     let killed = p.wait(victim);
     // The name of the live process of each role.
     let mut current: BTreeMap<&str, String> =
@@ -205,7 +194,7 @@ fn soak_run(tag: &str, run: u32, rng: &mut Rng, want: &str) -> RunReport {
     // The daemon now running (a restarted one: restored from its
     // checkpoint, or given the generation again by the producer) serves
     // the plan; the streamer's copy may be older than that daemon.
-    let s = status_json(&mut p, "status");
+    let s = p.status_json("status");
     assert!(
         s["plan_generation"].as_u64() >= Some(1) && s["path_count"].as_u64() >= Some(1),
         "run {run}: the daemon serves no plan: {s}\n{}",
@@ -215,13 +204,13 @@ fn soak_run(tag: &str, run: u32, rng: &mut Rng, want: &str) -> RunReport {
     // Clean stop: nothing of the prefix is left but the node counter.
     for role in ["stream", "serve"] {
         let name = current[role].clone();
-        signal(p.pid(&name), "TERM");
+        signal(p.pid(&name), Signal::Term);
         let s = p.wait(&name);
         assert!(s.success(), "run {run}: {name} after SIGTERM\n{}", p.logs());
     }
-    let left: Vec<String> = ipc_files(&p.prefix)
+    let left: Vec<String> = p
+        .files_left()
         .into_iter()
-        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
         .map(|f| {
             use std::os::unix::fs::PermissionsExt;
             let mode = std::fs::metadata(&f).map_or(0, |m| m.permissions().mode());
@@ -249,17 +238,18 @@ fn env_u64(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-/// Runs `runs` soak runs from `seed` and prints one line per run and a
-/// summary (kills per process, kills that landed, producer reruns).
-fn soak(tag: &str, runs: u32, seed: u64) {
-    let dir = crate::util::scratch_dir(&format!("pipeline_{tag}ref"));
+/// Runs `runs` soak runs of the test `test` from `seed` and prints one
+/// line per run and a summary (kills per process, kills that landed,
+/// producer reruns).
+fn soak(test: &str, runs: u32, seed: u64) {
+    let dir = crate::harness::scratch_dir(&format!("{test}/reference"));
     let want = reference(&dir);
     let mut rng = Rng(seed);
     let mut kills: BTreeMap<&str, (u32, u32)> = BTreeMap::new();
     let mut reruns = 0;
     let started = Instant::now();
     for run in 0..runs {
-        let r = soak_run(tag, run, &mut rng, &want);
+        let r = soak_run(test, run, &mut rng, &want);
         println!(
             "soak run {run}: SIGKILL {} after {} ms ({}), {} producer rerun(s), {:.1} s",
             r.victim,
@@ -292,7 +282,7 @@ fn soak(tag: &str, runs: u32, seed: u64) {
 #[test]
 fn soak_random_sigkill_runs_end_with_identical_gcode_and_no_files() {
     let runs = env_u64("VDPG_SOAK_RUNS", 5) as u32;
-    soak("soak", runs, env_u64("VDPG_SOAK_SEED", 8));
+    soak(test_name!(), runs, env_u64("VDPG_SOAK_SEED", 8));
 }
 
 /// The long soak (`scripts/soak.sh RUNS SEED`).
@@ -300,7 +290,7 @@ fn soak_random_sigkill_runs_end_with_identical_gcode_and_no_files() {
 #[ignore = "long: run by scripts/soak.sh"]
 fn soak_long() {
     let runs = env_u64("VDPG_SOAK_RUNS", 50) as u32;
-    soak("soaklong", runs, env_u64("VDPG_SOAK_SEED", 1));
+    soak(test_name!(), runs, env_u64("VDPG_SOAK_SEED", 1));
 }
 
 #[test]

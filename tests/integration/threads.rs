@@ -1,7 +1,7 @@
 //! The planner on one thread and on several gives the same plan, bit for
 //! bit (issue 6, item 4): streamlines, linearised paths and counters.
 
-use crate::util::{scratch_dir, text, vdpg};
+use crate::harness::proc::{text, vdpg};
 use vdpg::field::OrientationField;
 use vdpg::grid::Grid;
 use vdpg::plan::{self, Plan};
@@ -79,7 +79,7 @@ fn a_bench3d_field_plans_the_same_on_any_thread_count() {
 
 #[test]
 fn plan_threads_flag_gives_the_same_paths() {
-    let dir = scratch_dir("plan_threads_flag");
+    let dir = scratch!();
     let mut files = Vec::new();
     for t in ["1", "2"] {
         let (paths, summary) = (format!("paths{t}.json"), format!("summary{t}.json"));

@@ -4,10 +4,9 @@
 //! sends (method, path, API key header, multipart form); the real OctoPrint
 //! is exercised by `scripts/octoprint-e2e.sh`.
 
-use crate::util::{scratch_dir, text};
+use crate::harness::proc::{text, vdpg_command};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
-use std::process::Command;
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -60,7 +59,7 @@ fn fake_host(status: &'static str) -> (String, mpsc::Receiver<Request>) {
 const GCODE: &str = "; part\nG28\nG1 X1 Y1 F600\n";
 
 fn send(dir: &std::path::Path, args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_vdpg"));
+    let mut c = vdpg_command();
     c.arg("send").args(args).current_dir(dir);
     c.env_remove("OCTOPRINT_API_KEY")
         .env_remove("MOONRAKER_API_KEY");
@@ -82,7 +81,7 @@ fn field(body: &str, name: &str) -> Option<String> {
 
 #[test]
 fn octoprint_upload_posts_the_file_with_the_api_key() {
-    let dir = scratch_dir("upload_octoprint");
+    let dir = scratch!();
     std::fs::write(dir.join("part.gcode"), GCODE).unwrap();
     std::fs::write(dir.join("key.txt"), "k3y-from-file\n").unwrap();
     let (url, rx) = fake_host("201 Created");
@@ -123,7 +122,7 @@ fn octoprint_upload_posts_the_file_with_the_api_key() {
 
 #[test]
 fn octoprint_needs_a_key_and_reports_a_refusal() {
-    let dir = scratch_dir("upload_octoprint_refused");
+    let dir = scratch!();
     std::fs::write(dir.join("part.gcode"), GCODE).unwrap();
     let out = send(
         &dir,
@@ -150,7 +149,7 @@ fn octoprint_needs_a_key_and_reports_a_refusal() {
 
 #[test]
 fn moonraker_upload_posts_to_the_gcodes_root_and_prints() {
-    let dir = scratch_dir("upload_moonraker");
+    let dir = scratch!();
     std::fs::write(dir.join("part.gcode"), GCODE).unwrap();
     let (url, rx) = fake_host("201 Created");
     let to = format!("moonraker:{url}");

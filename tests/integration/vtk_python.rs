@@ -4,7 +4,7 @@
 //! installed `vtk` into `$VDPG_PY_VTK_DIR`; there a missing file fails the
 //! test instead of skipping it.
 
-use crate::util::{scratch_dir, text, vdpg};
+use crate::harness::proc::{text, vdpg};
 use std::path::{Path, PathBuf};
 use vdpg::fieldio::{read_field, Format, ReadOptions};
 use vdpg::OrientationField;
@@ -127,7 +127,7 @@ fn plan_figures(dir: &Path, field: &Path, tag: &str) -> serde_json::Value {
 
 #[test]
 fn a_python_written_vti_plans_to_the_same_figures_as_the_json() {
-    let dir = scratch_dir("vtk_python_plan");
+    let dir = scratch!();
     let vti = match fresh_dir() {
         Some(d) => d.join("vtk_default.vti"),
         None => fixtures().join("vtk_default.vti"),
@@ -140,7 +140,7 @@ fn a_python_written_vti_plans_to_the_same_figures_as_the_json() {
 
 #[test]
 fn point_data_is_refused_with_a_hint() {
-    let dir = scratch_dir("vtk_python_points");
+    let dir = scratch!();
     let file = match fresh_dir() {
         Some(d) => d.join("vtk_points.vti"),
         None => fixtures().join("vtk_points.vti"),
@@ -156,7 +156,7 @@ fn point_data_is_refused_with_a_hint() {
 
 #[test]
 fn convert_round_trips_through_every_format() {
-    let dir = scratch_dir("vtk_convert");
+    let dir = scratch!();
     let mut from = fixtures().join("mbb.json");
     for (i, ext) in ["vti", "vdpg", "vtk", "json"].iter().enumerate() {
         let to = dir.join(format!("step{i}.{ext}"));
@@ -195,7 +195,7 @@ fn vtk_reads_the_files_vdpg_writes_exactly() {
     }
     use vdpg::fieldio::{write_field_opt, WriteOptions};
     use vdpg::vtk::{legacy::LegacyEncoding, xml::VtiEncoding};
-    let dir = scratch_dir("vtk_python_reads_ours");
+    let dir = scratch!();
     let field = json_field();
     let mut files = Vec::new();
     for (i, vti) in [
@@ -257,7 +257,7 @@ fn first_density_nan(vti: &str) -> String {
 
 #[test]
 fn bad_field_files_fail_with_code_3_and_say_what_is_wrong() {
-    let dir = scratch_dir("vtk_bad_inputs");
+    let dir = scratch!();
     let field = json_field();
     let snap = vdpg::fieldio::write_field(&field, Format::Snapshot);
     let mut newer = snap.clone();

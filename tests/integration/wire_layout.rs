@@ -6,6 +6,7 @@
 //! static asserts hold for a real C compiler. Without `cc` or `python3` the
 //! part that needs them is skipped; under `CI=true` it fails instead.
 
+use crate::harness::proc::text;
 use std::collections::BTreeMap;
 use std::mem::{align_of, offset_of, size_of, size_of_val};
 use std::path::PathBuf;
@@ -303,7 +304,7 @@ fn the_c_header_equals_the_rust_layouts_and_compiles() {
     let Some(cc) = tool("cc", "--version") else {
         return;
     };
-    let dir = crate::util::scratch_dir("wire_layout_c");
+    let dir = scratch!();
     let src = dir.join("check.c");
     std::fs::write(
         &src,
@@ -318,9 +319,9 @@ fn the_c_header_equals_the_rust_layouts_and_compiles() {
         .arg(dir.join("check"))
         .output()
         .expect("run cc");
-    assert!(out.status.success(), "{}", crate::util::text(&out));
+    assert!(out.status.success(), "{}", text(&out));
     let run = Command::new(dir.join("check")).output().expect("run check");
-    assert!(run.status.success(), "{}", crate::util::text(&run));
+    assert!(run.status.success(), "{}", text(&run));
 }
 
 /// `vdpg_wire.py --layout` (ctypes' own sizes and offsets) equals the Rust
@@ -336,7 +337,7 @@ fn the_python_ctypes_module_equals_the_rust_layouts() {
         .arg("--layout")
         .output()
         .expect("run python3");
-    assert!(out.status.success(), "{}", crate::util::text(&out));
+    assert!(out.status.success(), "{}", text(&out));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("layout JSON");
     let num = |v: &serde_json::Value| v.as_u64().unwrap_or_else(|| panic!("{v} is no number"));
     let mut found = Vec::new();
