@@ -7,7 +7,9 @@
 //! asserts a run time), and a guard that kills the children and removes
 //! the prefix's shared-memory files however the test ends.
 
-use crate::harness::fixtures::{block_json, write_block, write_wire_exact_mbb};
+use crate::harness::fixtures::{
+    block_header, block_json, solid_cells, write_block, write_wire_exact_mbb,
+};
 use crate::harness::gcode::{assert_safe_default, plan_reference};
 use crate::harness::proc::{signal, text, vdpg_command, Signal};
 use crate::harness::rig::{Pipeline, RawProducer};
@@ -21,12 +23,7 @@ use std::time::Duration;
 #[test]
 fn streamed_gcode_equals_plan_gcode_and_sigterm_cleans_up() {
     let mut p = Pipeline::new(test_name!());
-    let field = p.dir.join("field.json");
-    write_wire_exact_mbb(&field);
-    p.reference_gcode("field.json");
-
-    p.spawn("serve", &["serve"]);
-    p.spawn("stream", &["stream", "-o", "out.gcode", "--once"]);
+    p.start_wire_exact_mbb_loop();
     let published = p.run(
         "publish",
         &["publish", "--field", "field.json", "--block-elements", "64"],
@@ -72,29 +69,19 @@ fn malformed_blocks_are_rejected_and_a_late_streamer_gets_the_whole_plan() {
 
     // Two blocks: z = 0 and z = 1 planes.
     let good = |index: u32| FieldBlockHeader {
-        protocol_version: PROTOCOL_VERSION,
         flags: if index == 1 {
             FLAG_END_OF_GENERATION
         } else {
             0
         },
         field_id: 7,
-        generation: 1,
-        grid_dims: [nx, ny, nz],
         block_index: index,
-        element_size: 4.0,
-        origin: [0.0; 3],
         block_origin: [0, 0, index],
         block_dims: [nx, ny, 1],
         block_count: 2,
-        reserved: 0,
+        ..block_header([nx, ny, nz], 4.0)
     };
-    let plane = (nx * ny) as usize;
-    let cell = Cell {
-        density: 1.0,
-        orientation: [1.0, 0.0, 0.0],
-    };
-    let cells = vec![cell; plane];
+    let cells = solid_cells((nx * ny) as usize, [1.0, 0.0, 0.0]);
 
     let mut nan = cells.clone();
     nan[3].orientation[1] = f32::NAN;

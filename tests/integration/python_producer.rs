@@ -7,7 +7,6 @@
 //! them). Without them the test is skipped on a developer machine and
 //! fails under `CI=true`.
 
-use crate::harness::fixtures::write_wire_exact_mbb;
 use crate::harness::proc::{signal, text, vdpg, Signal};
 use crate::harness::rig::Pipeline;
 use std::path::PathBuf;
@@ -60,12 +59,7 @@ fn a_python_producer_feeds_the_daemon_and_the_gcode_equals_plan() {
         return;
     }
     let mut p = Pipeline::new(test_name!());
-    let field = p.dir.join("field.json");
-    write_wire_exact_mbb(&field);
-    p.reference_gcode("field.json");
-
-    p.spawn("serve", &["serve"]);
-    p.spawn("stream", &["stream", "-o", "out.gcode", "--once"]);
+    let field = p.start_wire_exact_mbb_loop();
     // 64-element blocks: the 60 × 8 grid goes as 8 blocks of one row each.
     let published = replay(&mut p, "python", "field.json", &["--block-elements", "64"]);
     assert!(published.success(), "{}", p.logs());

@@ -10,7 +10,6 @@ use crate::harness::gcode::plan_reference;
 use crate::harness::proc::{signal, vdpg_command, Procs, Signal, WATCHDOG};
 use crate::harness::rig::IpcPrefix;
 use std::io::{BufRead, BufReader};
-use std::ops::{Deref, DerefMut};
 use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
@@ -88,18 +87,7 @@ impl Rig {
 /// sender a number of lines into the print).
 const POLL: Duration = Duration::from_millis(10);
 
-impl Deref for Rig {
-    type Target = Procs;
-    fn deref(&self) -> &Procs {
-        &self.procs
-    }
-}
-
-impl DerefMut for Rig {
-    fn deref_mut(&mut self) -> &mut Procs {
-        &mut self.procs
-    }
-}
+crate::harness::proc::deref_to_procs!(Rig);
 
 /// A program of `n` moves with comments and blank lines, a heat-up with a
 /// temperature wait, and (if `dwell_ms`) a dwell after every move, so the

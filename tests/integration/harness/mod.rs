@@ -73,8 +73,8 @@ fn test_names_come_from_the_enclosing_function() {
         test_name!(),
         "harness::test_names_come_from_the_enclosing_function"
     );
-    let in_closure = (|| test_name!())();
-    assert_eq!(in_closure, test_name!());
+    let in_closure = || test_name!();
+    assert_eq!(in_closure(), test_name!());
     let dir = scratch!("sub");
     assert!(dir.ends_with("harness/test_names_come_from_the_enclosing_function/sub"));
     assert!(dir.is_dir());

@@ -140,6 +140,26 @@ impl Drop for Guard {
     }
 }
 
+/// `impl Deref<Target = Procs>` (and `DerefMut`) for a rig struct with a
+/// `procs: Procs` field: a rig is its processes plus what it adds.
+macro_rules! deref_to_procs {
+    ($rig:ty) => {
+        impl ::std::ops::Deref for $rig {
+            type Target = $crate::harness::proc::Procs;
+            fn deref(&self) -> &Self::Target {
+                &self.procs
+            }
+        }
+
+        impl ::std::ops::DerefMut for $rig {
+            fn deref_mut(&mut self) -> &mut Self::Target {
+                &mut self.procs
+            }
+        }
+    };
+}
+pub(crate) use deref_to_procs;
+
 /// The processes of one test in one folder: each named child writes
 /// `NAME.out` / `NAME.err` there, runs under a watchdog ([`WATCHDOG`]) and
 /// is killed when this is dropped.

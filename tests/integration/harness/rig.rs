@@ -8,10 +8,10 @@
 //! [`Procs`], and removes the prefix's shared-memory files however the
 //! test ends.
 
+use super::fixtures::write_wire_exact_mbb;
 use super::gcode::plan_reference;
 use super::proc::Procs;
 use std::collections::BTreeMap;
-use std::ops::{Deref, DerefMut};
 use std::path::PathBuf;
 use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
@@ -151,6 +151,20 @@ impl Pipeline {
         plan_reference(&self.dir, field)
     }
 
+    /// The loop most tests check, up to the producer: writes the MBB
+    /// field as the wire carries it to `field.json` and `vdpg plan`'s
+    /// G-code of it to `ref.gcode`, then starts the daemon (`serve`) and a
+    /// streamer (`stream`) that writes `out.gcode` at the first commit and
+    /// exits. Returns the field file's path.
+    pub fn start_wire_exact_mbb_loop(&mut self) -> PathBuf {
+        let field = self.dir.join("field.json");
+        write_wire_exact_mbb(&field);
+        self.reference_gcode("field.json");
+        self.spawn("serve", &["serve"]);
+        self.spawn("stream", &["stream", "-o", "out.gcode", "--once"]);
+        field
+    }
+
     /// Asserts that `out.gcode` (the streamer's) is byte-identical to
     /// `ref.gcode` (written by `vdpg plan`), which must be a real file.
     pub fn assert_streamed_equals_reference(&self) {
@@ -228,18 +242,7 @@ impl Pipeline {
     }
 }
 
-impl Deref for Pipeline {
-    type Target = Procs;
-    fn deref(&self) -> &Procs {
-        &self.procs
-    }
-}
-
-impl DerefMut for Pipeline {
-    fn deref_mut(&mut self) -> &mut Procs {
-        &mut self.procs
-    }
-}
+super::proc::deref_to_procs!(Pipeline);
 
 /// A producer inside the test process, speaking the wire protocol directly
 /// so it can send malformed blocks.
