@@ -2,7 +2,7 @@
 
 use crate::harness::fixtures::block_json;
 use crate::harness::gcode::assert_safe_default;
-use crate::harness::proc::{text, vdpg};
+use crate::harness::proc::{assert_bad_input, text, vdpg};
 
 #[test]
 fn plan_builtin_mbb_writes_every_output() {
@@ -133,14 +133,7 @@ fn bad_inputs_fail_with_code_3_and_say_what_is_wrong() {
         std::fs::write(dir.join(name), body).unwrap();
         let mut args = vec!["plan", "--field", name];
         args.extend_from_slice(extra);
-        let out = vdpg(&dir, &args);
-        assert_eq!(out.status.code(), Some(3), "{name}: {}", text(&out));
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains(needle),
-            "{name}: stderr lacks {needle:?}: {err}"
-        );
-        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert_bad_input(&vdpg(&dir, &args), name, needle);
     }
     let out = vdpg(&dir, &["plan", "--field", "missing.json"]);
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));

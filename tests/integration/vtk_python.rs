@@ -4,7 +4,7 @@
 //! installed `vtk` into `$VDPG_PY_VTK_DIR`; there a missing file fails the
 //! test instead of skipping it.
 
-use crate::harness::proc::{text, vdpg};
+use crate::harness::proc::{assert_bad_input, text, vdpg};
 use std::path::{Path, PathBuf};
 use vdpg::fieldio::{read_field, Format, ReadOptions};
 use vdpg::OrientationField;
@@ -321,14 +321,7 @@ fn bad_field_files_fail_with_code_3_and_say_what_is_wrong() {
         std::fs::write(dir.join(name), bytes).unwrap();
         let mut args = vec!["plan", "--field", name, "-q"];
         args.extend_from_slice(extra);
-        let out = vdpg(&dir, &args);
-        assert_eq!(out.status.code(), Some(3), "{name}: {}", text(&out));
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains(needle),
-            "{name}: stderr lacks {needle:?}: {err}"
-        );
-        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert_bad_input(&vdpg(&dir, &args), name, needle);
     }
     // An explicit name picks a non-default array.
     let renamed = vti.replace("Name=\"density\"", "Name=\"TopOpt density\"");

@@ -38,6 +38,18 @@ pub fn text(out: &Output) -> String {
     )
 }
 
+/// Asserts that the run `out` (of input `what`) failed as bad input does:
+/// exit code 3, `needle` in stderr, and no panic.
+pub fn assert_bad_input(out: &Output, what: &str, needle: &str) {
+    assert_eq!(out.status.code(), Some(3), "{what}: {}", text(out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(needle),
+        "{what}: stderr lacks {needle:?}: {err}"
+    );
+    assert!(!err.contains("panicked"), "{what}: {err}");
+}
+
 /// The signals the tests send.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Signal {
