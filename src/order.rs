@@ -94,7 +94,7 @@ pub struct Layer {
 }
 
 /// Travel figures of a print order.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct Travel {
     /// Total length of the straight moves from each path's end to the next
     /// path's start (mm), layer changes included, Z included; the move from

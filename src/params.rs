@@ -226,6 +226,11 @@ impl PlanParams {
     pub fn d_sep(&self) -> Real {
         self.cfg.d_sep
     }
+    /// Layer spacing of planar plans (mm), `d_sep·sin 60°`: the hexagon's
+    /// rows, and the bead height G-code is written with.
+    pub fn layer_height(&self) -> Real {
+        self.cfg.d_sep * (std::f64::consts::PI / 3.0).sin()
+    }
     /// Termination distance (mm).
     pub fn d_term(&self) -> Real {
         self.cfg.d_term

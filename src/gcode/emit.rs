@@ -56,8 +56,10 @@
 //! a prediction. Filament is the sum of extruded E (retractions excluded).
 
 use crate::order::{order, OrderError, OrderOptions, Travel};
+use crate::params::PlanParams;
 use crate::printer::PrinterProfile;
 use crate::{Real, Vec3};
+use serde::Serialize;
 use std::fmt::Write as _;
 use thiserror::Error;
 
@@ -78,12 +80,27 @@ pub struct EmitOptions<'a> {
     pub max_merge_deviation: Real,
 }
 
+impl<'a> EmitOptions<'a> {
+    /// The options `vdpg plan -o` and `vdpg stream` write a plan with:
+    /// beads `d_sep` wide and [`PlanParams::layer_height`] high, the
+    /// default order and merge deviation.
+    pub fn for_plan(params: &PlanParams, printer: &'a PrinterProfile) -> Self {
+        EmitOptions {
+            printer,
+            road_width: params.d_sep(),
+            layer_height: params.layer_height(),
+            order: Default::default(),
+            max_merge_deviation: DEFAULT_MAX_MERGE_DEVIATION,
+        }
+    }
+}
+
 /// Default of [`EmitOptions::max_merge_deviation`]: 0.002 mm, twice the
 /// 0.001 mm resolution coordinates are written at.
 pub const DEFAULT_MAX_MERGE_DEVIATION: Real = 0.002;
 
 /// What the short-segment floor merged.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct MergeReport {
     /// Shortest segment of the first layer (mm): first-layer feed over the
     /// segment rate.
@@ -105,8 +122,9 @@ pub struct MergeReport {
     pub short_segments_kept: usize,
 }
 
-/// Figures of an emitted file.
-#[derive(Debug, Clone, PartialEq)]
+/// Figures of an emitted file (serialised as `vdpg plan --summary` writes
+/// them under `gcode`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EmitReport {
     /// Layers written.
     pub layers: usize,
@@ -118,8 +136,10 @@ pub struct EmitReport {
     /// change it).
     pub travel: Travel,
     /// Travel of the input order, layered the same way.
+    #[serde(rename = "travel_input_order")]
     pub input_travel: Travel,
     /// Travel of the greedy tours before 2-opt / Or-opt.
+    #[serde(rename = "travel_greedy")]
     pub greedy_travel: Travel,
     /// Whether the improvement's evaluation budget ran out in some layer.
     pub order_budget_exhausted: bool,
@@ -139,6 +159,7 @@ pub struct EmitReport {
     /// Filament mass (g).
     pub filament_mass: Real,
     /// Acceleration-free print-time estimate (s); see the module docs.
+    #[serde(rename = "print_time_seconds")]
     pub print_time: Real,
     /// Bead cross-section (mm²).
     pub bead_area: Real,

@@ -179,7 +179,7 @@ pub(crate) fn deliver(
 ) -> Result<()> {
     let log = |t: &str| {
         if !quiet {
-            eprintln!("vdpg: {t}");
+            tracing::info!(target: "vdpg send", "{t}");
         }
     };
     match sink {
@@ -191,7 +191,7 @@ pub(crate) fn deliver(
                     .and_then(|()| out.flush())
                     .context("writing G-code to standard output")
             } else {
-                crate::cli::write_atomic(p, text.as_bytes())
+                crate::files::write_atomic(p, text.as_bytes())
             }
         }
         Sink::Serial { path, baud } => {

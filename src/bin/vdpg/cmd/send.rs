@@ -1,7 +1,8 @@
 //! `vdpg send FILE --to SINK`: a G-code file straight to a printer or print
 //! host, without the pipeline.
 
-use crate::cli::{load_printer, Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::files::load_printer;
 use crate::sink::{deliver, Sink, SinkArgs};
 use anyhow::Context;
 use clap::Args;
@@ -28,6 +29,7 @@ pub(crate) struct SendArgs {
 }
 
 pub(crate) fn run(args: SendArgs) -> std::result::Result<(), Failure> {
+    crate::log::init(args.quiet, crate::log::LogFormat::Text);
     let sink = Sink::parse(&args.to).code(EXIT_INPUT)?;
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
     let text = std::fs::read_to_string(&args.file)

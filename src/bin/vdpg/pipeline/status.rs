@@ -1,6 +1,7 @@
 //! `vdpg status`: ask the daemon for its state and print it.
 
-use crate::cli::{Code, Failure, PipelineArgs, EXIT_FAILURE};
+use crate::args::PipelineArgs;
+use crate::exit::{Code, Failure, EXIT_FAILURE};
 use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::json;

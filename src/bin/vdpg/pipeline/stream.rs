@@ -13,14 +13,17 @@
 //! clears it and asks again, so a streamer that starts late, is stopped,
 //! or misses a message still ends up with the whole plan.
 
-use crate::cli::{gcode_text, load_config, load_printer, Code, Failure, PipelineArgs};
-use crate::cli::{EXIT_FAILURE, EXIT_INPUT};
+use crate::args::PipelineArgs;
+use crate::exit::{Code, Failure};
+use crate::exit::{EXIT_FAILURE, EXIT_INPUT};
+use crate::files::{load_config, load_printer};
 use crate::sink::{deliver, Sink, SinkArgs};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use vdpg::gcode::emit::{self, EmitOptions};
 use vdpg::printer::PrinterProfile;
 use vdpg::{PlanParams, Vec3};
 use vdpg_ipc::transport::{self, fresh_nonce, send_copy, Endpoint, UpdateConnections};
@@ -61,6 +64,7 @@ pub(crate) struct StreamArgs {
 
 pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
+    p.init_log();
     let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
     let sink = match (&args.to, &args.output) {
@@ -90,11 +94,7 @@ fn stream(
     printer: &PrinterProfile,
 ) -> Result<()> {
     let quiet = args.pipeline.quiet;
-    let log = |t: &str| {
-        if !quiet {
-            eprintln!("vdpg stream: {t}");
-        }
-    };
+    let log = |t: &str| tracing::info!(target: "vdpg stream", "{t}");
     let ep = Endpoint::open(&args.pipeline.prefix, "vdpg-stream")?;
     let listener = ep.client_listener()?;
     let heartbeats = ep.heartbeat_subscriber()?;
@@ -210,7 +210,7 @@ fn stream(
                     let paths: Vec<Vec<Vec3>> = mirror.paths.values().cloned().collect();
                     // A plan the emitter refuses (non-planar, off the bed)
                     // is logged; the streamer keeps mirroring.
-                    let text = match gcode_text(&paths, params, printer) {
+                    let text = match emit::emit(&paths, &EmitOptions::for_plan(params, printer)) {
                         Ok(e) => e.text,
                         Err(e) => {
                             log(&format!(

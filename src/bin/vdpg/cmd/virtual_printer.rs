@@ -6,7 +6,7 @@
 //! dwell, heating, a busy spell) and whenever the host is quiet for a
 //! moment, so a test can watch a slow or paused print.
 
-use crate::cli::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use serialport::{SerialPort, TTYPort};

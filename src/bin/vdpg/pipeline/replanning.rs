@@ -329,7 +329,7 @@ impl Planner {
             .map(|&id| wire(self.base, id))
             .collect::<Result<_, _>>()?;
         let points = world_paths(state, &delta.added);
-        let layer_height = crate::cli::layer_height(&self.params);
+        let layer_height = self.params.layer_height();
         let z0 = state.reference().grid().origin().z;
         for id in &removed {
             self.published.remove(id);

@@ -9,7 +9,9 @@
 //! that changed — when the daemon still holds the previous generation. The
 //! command exits once the daemon accepted the last generation.
 
-use crate::cli::{read_raw_field_file, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
+use crate::args::PipelineArgs;
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::files::read_raw_field_file;
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::PathBuf;
@@ -174,6 +176,7 @@ pub(crate) fn tile(dims: [u32; 3], max: u32) -> Vec<BlockBox> {
 }
 
 pub(crate) fn run(args: PublishArgs) -> std::result::Result<(), Failure> {
+    args.pipeline.init_log();
     let files = field_files(&args.field, args.first, args.count).code(EXIT_INPUT)?;
     // Every file is read and checked before anything is sent.
     let mut fields = Vec::with_capacity(files.len());
@@ -319,42 +322,6 @@ impl Producer {
             rejected,
         })
     }
-}
-
-/// A field with every value rounded to `f32` (what the wire carries), as
-/// the JSON interchange format written exactly: `vdpg plan --field` of it
-/// plans what the daemon plans of the published field.
-pub(crate) fn wire_exact_json(f: &vdpg::OrientationField) -> String {
-    use std::fmt::Write;
-    let g = f.grid();
-    let [nx, ny, nz] = g.dims();
-    let q = |v: f64| f64::from(v as f32);
-    let o = g.origin();
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":{:?},"origin":[{:?},{:?},{:?}],"densities":["#,
-        g.element_size(),
-        o.x,
-        o.y,
-        o.z
-    );
-    for (i, &d) in f.densities().iter().enumerate() {
-        let _ = write!(s, "{}{:?}", if i > 0 { "," } else { "" }, q(d));
-    }
-    s.push_str("],\"orientations\":[");
-    for (i, v) in f.orientations().iter().enumerate() {
-        let _ = write!(
-            s,
-            "{}[{:?},{:?},{:?}]",
-            if i > 0 { "," } else { "" },
-            q(v.x),
-            q(v.y),
-            q(v.z)
-        );
-    }
-    s.push_str("]}\n");
-    s
 }
 
 /// A field as it goes on the wire.

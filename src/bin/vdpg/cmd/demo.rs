@@ -13,8 +13,8 @@
 //! too, with the streamer waiting for the final generation instead of
 //! `--once` (it publishes several).
 
-use crate::cli::{layer_height, load_config, load_printer, write_atomic};
-use crate::cli::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use crate::files::{load_config, load_printer, write_atomic};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -80,7 +80,7 @@ fn producer(out: &Path) -> Result<(Vec<String>, PathBuf)> {
 fn wire_exact_mbb() -> Result<String> {
     let (_, params) = load_config(None, &[])?;
     let f = cases::mbb(params.solid_threshold()).context("built-in MBB case")?;
-    Ok(crate::publish::wire_exact_json(&f))
+    Ok(crate::files::wire_exact_json(&f))
 }
 
 /// The demo's children: on drop (an error or SIGINT/SIGTERM) each gets
@@ -306,7 +306,7 @@ fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
             paths.len()
         )),
         road_width: params.d_sep(),
-        layer_height: layer_height(&params),
+        layer_height: params.layer_height(),
         ..Default::default()
     };
     write_atomic(&svg, preview::svg(&f, &paths, &opts).as_bytes())?;

@@ -2,9 +2,12 @@
 //! or with `--publish` send its iterations to the daemon (`vdpg serve`) as
 //! successive generations of one field id.
 
-use crate::cli::{load_config, write_atomic, write_field_file, Code, Failure, PipelineArgs};
-use crate::cli::{EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
-use crate::publish::{wire_exact_json, Producer, ProducerOptions};
+use crate::args::PipelineArgs;
+use crate::exit::{Code, Failure};
+use crate::exit::{EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use crate::files::wire_exact_json;
+use crate::files::{load_config, write_atomic, write_field_file};
+use crate::pipeline::publish::{Producer, ProducerOptions};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -193,6 +196,7 @@ impl Publishing {
 }
 
 pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
+    a.pipeline.init_log();
     let (_, params) =
         load_config(a.pipeline.config.as_deref(), &a.pipeline.set).code(EXIT_INPUT)?;
     let threshold = a.threshold.unwrap_or_else(|| params.solid_threshold());

@@ -24,7 +24,7 @@
 //! checked like a received block (the same validator, as one block
 //! covering the grid) and then like a received field.
 
-use crate::serve::{Current, GridKey};
+use crate::pipeline::serve::{Current, GridKey};
 use anyhow::{bail, ensure, Context, Result};
 use std::path::Path;
 use vdpg_ipc::validate::validate_block;
@@ -173,7 +173,7 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
 
 /// Writes the checkpoint of `c` to `path` atomically.
 pub(crate) fn save(path: &Path, c: &Current) -> Result<()> {
-    crate::cli::write_atomic(path, &encode(c))
+    crate::files::write_atomic(path, &encode(c))
 }
 
 /// Reads and checks the checkpoint at `path`.

@@ -58,16 +58,7 @@ pub(crate) fn build(
     } else {
         None
     };
-    let emitted = emit::emit(
-        &base.paths,
-        &EmitOptions {
-            printer,
-            road_width: params.d_sep(),
-            layer_height: crate::cli::layer_height(params),
-            order: Default::default(),
-            max_merge_deviation: emit::DEFAULT_MAX_MERGE_DEVIATION,
-        },
-    );
+    let emitted = emit::emit(&base.paths, &EmitOptions::for_plan(params, printer));
     Ok(Compared {
         baseline: base,
         spacing: opts.spacing,

@@ -20,8 +20,10 @@
 //! publisher arrives, or when none of its blocks came for
 //! `--assembly-timeout` seconds. Each is counted in the status.
 
-use crate::cli::{load_config, Code, Failure, PipelineArgs, EXIT_FAILURE, EXIT_INPUT};
-use crate::replanning::{Planner, Policy, ReplanArgs};
+use crate::args::PipelineArgs;
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::files::load_config;
+use crate::pipeline::replanning::{Planner, Policy, ReplanArgs};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::PathBuf;
@@ -207,7 +209,6 @@ pub(crate) struct Current {
 
 struct Daemon {
     params: PlanParams,
-    quiet: bool,
     limits: Limits,
     /// Random, chosen at start: tells streamers which daemon's sequence
     /// numbers they hold.
@@ -234,9 +235,7 @@ struct Completed {
 
 impl Daemon {
     fn log(&self, text: &str) {
-        if !self.quiet {
-            eprintln!("vdpg serve: {text}");
-        }
+        tracing::info!(target: "vdpg serve", "{text}");
     }
 
     /// Gives up the incomplete generation (if any), counted in the status.
@@ -247,7 +246,7 @@ impl Daemon {
                 "generation {} of field {} abandoned with {} of {} blocks missing ({why})",
                 a.generation, a.field_id, a.remaining, a.block_count
             );
-            eprintln!("vdpg serve: {text}");
+            tracing::warn!(target: "vdpg serve", "{text}");
             self.status.set_message(&text);
         }
     }
@@ -434,7 +433,7 @@ impl Daemon {
 
     fn reject(&mut self, out: &Out<'_>, h: &FieldBlockHeader, refusal: &Refusal) {
         let text = &refusal.text;
-        eprintln!("vdpg serve: {text}");
+        tracing::warn!(target: "vdpg serve", "{text}");
         self.status.rejected_field_id = h.field_id;
         self.status.rejected_generation = h.generation;
         self.status.rejected_count += 1;
@@ -469,8 +468,9 @@ impl Daemon {
         match send_slice(out.segments, "segments", header, points) {
             Ok(_) => {
                 if self.lost > 0 {
-                    eprintln!(
-                        "vdpg serve: {} segment message(s) did not reach every streamer",
+                    tracing::warn!(
+                        target: "vdpg serve",
+                        "{} segment message(s) did not reach every streamer",
                         self.lost
                     );
                     self.lost = 0;
@@ -480,8 +480,9 @@ impl Daemon {
                 // Logged once per run of failures: a stuck streamer fails
                 // every message until it drains or dies.
                 if self.lost == 0 {
-                    eprintln!(
-                        "vdpg serve: segment {} not delivered to every streamer: {e}",
+                    tracing::warn!(
+                        target: "vdpg serve",
+                        "segment {} not delivered to every streamer: {e}",
                         self.sequence
                     );
                 }
@@ -553,7 +554,7 @@ impl Daemon {
                     "field {} generation {} not planned: {e}; the previous plan stays",
                     done.field_id, done.generation
                 );
-                eprintln!("vdpg serve: {text}");
+                tracing::warn!(target: "vdpg serve", "{text}");
                 self.status.rejected_field_id = done.field_id;
                 self.status.rejected_generation = done.generation;
                 self.status.rejected_count += 1;
@@ -601,9 +602,9 @@ impl Daemon {
         let (Some(path), Some(c)) = (&self.checkpoint, &self.current) else {
             return;
         };
-        if let Err(e) = crate::checkpoint::save(path, c) {
+        if let Err(e) = crate::pipeline::checkpoint::save(path, c) {
             let text = format!("checkpoint not written: {e:#}");
-            eprintln!("vdpg serve: {text}");
+            tracing::warn!(target: "vdpg serve", "{text}");
             self.status.set_message(&text);
         }
     }
@@ -616,7 +617,7 @@ impl Daemon {
             self.log(&format!("no checkpoint at {} yet", path.display()));
             return None;
         }
-        let restored = crate::checkpoint::load(&path).and_then(|c| {
+        let restored = crate::pipeline::checkpoint::load(&path).and_then(|c| {
             let field = build_field(&c.grid, &c.cells, self.params.solid_threshold())?;
             Ok((c, field))
         });
@@ -639,7 +640,7 @@ impl Daemon {
             }
             Err(e) => {
                 let text = format!("checkpoint {} ignored: {e:#}", path.display());
-                eprintln!("vdpg serve: {text}");
+                tracing::warn!(target: "vdpg serve", "{text}");
                 self.status.set_message(&text);
                 None
             }
@@ -649,6 +650,7 @@ impl Daemon {
 
 pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
+    p.init_log();
     let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
     let limits = Limits::of(&args).code(EXIT_INPUT)?;
     let policy = Policy::of(&args.replan).code(EXIT_INPUT)?;
@@ -683,7 +685,6 @@ fn serve(
     let mut d = Daemon {
         planner: Planner::new(policy, params.clone()),
         params,
-        quiet: p.quiet,
         limits,
         daemon_id: fresh_nonce(),
         beats: 0,

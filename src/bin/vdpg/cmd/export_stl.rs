@@ -1,8 +1,8 @@
 //! `vdpg export-stl`: the solid of a field as a binary STL file.
 
-use crate::cli::{
-    load, write_atomic, Code, Failure, FieldArgs, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT,
-};
+use crate::args::FieldArgs;
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use crate::files::{load, write_atomic};
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;

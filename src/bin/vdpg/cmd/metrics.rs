@@ -1,0 +1,138 @@
+//! `vdpg metrics`: the quality figures of a plan (paths JSON) or of any
+//! G-code file, against a field.
+
+use crate::args::FieldArgs;
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
+use crate::files::load;
+use crate::report::print_metrics;
+use anyhow::{anyhow, Context};
+use clap::Args;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+use vdpg::gcode::emit;
+use vdpg::{io, metrics};
+
+/// Flags of `vdpg metrics`.
+#[derive(Args)]
+pub(crate) struct MetricsArgs {
+    #[command(flatten)]
+    input: FieldArgs,
+    /// Paths JSON written by `vdpg plan --paths`.
+    #[arg(long, conflicts_with = "gcode", required_unless_present = "gcode")]
+    paths: Option<PathBuf>,
+    /// A G-code file: its extruding moves are the paths.
+    #[arg(long)]
+    gcode: Option<PathBuf>,
+    /// Where the G-code put the part (machine = part + offset): `X,Y,Z` in
+    /// mm, or `fit` to centre the extrusions on the solid and put the first
+    /// layer on its bottom (a slicer's file). Default: the offset vdpg
+    /// writes into its own files, else none.
+    #[arg(long, requires = "gcode", value_name = "X,Y,Z|fit")]
+    offset: Option<String>,
+    /// Print the figures as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `vdpg metrics`.
+pub(crate) fn run(args: MetricsArgs) -> Result<(), Failure> {
+    let loaded = load(&args.input).code(EXIT_INPUT)?;
+    let mut toolpath = None;
+    let paths = if let Some(p) = &args.paths {
+        let text = std::fs::read_to_string(p)
+            .with_context(|| format!("cannot read {}", p.display()))
+            .code(EXIT_INPUT)?;
+        io::paths_from_json(&text)
+            .with_context(|| format!("invalid paths file {}", p.display()))
+            .code(EXIT_INPUT)?
+    } else if let Some(g) = &args.gcode {
+        let text = std::fs::read_to_string(g)
+            .with_context(|| format!("cannot read {}", g.display()))
+            .code(EXIT_INPUT)?;
+        let mut tp = vdpg::gcode::read_toolpath(&text)
+            .with_context(|| format!("invalid G-code file {}", g.display()))
+            .code(EXIT_INPUT)?;
+        let paths = std::mem::take(&mut tp.paths);
+        toolpath = Some(tp);
+        // Files vdpg wrote say where they placed the plan: undo it, so the
+        // paths meet the field again.
+        let offset = match args.offset.as_deref() {
+            None => emit::read_offset(&text),
+            Some("fit") => Some(
+                vdpg::gcode::fit_offset(&loaded.field, &paths)
+                    .ok_or_else(|| anyhow!("--offset fit: the G-code extrudes nothing"))
+                    .code(EXIT_INPUT)?,
+            ),
+            Some(xyz) => Some(parse_offset(xyz).code(EXIT_INPUT)?),
+        };
+        match offset {
+            Some(off) => {
+                if !args.json {
+                    println!(
+                        "(undoing the bed placement: offset {:.3} {:.3} {:.3} mm)",
+                        off.x, off.y, off.z
+                    );
+                }
+                paths
+                    .into_iter()
+                    .map(|p| p.into_iter().map(|q| q - off).collect())
+                    .collect()
+            }
+            None => paths,
+        }
+    } else {
+        return Err(anyhow!("give --paths FILE or --gcode FILE")).code(EXIT_INPUT);
+    };
+    let t = Instant::now();
+    let m = metrics::compute(&loaded.field, &paths, &loaded.metrics)
+        .context("computing metrics")
+        .code(EXIT_INPUT)?;
+    if args.json {
+        let mut v = serde_json::to_value(&m)
+            .context("serialising")
+            .code(EXIT_FAILURE)?;
+        if let Some(tp) = &toolpath {
+            v["gcode"] = json!({
+                "extrusion_moves": tp.extrusion_moves,
+                "travel_moves": tp.travel_moves,
+                "travel_length": tp.travel_length,
+                "filament_length": tp.filament_length,
+                "motion_time_seconds": tp.motion_time,
+                "untimed_moves": tp.untimed_moves,
+            });
+        }
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v)
+                .context("serialising")
+                .code(EXIT_FAILURE)?
+        );
+    } else {
+        println!("{}: {} paths", loaded.source, paths.len());
+        print_metrics(&m, None, t.elapsed().as_secs_f64());
+        if let Some(tp) = &toolpath {
+            println!(
+                "  G-code: {} extruding moves, travel {:.1} mm in {} moves, filament {:.1} mm, \
+                 motion time {:.1} min (acceleration-free, every move at its F)",
+                tp.extrusion_moves,
+                tp.travel_length,
+                tp.travel_moves,
+                tp.filament_length,
+                tp.motion_time / 60.0
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `--offset X,Y,Z`.
+fn parse_offset(text: &str) -> anyhow::Result<vdpg::Vec3> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|w| w.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .filter(|v: &Vec<f64>| v.len() == 3)
+        .ok_or_else(|| anyhow!("--offset must be `fit` or three numbers X,Y,Z, got {text:?}"))?;
+    Ok(vdpg::Vec3::new(v[0], v[1], v[2]))
+}

@@ -1,0 +1,366 @@
+//! `vdpg plan`: plan a field, then write each output the flags ask for.
+//!
+//! [`run`] computes once (plan, metrics, G-code, baseline, summary) and
+//! hands the result to one small writer per output. The G-code is written
+//! last: when the emitter refuses the plan, every other output is written
+//! first.
+
+mod baseline;
+mod png;
+
+use crate::args::FieldArgs;
+use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
+use crate::files::{load, load_printer, write_atomic, Loaded};
+use crate::report::{print_gcode_report, print_metrics};
+use anyhow::{anyhow, Context};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+use vdpg::gcode::emit::{self, EmitError, EmitOptions, Emitted};
+use vdpg::metrics::{self, PlanMetrics, Spacing};
+use vdpg::plan::Plan as PlanResult;
+use vdpg::printer::PrinterProfile;
+use vdpg::{io, plan, preview};
+
+/// Flags of `vdpg plan`.
+#[derive(Args)]
+pub(crate) struct PlanArgs {
+    #[command(flatten)]
+    input: FieldArgs,
+    /// Write the linearised paths as JSON.
+    #[arg(long, value_name = "FILE")]
+    paths: Option<PathBuf>,
+    /// Write an SVG preview (XY projection, paths coloured by layer).
+    #[arg(long, value_name = "FILE")]
+    svg: Option<PathBuf>,
+    /// The same preview as PNG (rendered from the SVG with resvg).
+    #[arg(long, value_name = "FILE")]
+    png: Option<PathBuf>,
+    /// Draw only the layer around this Z in the preview (paths whose mean
+    /// Z lies within half a layer of it).
+    #[arg(long, value_name = "Z")]
+    layer: Option<f64>,
+    /// Colour the preview's paths by layer (mean Z) or, per segment, by the
+    /// alignment error against the field (0-90°).
+    #[arg(long, value_name = "BY", default_value = "layer", value_parser = ["layer", "alignment"])]
+    colour_by: String,
+    /// Write the G-code (Marlin/RepRap flavour, Klipper-compatible): paths
+    /// ordered by layer with short travels, placed on the printer's bed.
+    #[arg(long, short = 'o', visible_alias = "gcode", value_name = "FILE")]
+    output: Option<PathBuf>,
+    /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
+    /// file (docs/gcode.md).
+    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
+    printer: String,
+    /// Write the paths as VTK PolyData (legacy ASCII `.vtk`, for ParaView)
+    /// with per-point `layer` and `path_id`.
+    #[arg(long, value_name = "FILE")]
+    vtk: Option<PathBuf>,
+    /// Write the summary (parameters, counters, metrics) as JSON.
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Skip the quality figures (coverage and spacing take a moment).
+    #[arg(long)]
+    no_metrics: bool,
+    /// Also plan the standard-slicer baseline (rectilinear ±45° roads on
+    /// the same layers, ignoring the field) and print "field-aligned vs
+    /// standard" (about doubles the metrics time).
+    #[arg(long, conflicts_with = "no_metrics")]
+    compare: bool,
+    /// Write the standard-slicer baseline's G-code (same printer, layers
+    /// and road) to FILE.
+    #[arg(long, value_name = "FILE")]
+    baseline_gcode: Option<PathBuf>,
+    /// Distance between the baseline's road centrelines (mm); default
+    /// `d_sep`. A slicer's solid infill uses `w − h·(1 − π/4)` (0.57 mm
+    /// at Table 1).
+    #[arg(long, value_name = "MM")]
+    baseline_spacing: Option<f64>,
+    /// Threads for planning and metrics: 0 for one per core (or
+    /// RAYON_NUM_THREADS), 1 for the sequential planner. The plan is the
+    /// same bit for bit whatever the count (docs/benchmarks.md, "Both
+    /// cores").
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    threads: usize,
+    /// Print nothing but errors.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Quality figures of a plan: spacing before linearisation, the metrics
+/// after, and the seconds they took.
+struct Figures {
+    before: Spacing,
+    after: PlanMetrics,
+    seconds: f64,
+}
+
+/// Everything `vdpg plan` computed, for the writers.
+struct Planned {
+    loaded: Loaded,
+    result: PlanResult,
+    plan_seconds: f64,
+    figures: Option<Figures>,
+    printer: PrinterProfile,
+    emitted: Result<Emitted, EmitError>,
+    compared: Option<anyhow::Result<baseline::Compared>>,
+}
+
+/// `vdpg plan`.
+pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build_global()
+        .context("starting the worker threads")
+        .code(EXIT_FAILURE)?;
+    let p = compute(&args)?;
+    if let Some(path) = &args.paths {
+        write_paths(&p, path)?;
+    }
+    if args.svg.is_some() || args.png.is_some() {
+        write_previews(&p, &args)?;
+    }
+    if let Some(path) = &args.vtk {
+        write_vtk(&p, path)?;
+    }
+    if let Some(path) = &args.summary {
+        write_summary(&p, path)?;
+    }
+    if !args.quiet {
+        print_report(&p);
+    }
+    if let Some(path) = &args.baseline_gcode {
+        write_baseline_gcode(p.compared, path)?;
+    }
+    // The G-code last: when it is refused, every other output is written.
+    if let Some(path) = &args.output {
+        let e = p
+            .emitted
+            .map_err(anyhow::Error::new)
+            .with_context(|| format!("not writing {}", path.display()))
+            .code(EXIT_INPUT)?;
+        write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)?;
+    }
+    Ok(())
+}
+
+/// Loads the field, plans it (with a progress bar), measures, emits the
+/// G-code and, when asked, the baseline.
+fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
+    let loaded = load(&args.input).code(EXIT_INPUT)?;
+    let Loaded { params, field, .. } = &loaded;
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0).with_style(
+            ProgressStyle::with_template(
+                "{spinner} planning [{bar:30}] {pos}/{len} element seeds, {msg} ({elapsed})",
+            )
+            .map_err(|e| anyhow!(e))
+            .code(EXIT_FAILURE)?
+            .progress_chars("=> "),
+        )
+    };
+    let started = Instant::now();
+    let result = plan::plan_with(field, params, None, &mut |p| {
+        bar.set_length(p.initial_total as u64);
+        bar.set_position(p.initial_done as u64);
+        bar.set_message(format!("{} paths", p.paths));
+    });
+    bar.finish_and_clear();
+    let plan_seconds = started.elapsed().as_secs_f64();
+
+    let figures = if args.no_metrics {
+        None
+    } else {
+        let t = Instant::now();
+        let before = metrics::spacing(&result.streamlines, loaded.metrics.spacing_radius)
+            .context("computing spacing")
+            .code(EXIT_FAILURE)?;
+        let after = metrics::compute(field, &result.paths, &loaded.metrics)
+            .context("computing metrics")
+            .code(EXIT_FAILURE)?;
+        Some(Figures {
+            before,
+            after,
+            seconds: t.elapsed().as_secs_f64(),
+        })
+    };
+
+    let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
+    let emitted = emit::emit(&result.paths, &EmitOptions::for_plan(params, &printer));
+    let compared = (args.compare || args.baseline_gcode.is_some()).then(|| {
+        baseline::build(
+            field,
+            &result.paths,
+            params,
+            &loaded.metrics,
+            &printer,
+            args.compare,
+            args.baseline_spacing,
+        )
+    });
+    Ok(Planned {
+        loaded,
+        result,
+        plan_seconds,
+        figures,
+        printer,
+        emitted,
+        compared,
+    })
+}
+
+/// `--paths`: the linearised paths as JSON.
+fn write_paths(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
+    let text = io::paths_to_json(
+        &p.result.paths,
+        json!({ "source": p.loaded.source, "plan": p.loaded.config.plan }),
+    );
+    write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)
+}
+
+/// `--svg` / `--png`: the preview.
+fn write_previews(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
+    let (loaded, paths) = (&p.loaded, &p.result.paths);
+    let title = match &p.figures {
+        Some(f) => format!(
+            "{} - {} paths, coverage {:.2} %, over-deposition {:.2} %",
+            loaded.source,
+            paths.len(),
+            f.after.coverage * 100.0,
+            f.after.over_deposition * 100.0
+        ),
+        None => format!("{} - {} paths", loaded.source, paths.len()),
+    };
+    let opts = preview::PreviewOptions {
+        title: Some(title),
+        road_width: loaded.params.d_sep(),
+        layer: args.layer,
+        layer_height: loaded.params.layer_height(),
+        colour: if args.colour_by == "alignment" {
+            preview::PathColour::Alignment
+        } else {
+            preview::PathColour::Layer
+        },
+        ..Default::default()
+    };
+    let picture = preview::svg(&loaded.field, paths, &opts);
+    if let Some(path) = &args.svg {
+        write_atomic(path, picture.as_bytes()).code(EXIT_OUTPUT)?;
+    }
+    if let Some(path) = &args.png {
+        let png = png::render(&picture)
+            .context("rendering the PNG preview")
+            .code(EXIT_FAILURE)?;
+        write_atomic(path, &png).code(EXIT_OUTPUT)?;
+    }
+    Ok(())
+}
+
+/// `--vtk`: the paths as VTK PolyData with their layers.
+fn write_vtk(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
+    let paths = &p.result.paths;
+    // Layers from the Z grouping alone (no tour needed); −1 everywhere for
+    // a non-planar plan.
+    let layers = vdpg::order::order(
+        paths,
+        &vdpg::order::OrderOptions {
+            improve: false,
+            ..Default::default()
+        },
+    )
+    .map_or_else(|_| vec![-1; paths.len()], |o| o.layer_indices(paths.len()));
+    let text = vdpg::vtk::polydata(paths, &layers)
+        .context("writing VTK")
+        .code(EXIT_FAILURE)?;
+    write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)
+}
+
+/// `--summary`: parameters, counters, metrics and G-code figures as JSON.
+fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
+    let figures = p.figures.as_ref();
+    let mut summary = json!({
+        "source": p.loaded.source,
+        "plan": p.loaded.config.plan,
+        "metrics_settings": p.loaded.config.metrics,
+        "plan_seconds": p.plan_seconds,
+        "threads": rayon::current_num_threads(),
+        "stats": p.result.stats,
+        "metrics": figures.map(|f| &f.after),
+        "spacing_before_linearization": figures.map(|f| json!({
+            "min_spacing": f.before.min, "p1_spacing": f.before.p1, "measured_segments": f.before.measured,
+        })),
+        "metrics_seconds": figures.map(|f| f.seconds),
+        "printer": p.printer.name,
+        "gcode": match &p.emitted {
+            Ok(e) => serde_json::to_value(&e.report)
+                .context("serialising the G-code report")
+                .code(EXIT_FAILURE)?,
+            Err(e) => json!({ "refused": format!("{e:#}") }),
+        },
+    });
+    if let Some(Ok(c)) = &p.compared {
+        summary["baseline"] = baseline::summary_json(c);
+    }
+    let text = serde_json::to_string_pretty(&summary)
+        .context("serialising the summary")
+        .code(EXIT_FAILURE)?;
+    write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)
+}
+
+/// The report on standard output.
+fn print_report(p: &Planned) {
+    let paths = &p.result.paths;
+    println!(
+        "{}: {} paths planned in {:.2} s",
+        p.loaded.source,
+        paths.len(),
+        p.plan_seconds
+    );
+    let s = &p.result.stats;
+    println!(
+        "  {} integration steps ({:.0}/s), {} seeds considered, {} short paths dropped",
+        s.integration_steps,
+        s.integration_steps as f64 / p.plan_seconds.max(1e-9),
+        s.seeds_considered,
+        s.paths_too_short
+    );
+    if let Some(f) = &p.figures {
+        print_metrics(&f.after, Some(&f.before), f.seconds);
+    }
+    match &p.emitted {
+        Ok(e) => print_gcode_report(&e.report, &p.printer.name),
+        Err(e) => println!("  no G-code: {e}"),
+    }
+    match (&p.compared, &p.figures) {
+        (Some(Ok(c)), Some(f)) => baseline::print_table(
+            &f.after,
+            p.emitted.as_ref().ok().map(|e| &e.report),
+            c,
+            c.baseline.layers.len(),
+        ),
+        (Some(Err(e)), _) => println!("  no baseline: {e:#}"),
+        _ => {}
+    }
+}
+
+/// `--baseline-gcode`: the standard-slicer baseline's G-code.
+fn write_baseline_gcode(
+    compared: Option<anyhow::Result<baseline::Compared>>,
+    path: &std::path::Path,
+) -> Result<(), Failure> {
+    let c = compared
+        .ok_or_else(|| anyhow!("no baseline was built"))
+        .code(EXIT_FAILURE)?
+        .with_context(|| format!("not writing {}", path.display()))
+        .code(EXIT_INPUT)?;
+    let e = c
+        .emitted
+        .map_err(anyhow::Error::new)
+        .with_context(|| format!("not writing {}", path.display()))
+        .code(EXIT_INPUT)?;
+    write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)
+}
