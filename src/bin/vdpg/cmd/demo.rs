@@ -272,11 +272,11 @@ fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
     let text = std::fs::read_to_string(&gcode)
         .with_context(|| format!("the streamer wrote no {}", gcode.display()))?;
     let status = std::fs::read_to_string(kids.logs.join("stream.err")).unwrap_or_default();
-    let paths_line = status
-        .lines()
-        .last()
-        .unwrap_or("")
-        .trim_start_matches("vdpg stream: ");
+    // The streamer's last log line, without its timestamp, level and target.
+    let last = status.lines().last().unwrap_or("");
+    let paths_line = last
+        .split_once("vdpg stream: ")
+        .map_or(last, |(_, message)| message);
     step(
         5,
         &format!(
