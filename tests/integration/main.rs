@@ -16,6 +16,7 @@ mod python_producer;
 mod replan_parity;
 mod serial;
 mod soak;
+mod systemd_unit;
 mod threads;
 mod upload;
 mod util;
