@@ -3,6 +3,7 @@
 //! `vdpg serve` only for flags it has. Skipped where systemd-analyze is
 //! not installed.
 
+use crate::harness::proc::vdpg_command;
 use std::path::Path;
 use std::process::Command;
 
@@ -27,7 +28,7 @@ fn the_serve_unit_passes_systemd_analyze_verify() {
     }
     // verify checks that ExecStart's binary exists: point it at the one
     // under test.
-    let dir = crate::util::scratch_dir("systemd_unit");
+    let dir = scratch!();
     let unit = dir.join("vdpg-serve.service");
     std::fs::write(&unit, UNIT.replace(INSTALLED, env!("CARGO_BIN_EXE_vdpg"))).unwrap();
     let out = Command::new("systemd-analyze")
@@ -54,7 +55,7 @@ fn the_serve_units_flags_are_flags_of_vdpg_serve() {
     let mut words = cmd.split_whitespace();
     assert_eq!(words.next(), Some(INSTALLED));
     assert_eq!(words.next(), Some("serve"));
-    let help = Command::new(env!("CARGO_BIN_EXE_vdpg"))
+    let help = vdpg_command()
         .args(["serve", "--help"])
         .output()
         .expect("run vdpg serve --help");
