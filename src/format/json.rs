@@ -731,7 +731,7 @@ mod tests {
 
     /// The ```json blocks of docs/field-format.md, in order.
     fn doc_examples() -> Vec<&'static str> {
-        let doc = include_str!("../docs/field-format.md");
+        let doc = include_str!("../../docs/field-format.md");
         doc.split("```json\n")
             .skip(1)
             .filter_map(|b| b.split("```").next())

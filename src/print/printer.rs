@@ -17,15 +17,15 @@ pub const DEFAULT_PRINTER: &str = "generic-175-08";
 pub const BUILTIN_PRINTERS: [(&str, &str); 3] = [
     (
         "generic-175-04",
-        include_str!("../config/printers/generic-175-04.toml"),
+        include_str!("../../config/printers/generic-175-04.toml"),
     ),
     (
         "generic-175-08",
-        include_str!("../config/printers/generic-175-08.toml"),
+        include_str!("../../config/printers/generic-175-08.toml"),
     ),
     (
         "generic-175-12",
-        include_str!("../config/printers/generic-175-12.toml"),
+        include_str!("../../config/printers/generic-175-12.toml"),
     ),
 ];
 

@@ -198,7 +198,7 @@ mod tests {
 
     #[test]
     fn shipped_default_config_is_the_built_in_default() {
-        let text = include_str!("../config/default.toml");
+        let text = include_str!("../../config/default.toml");
         assert_eq!(Config::from_toml(text, &[]).unwrap(), Config::default());
     }
 }

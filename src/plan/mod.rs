@@ -1,5 +1,19 @@
-//! The whole VDPG pipeline on one field: node mapping, placement,
-//! linearisation. Coordinates in and out are world coordinates.
+//! The planner: the whole VDPG pipeline on one field ([`plan()`],
+//! [`plan_with`]) and its steps, in order — [`nodes`], [`interpolate`],
+//! [`integrate`], [`seed`], [`place`] (with the [`proximity`] index of
+//! placed paths), [`linearize`] — plus [`replan`], which replans only where
+//! a new field generation changed. Coordinates in and out of [`plan()`]
+//! are world coordinates.
+
+pub mod integrate;
+pub mod interpolate;
+pub mod linearize;
+pub mod nodes;
+pub mod place;
+pub mod proximity;
+pub mod replan;
+pub mod seed;
+
 
 use crate::field::OrientationField;
 use crate::interpolate::DirectionField;
