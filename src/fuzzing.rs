@@ -5,6 +5,10 @@
 //! must return normally for every input: an `Err` from the decoder is the
 //! right answer to bad input, a panic is a bug. Not part of the API
 //! (docs/reliability.md, "Fuzzing").
+//!
+//! The planner's decoders only: the IPC targets (`ipc_block`,
+//! `ipc_messages`) live in `vdpg_ipc::validate::fuzzing`, so the planner
+//! does not link the IPC crate.
 
 use crate::config::Config;
 use crate::fieldio::{read_field, Format, ReadOptions};
@@ -14,20 +18,16 @@ use crate::params::PlanParams;
 use crate::printer::PrinterProfile;
 use crate::Vec3;
 
-pub use vdpg_ipc::validate::fuzzing::{field_block, messages};
-
 /// A target body.
 pub type Target = fn(&[u8]);
 
-/// Every target: `(name, body)`. The name is the cargo-fuzz target and the
-/// folder of its seed corpus, `fuzz/corpus/<name>/`.
+/// Every planner target: `(name, body)`. The name is the cargo-fuzz target
+/// and the folder of its seed corpus, `fuzz/corpus/<name>/`.
 pub const TARGETS: &[(&str, Target)] = &[
     ("field_json", field_json),
     ("field_vtk", field_vtk),
     ("field_vti", field_vti),
     ("field_snapshot", field_snapshot),
-    ("ipc_block", field_block),
-    ("ipc_messages", messages),
     ("gcode_read", gcode_read),
     ("config_toml", config_toml),
     ("printer_toml", printer_toml),

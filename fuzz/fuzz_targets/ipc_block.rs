@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| vdpg::fuzzing::field_block(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| vdpg_ipc::validate::fuzzing::field_block(data));

@@ -1,2 +1,2 @@
 #![no_main]
-libfuzzer_sys::fuzz_target!(|data: &[u8]| vdpg::fuzzing::messages(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| vdpg_ipc::validate::fuzzing::messages(data));

@@ -1,17 +1,27 @@
 //! The fuzzers' corpus on stable: every committed seed of
 //! `fuzz/corpus/<target>/` (crash inputs the fuzzer found included, as
 //! regression seeds) and proptest mutations of them go through the same
-//! target bodies the cargo-fuzz crate runs (`vdpg::fuzzing`); each must
-//! return, never panic (docs/reliability.md, "Fuzzing").
+//! target bodies the cargo-fuzz crate runs (`vdpg::fuzzing`, and
+//! `vdpg_ipc::validate::fuzzing` for the IPC decoders); each must return,
+//! never panic (docs/reliability.md, "Fuzzing").
 
 use proptest::prelude::*;
 use proptest::sample::Index;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use vdpg::fieldio::{write_field_opt, Format, WriteOptions};
-use vdpg::fuzzing::TARGETS;
+use vdpg::fuzzing::Target;
 use vdpg::vtk::legacy::LegacyEncoding;
 use vdpg::vtk::xml::VtiEncoding;
+
+/// Every target, the planner's and the IPC crate's: `(name, body)`.
+fn targets() -> Vec<(&'static str, Target)> {
+    let ipc: [(&str, Target); 2] = [
+        ("ipc_block", vdpg_ipc::validate::fuzzing::field_block),
+        ("ipc_messages", vdpg_ipc::validate::fuzzing::messages),
+    ];
+    vdpg::fuzzing::TARGETS.iter().copied().chain(ipc).collect()
+}
 
 fn corpus_dir(target: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -69,8 +79,8 @@ fn pool(target: &str) -> Vec<Vec<u8>> {
 }
 
 fn body(target: &str) -> fn(&[u8]) {
-    TARGETS
-        .iter()
+    targets()
+        .into_iter()
         .find(|(n, _)| *n == target)
         .map(|t| t.1)
         .unwrap_or_else(|| panic!("no target {target}"))
@@ -85,13 +95,13 @@ fn every_target_has_a_seed_corpus() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     dirs.sort();
-    let mut names: Vec<String> = TARGETS.iter().map(|t| t.0.to_owned()).collect();
+    let mut names: Vec<String> = targets().iter().map(|t| t.0.to_owned()).collect();
     names.sort();
     assert_eq!(
         dirs, names,
-        "fuzz/corpus folders and vdpg::fuzzing::TARGETS"
+        "fuzz/corpus folders and the fuzz targets"
     );
-    for (name, _) in TARGETS {
+    for (name, _) in targets() {
         assert!(!seeds(name).is_empty(), "no seeds for {name}");
         assert!(
             root.parent()
@@ -109,7 +119,7 @@ fn every_target_has_a_seed_corpus() {
 fn every_seed_returns_without_panicking() {
     let mut failed = Vec::new();
     let mut total = 0;
-    for (name, run) in TARGETS {
+    for (name, run) in targets() {
         for (file, bytes) in seeds(name) {
             total += 1;
             if catch_unwind(AssertUnwindSafe(|| run(&bytes))).is_err() {
