@@ -132,6 +132,28 @@ pub struct SolveStats {
 /// Marks a `KE` entry that touches a fixed degree of freedom.
 const NO_SLOT: u32 = u32::MAX;
 
+/// The solver of a [`System`] with what it prepared: one variant per
+/// [`LinearSolver`] but `Auto`, which [`System::new`] resolves.
+enum Backend {
+    /// The symbolic Cholesky factorisation.
+    Cholesky(SymbolicCholesky<u32>),
+    /// Jacobi-preconditioned CG on the full (both triangles) pattern: per
+    /// row, its columns and the upper-triangle slot holding each value.
+    Pcg {
+        full: FullPattern,
+        rel_tol: Real,
+        max_iterations: usize,
+    },
+    /// Multigrid-preconditioned CG; the hierarchy assembles its own levels.
+    Multigrid {
+        mg: Hierarchy,
+        rel_tol: Real,
+        max_iterations: usize,
+        smoother: Smoother,
+        sweeps: usize,
+    },
+}
+
 /// The finite element system of one problem.
 pub(crate) struct System {
     pub element: Element,
@@ -148,14 +170,8 @@ pub(crate) struct System {
     slots: Vec<u32>,
     /// `KE[a][b]` for the same pairs.
     ke_upper: Vec<Real>,
-    /// The symbolic Cholesky factorisation (Cholesky solver only).
-    symbolic: Option<SymbolicCholesky<u32>>,
-    /// Full (both triangles) pattern for CG: per row, its columns and the
-    /// upper-triangle slot holding each value (PCG solver only).
-    full: Option<FullPattern>,
-    /// The multigrid hierarchy (multigrid solver only).
-    mg: Option<Hierarchy>,
-    solver: LinearSolver,
+    /// The resolved solver with what it set up.
+    backend: Backend,
     /// Load vector on the free degrees of freedom.
     rhs: Vec<Real>,
 }
@@ -280,33 +296,47 @@ impl System {
             }
         }
 
-        let (mut symbolic, mut full, mut mg) = (None, None, None);
-        match solver {
-            LinearSolver::Cholesky => {
-                symbolic = Some(symbolic_cholesky(
-                    &free_index,
-                    nfree,
-                    dim,
-                    [sx, sy, sz],
-                    &col_ptr,
-                    &row_idx,
-                )?)
-            }
+        let backend = match solver {
+            // Resolved above; Cholesky is what Auto picks at this size.
+            LinearSolver::Auto | LinearSolver::Cholesky => Backend::Cholesky(symbolic_cholesky(
+                &free_index,
+                nfree,
+                dim,
+                [sx, sy, sz],
+                &col_ptr,
+                &row_idx,
+            )?),
             LinearSolver::Multigrid {
-                smoother, sweeps, ..
+                rel_tol,
+                max_iterations,
+                smoother,
+                sweeps,
             } => {
                 let elems = if dim == 2 { [nx, ny, 1] } else { [nx, ny, nz] };
-                mg = Some(Hierarchy::new(
-                    dim,
-                    elems,
-                    is_fixed,
+                Backend::Multigrid {
+                    mg: Hierarchy::new(
+                        dim,
+                        elems,
+                        is_fixed,
+                        smoother,
+                        sweeps,
+                        super::multigrid::COARSE_MAX_DOFS,
+                    )?,
+                    rel_tol,
+                    max_iterations,
                     smoother,
                     sweeps,
-                    super::multigrid::COARSE_MAX_DOFS,
-                )?);
+                }
             }
-            _ => full = Some(FullPattern::new(nfree, &col_ptr, &row_idx)),
-        }
+            LinearSolver::Pcg {
+                rel_tol,
+                max_iterations,
+            } => Backend::Pcg {
+                full: FullPattern::new(nfree, &col_ptr, &row_idx),
+                rel_tol,
+                max_iterations,
+            },
+        };
 
         let mut rhs = vec![0.0; nfree];
         for &(d, v) in &problem.loads {
@@ -324,10 +354,7 @@ impl System {
             row_idx,
             slots,
             ke_upper,
-            symbolic,
-            full,
-            mg,
-            solver,
+            backend,
             rhs,
         })
     }
@@ -373,7 +400,29 @@ pub(super) fn symbolic_cholesky(
 impl System {
     /// The solver in use (`Auto` resolved).
     pub fn solver(&self) -> LinearSolver {
-        self.solver
+        match self.backend {
+            Backend::Cholesky(_) => LinearSolver::Cholesky,
+            Backend::Pcg {
+                rel_tol,
+                max_iterations,
+                ..
+            } => LinearSolver::Pcg {
+                rel_tol,
+                max_iterations,
+            },
+            Backend::Multigrid {
+                rel_tol,
+                max_iterations,
+                smoother,
+                sweeps,
+                ..
+            } => LinearSolver::Multigrid {
+                rel_tol,
+                max_iterations,
+                smoother,
+                sweeps,
+            },
+        }
     }
 
     /// Free degrees of freedom.
@@ -383,7 +432,10 @@ impl System {
 
     /// Entries of the Cholesky factor.
     pub fn factor_entries(&self) -> usize {
-        self.symbolic.as_ref().map_or(0, |s| s.len_val())
+        match &self.backend {
+            Backend::Cholesky(s) => s.len_val(),
+            _ => 0,
+        }
     }
 
     /// Stored entries of the upper triangle.
@@ -414,53 +466,19 @@ impl System {
         moduli: &[Real],
         guess: Option<&[Real]>,
     ) -> Result<(Vec<Real>, SolveStats), SolveError> {
-        if let (
-            Some(mg),
-            LinearSolver::Multigrid {
-                rel_tol,
-                max_iterations,
-                ..
-            },
-        ) = (&self.mg, self.solver)
-        {
-            let ops = mg.operators(&self.element.ke, moduli)?;
-            let b = self.load_vector();
-            // Fixed entries of the guess are zero already (its solve wrote
-            // them so); zero them anyway, CG keeps them so.
-            let x0 = match guess {
-                Some(g) => self
-                    .free_index
-                    .iter()
-                    .zip(g)
-                    .map(|(&f, &v)| if f == NO_SLOT { 0.0 } else { v })
-                    .collect(),
-                None => vec![0.0; b.len()],
-            };
-            let (mut x, stats) = ops.cg(&b, x0, rel_tol, max_iterations)?;
-            for (v, &f) in x.iter_mut().zip(&self.free_index) {
-                if f == NO_SLOT {
-                    *v = 0.0;
-                }
-            }
-            return Ok((x, stats));
-        }
-        let values = self.assemble(moduli);
-        let (x, stats) = match (&self.symbolic, &self.full, self.solver) {
-            (Some(symbolic), _, _) => (
-                self.cholesky(symbolic, &values)?,
+        let (x, stats) = match &self.backend {
+            Backend::Cholesky(symbolic) => (
+                self.cholesky(symbolic, &self.assemble(moduli))?,
                 SolveStats {
                     iterations: 0,
                     relative_residual: 0.0,
                 },
             ),
-            (
-                None,
-                Some(full),
-                LinearSolver::Pcg {
-                    rel_tol,
-                    max_iterations,
-                },
-            ) => {
+            Backend::Pcg {
+                full,
+                rel_tol,
+                max_iterations,
+            } => {
                 let x0: Vec<Real> = match guess {
                     Some(g) => self
                         .free_index
@@ -472,15 +490,43 @@ impl System {
                     None => vec![0.0; self.nfree],
                 };
                 full.pcg(
-                    &values,
+                    &self.assemble(moduli),
                     &self.col_ptr,
                     &self.rhs,
                     x0,
-                    rel_tol,
-                    max_iterations,
+                    *rel_tol,
+                    *max_iterations,
                 )?
             }
-            _ => unreachable!("System::new sets up the solver it resolved"),
+            // Multigrid works on every global degree of freedom: it
+            // assembles its own levels and returns the whole vector.
+            Backend::Multigrid {
+                mg,
+                rel_tol,
+                max_iterations,
+                ..
+            } => {
+                let ops = mg.operators(&self.element.ke, moduli)?;
+                let b = self.load_vector();
+                // Fixed entries of the guess are zero already (its solve wrote
+                // them so); zero them anyway, CG keeps them so.
+                let x0 = match guess {
+                    Some(g) => self
+                        .free_index
+                        .iter()
+                        .zip(g)
+                        .map(|(&f, &v)| if f == NO_SLOT { 0.0 } else { v })
+                        .collect(),
+                    None => vec![0.0; b.len()],
+                };
+                let (mut x, stats) = ops.cg(&b, x0, *rel_tol, *max_iterations)?;
+                for (v, &f) in x.iter_mut().zip(&self.free_index) {
+                    if f == NO_SLOT {
+                        *v = 0.0;
+                    }
+                }
+                return Ok((x, stats));
+            }
         };
         Ok((
             self.free_index
@@ -508,7 +554,9 @@ impl System {
     #[cfg(test)]
     #[allow(clippy::needless_range_loop)] // CSC index form
     pub fn refined_cholesky(&self, moduli: &[Real], steps: usize) -> Vec<Real> {
-        let symbolic = self.symbolic.as_ref().expect("a Cholesky system");
+        let Backend::Cholesky(symbolic) = &self.backend else {
+            panic!("a Cholesky system");
+        };
         let values = self.assemble(moduli);
         let factor = llt_factor(symbolic, &self.col_ptr, &self.row_idx, &values).unwrap();
         let mut x = self.rhs.clone();
