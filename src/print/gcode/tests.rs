@@ -562,3 +562,182 @@ fn fit_offset_centres_the_extrusions_on_the_solid() {
     assert!((off - v(30.0, 134.0, 0.3)).length() < 1e-9, "{off}");
     assert_eq!(fit_offset(&field, &[]), None);
 }
+
+/// A minimal G-code writer, independent of the emitter, that puts paths
+/// into a file `read_toolpath` must read back: `G21 G90 M83`, then per path
+/// a `G0` travel to its first point and a `G1 X Y Z E F` per further point,
+/// with `E = length · A / (π d²/4)` for the slicers' rounded-rectangle bead
+/// `A = h·(w − h·(1 − π/4))`. No Z-hop, retraction or ordering.
+mod basic {
+    use super::{Real, Vec3};
+    use thiserror::Error;
+
+    /// Settings of [`write_basic`].
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub(super) struct BasicGcodeOptions {
+        /// Bead width `w` (mm).
+        pub road_width: Real,
+        /// Bead height `h` (mm); with `h = w` the bead is a circle of diameter
+        /// `w`, the paper's model of a road.
+        pub layer_height: Real,
+        /// Filament diameter `d` (mm).
+        pub filament_diameter: Real,
+        /// Feed rate of extruding moves (mm/min).
+        pub print_feed: Real,
+        /// Feed rate of travels (mm/min).
+        pub travel_feed: Real,
+    }
+
+    impl Default for BasicGcodeOptions {
+        /// The paper's 0.7 mm round road, 1.75 mm filament, 30 mm/s printing,
+        /// 100 mm/s travel.
+        fn default() -> Self {
+            Self {
+                road_width: 0.7,
+                layer_height: 0.7,
+                filament_diameter: 1.75,
+                print_feed: 1800.0,
+                travel_feed: 6000.0,
+            }
+        }
+    }
+
+    /// Why [`write_basic_checked`] refused to write.
+    #[derive(Debug, Clone, PartialEq, Error)]
+    pub(super) enum WriteError {
+        /// An option is not a positive finite number.
+        #[error("G-code option {name} must be a positive finite number, got {value}")]
+        NotPositive {
+            /// Option name.
+            name: &'static str,
+            /// The value given.
+            value: Real,
+        },
+        /// The layer height exceeds the road width, so the bead area formula
+        /// does not apply.
+        #[error("layer_height {layer_height} exceeds road_width {road_width}")]
+        TooFlat {
+            /// The layer height.
+            layer_height: Real,
+            /// The road width.
+            road_width: Real,
+        },
+        /// A path point has a NaN or infinite coordinate.
+        #[error("path {path}, point {point} is not finite ({value:?})")]
+        NonFinitePoint {
+            /// Index of the path.
+            path: usize,
+            /// Index of the point in the path.
+            point: usize,
+            /// The coordinates.
+            value: [Real; 3],
+        },
+    }
+
+    impl BasicGcodeOptions {
+        /// Checks that every value is positive and finite and that
+        /// `layer_height ≤ road_width`.
+        pub(super) fn validate(&self) -> Result<(), WriteError> {
+            for (name, value) in [
+                ("road_width", self.road_width),
+                ("layer_height", self.layer_height),
+                ("filament_diameter", self.filament_diameter),
+                ("print_feed", self.print_feed),
+                ("travel_feed", self.travel_feed),
+            ] {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(WriteError::NotPositive { name, value });
+                }
+            }
+            if self.layer_height > self.road_width {
+                return Err(WriteError::TooFlat {
+                    layer_height: self.layer_height,
+                    road_width: self.road_width,
+                });
+            }
+            Ok(())
+        }
+
+        /// Bead cross-section `h·(w − h·(1 − π/4))` (mm²).
+        pub(super) fn bead_area(&self) -> Real {
+            let (w, h) = (self.road_width, self.layer_height);
+            h * (w - h * (1.0 - std::f64::consts::FRAC_PI_4))
+        }
+
+        /// Filament length per mm of road: bead area over filament section.
+        pub(super) fn e_per_mm(&self) -> Real {
+            let d = self.filament_diameter;
+            self.bead_area() / (std::f64::consts::FRAC_PI_4 * d * d)
+        }
+    }
+
+    /// [`write_basic`] after checking the options and that every point is
+    /// finite.
+    pub(super) fn write_basic_checked(
+        paths: &[Vec<Vec3>],
+        opts: &BasicGcodeOptions,
+    ) -> Result<String, WriteError> {
+        opts.validate()?;
+        for (path, pts) in paths.iter().enumerate() {
+            if let Some(point) = pts.iter().position(|p| !p.is_finite()) {
+                return Err(WriteError::NonFinitePoint {
+                    path,
+                    point,
+                    value: pts[point].to_array(),
+                });
+            }
+        }
+        Ok(write_basic(paths, opts))
+    }
+
+    /// Minimal Marlin G-code for `paths` (mm, machine coordinates): see the
+    /// module docs. Coordinates are written to 0.001 mm, `E` to 0.00001 mm;
+    /// a point that rounds to the previous written point, or whose filament
+    /// rounds to 0, is merged into the next one (its filament carried over). Paths with fewer than two points
+    /// are skipped. Expects valid options and finite points (see
+    /// [`write_basic_checked`]); otherwise the output is meaningless, though
+    /// producing it never panics.
+    pub(super) fn write_basic(paths: &[Vec<Vec3>], opts: &BasicGcodeOptions) -> String {
+        use std::fmt::Write as _;
+        let e_per_mm = opts.e_per_mm();
+        let mut out = String::new();
+        let printable = paths.iter().filter(|p| p.len() >= 2).count();
+        // Writing into a String cannot fail.
+        let _ = writeln!(out, "; vdpg basic G-code: {printable} paths");
+        let _ = writeln!(
+            out,
+            "; road width {} mm, layer height {} mm, filament {} mm, {:.5} mm E per mm",
+            opts.road_width, opts.layer_height, opts.filament_diameter, e_per_mm
+        );
+        out.push_str("G21 ; millimetres\nG90 ; absolute XYZ\nM83 ; relative E\n");
+        let fmt = |p: Vec3| [p.x, p.y, p.z].map(|v| format!("{v:.3}"));
+        for pts in paths.iter().filter(|p| p.len() >= 2) {
+            let mut last = fmt(pts[0]);
+            let _ = writeln!(
+                out,
+                "G0 X{} Y{} Z{} F{:.0}",
+                last[0], last[1], last[2], opts.travel_feed
+            );
+            let mut pending = 0.0;
+            for w in pts.windows(2) {
+                pending += (w[1] - w[0]).length() * e_per_mm;
+                let here = fmt(w[1]);
+                let e = format!("{pending:.5}");
+                // Nothing visible to move or extrude: merge into the next point
+                // (a written E of 0 would read back as a travel).
+                if here == last || e == "0.00000" {
+                    continue;
+                }
+                let _ = writeln!(
+                    out,
+                    "G1 X{} Y{} Z{} E{e} F{:.0}",
+                    here[0], here[1], here[2], opts.print_feed
+                );
+                pending = 0.0;
+                last = here;
+            }
+        }
+        out
+    }
+}
+use basic::{write_basic, write_basic_checked, BasicGcodeOptions, WriteError};
