@@ -174,10 +174,10 @@ fn child_sequence(scale: usize) {
             "  {name:>11}: {} paths, coverage {:.4}, overlap {:.4}, over-deposition {:.4}, \
              min spacing {:.4}, alignment {:.3}°; {secs:.3} s per plan",
             m.path_count,
-            m.coverage,
-            m.overlap,
-            m.over_deposition,
-            m.min_spacing.unwrap_or(f64::NAN),
+            m.ratios.coverage,
+            m.ratios.overlap,
+            m.ratios.over_deposition,
+            m.spacing.min.unwrap_or(f64::NAN),
             m.alignment_error_deg.unwrap_or(f64::NAN),
         );
     }

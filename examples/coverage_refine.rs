@@ -80,7 +80,7 @@ fn main() -> ExitCode {
             let secs = t.elapsed().as_secs_f64();
             println!(
                 "| {cell} | {depth} | {:.3} % | ± {:.3} | ± {:.4} | {secs:.2} s |",
-                100.0 * m.coverage,
+                100.0 * m.ratios.coverage,
                 100.0 * m.coverage_error_bound,
                 100.0 * m.coverage_std_error
             );
@@ -101,12 +101,12 @@ fn main() -> ExitCode {
     };
     for (cell, depth, m) in &rows {
         // Both are within their bounds of the true coverage.
-        let gap = (m.coverage - reference.coverage).abs();
+        let gap = (m.ratios.coverage - reference.ratios.coverage).abs();
         if gap > m.coverage_error_bound + reference.coverage_error_bound {
             eprintln!(
                 "FAIL: cell {cell} depth {depth}: {} is {gap} from the reference \
                  (cell {rc} depth {rd}) {}, beyond the bounds",
-                m.coverage, reference.coverage
+                m.ratios.coverage, reference.ratios.coverage
             );
             ok = false;
         }

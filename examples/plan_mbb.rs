@@ -41,13 +41,13 @@ fn main() -> ExitCode {
     );
     println!(
         "coverage {:.2} %  overlap {:.2} %  over-deposition {:+.2} %  alignment {:.2} deg",
-        m.coverage * 100.0,
-        m.overlap * 100.0,
-        m.over_deposition * 100.0,
+        m.ratios.coverage * 100.0,
+        m.ratios.overlap * 100.0,
+        m.ratios.over_deposition * 100.0,
         m.alignment_error_deg.unwrap_or(f64::NAN)
     );
     let mut ok = true;
-    for (what, min) in [("before", before.min), ("after", m.min_spacing)] {
+    for (what, min) in [("before", before.summary.min), ("after", m.spacing.min)] {
         let min = min.unwrap_or(f64::INFINITY);
         println!("min spacing {what} linearisation: {min:.4}");
         if min < params.d_term() - 1e-9 {

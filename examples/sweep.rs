@@ -40,8 +40,8 @@ fn main() -> ExitCode {
                     let raw = metrics::spacing(&result.streamlines, mcfg.spacing_radius)
                         .expect("spacing");
                     let (r, l) = (
-                        raw.min.unwrap_or(f64::NAN),
-                        m.min_spacing.unwrap_or(f64::NAN),
+                        raw.summary.min.unwrap_or(f64::NAN),
+                        m.spacing.min.unwrap_or(f64::NAN),
                     );
                     if r < params.d_term() - 1e-9 || l < params.d_term() - 1e-9 {
                         eprintln!("FAIL: {order:?} inset {inset}: spacing {r} / {l}");
@@ -50,9 +50,9 @@ fn main() -> ExitCode {
                     println!(
                         "| {order:?} | {inset} | {end_refinements} | {seed_clearance} | {} | {:.2} | {:.2} | {:+.2} | {:.0} | {:.4} / {:.4} | {:.2} | {:.2} |",
                         m.path_count,
-                        m.coverage * 100.0,
-                        m.overlap * 100.0,
-                        m.over_deposition * 100.0,
+                        m.ratios.coverage * 100.0,
+                        m.ratios.overlap * 100.0,
+                        m.ratios.over_deposition * 100.0,
                         m.outside_solid_volume,
                         r,
                         l,

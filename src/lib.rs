@@ -83,4 +83,5 @@ pub use quality::{baseline, metrics};
 
 pub use field::{FieldError, OrientationField};
 pub use grid::{Grid, GridError};
+pub use model::DepositionPath;
 pub use params::{ParamError, PlanConfig, PlanParams, ProximityKind, SeedOrder};

@@ -27,7 +27,7 @@
 
 use crate::field::{FieldError, OrientationField};
 use crate::grid::Grid;
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use serde_json::{Map, Value};
 use std::fmt::Write as _;
 use thiserror::Error;
@@ -403,7 +403,7 @@ pub fn field_to_json(field: &OrientationField) -> String {
 /// other value is stored under the key `metadata`. A non-finite coordinate
 /// cannot be written in JSON and comes out as `null`, which
 /// [`paths_from_json`] rejects.
-pub fn paths_to_json(paths: &[Vec<Vec3>], metadata: Value) -> String {
+pub fn paths_to_json(paths: &[DepositionPath], metadata: Value) -> String {
     let points: usize = paths.iter().map(Vec::len).sum();
     let mut out = String::with_capacity(16 + points * 64);
     out.push_str("{\"paths\":[");
@@ -436,7 +436,7 @@ pub fn paths_to_json(paths: &[Vec<Vec3>], metadata: Value) -> String {
 
 /// Parses the `paths` of a paths document (other keys are ignored). Every
 /// point must be an array of exactly three finite numbers.
-pub fn paths_from_json(text: &str) -> Result<Vec<Vec<Vec3>>, PathsJsonError> {
+pub fn paths_from_json(text: &str) -> Result<Vec<DepositionPath>, PathsJsonError> {
     let map = parse_object(text)?;
     let paths = array(key(&map, "paths")?, "paths")?;
     let mut out = Vec::with_capacity(paths.len());

@@ -27,7 +27,7 @@
 //! gives a valid SVG document.
 
 use crate::field::OrientationField;
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use std::fmt::Write as _;
 
 /// Options of [`svg`].
@@ -264,7 +264,7 @@ fn mean_z(path: &[Vec3]) -> Option<Real> {
 
 /// Renders the XY projection of `field` and `paths` (world coordinates) as an
 /// SVG document; see the [module documentation](self).
-pub fn svg(field: &OrientationField, paths: &[Vec<Vec3>], opts: &PreviewOptions) -> String {
+pub fn svg(field: &OrientationField, paths: &[DepositionPath], opts: &PreviewOptions) -> String {
     let opts = opts.sanitised();
     let grid = field.grid();
     let [nx, ny, nz] = grid.dims();

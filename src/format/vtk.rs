@@ -19,7 +19,7 @@ pub mod image;
 pub mod legacy;
 pub mod xml;
 
-use crate::Vec3;
+use crate::DepositionPath;
 use std::fmt::Write as _;
 use thiserror::Error;
 
@@ -47,7 +47,7 @@ pub enum VtkError {
 /// The legacy-VTK text of `paths`; `layers[i]` is path `i`'s layer (−1 for
 /// none). Paths with fewer than two points are left out (their index is
 /// still their `path_id`'s gap).
-pub fn polydata(paths: &[Vec<Vec3>], layers: &[i64]) -> Result<String, VtkError> {
+pub fn polydata(paths: &[DepositionPath], layers: &[i64]) -> Result<String, VtkError> {
     if layers.len() != paths.len() {
         return Err(VtkError::LayerCount {
             layers: layers.len(),
@@ -99,6 +99,7 @@ pub fn polydata(paths: &[Vec<Vec3>], layers: &[i64]) -> Result<String, VtkError>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Vec3;
 
     #[test]
     fn sections_and_counts_are_consistent() {

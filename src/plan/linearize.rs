@@ -18,11 +18,11 @@
 
 use crate::geometry::point_segment_distance_sq;
 use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 
 /// Linearises `lines` (each a polyline of ≥ 2 points) with maximum chord
 /// height `d_lin`, keeping distinct paths at least `clearance` apart.
-pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<Vec<Vec3>> {
+pub fn linearize(lines: &[Vec<Vec3>], d_lin: Real, clearance: Real) -> Vec<DepositionPath> {
     linearize_among(&[], lines, d_lin, clearance)
 }
 

@@ -14,12 +14,11 @@ pub mod proximity;
 pub mod replan;
 pub mod seed;
 
-
 use crate::field::OrientationField;
 use crate::interpolate::DirectionField;
 use crate::params::PlanParams;
 use crate::place::{place, PlacementStats, Progress};
-use crate::Vec3;
+use crate::{DepositionPath, Vec3};
 
 /// The result of planning one field.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,7 +26,7 @@ pub struct Plan {
     /// Traced streamlines before linearisation (world coordinates).
     pub streamlines: Vec<Vec<Vec3>>,
     /// Linearised deposition paths, one per streamline, in the same order.
-    pub paths: Vec<Vec<Vec3>>,
+    pub paths: Vec<DepositionPath>,
     /// Counters of the placement run.
     pub stats: PlacementStats,
 }

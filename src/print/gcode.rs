@@ -46,7 +46,7 @@
 //! The writer is [`emit`]: ordering, placement on the bed, printer
 //! profiles.
 
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use thiserror::Error;
 
 pub mod emit;
@@ -62,7 +62,7 @@ pub mod emit;
 /// This assumes the slicer only translated the part (no rotation or
 /// scaling) and that every layer has the first layer's height; both hold
 /// for `scripts/slicer-compare.sh`.
-pub fn fit_offset(field: &crate::OrientationField, paths: &[Vec<Vec3>]) -> Option<Vec3> {
+pub fn fit_offset(field: &crate::OrientationField, paths: &[DepositionPath]) -> Option<Vec3> {
     let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
     for q in paths.iter().flatten().filter(|q| q.is_finite()) {
         lo = lo.min(*q);
@@ -98,7 +98,7 @@ const MAX_QUOTE: usize = 80;
 pub struct Toolpath {
     /// Extruded polylines in machine coordinates (mm), in file order; each
     /// has at least two points.
-    pub paths: Vec<Vec<Vec3>>,
+    pub paths: Vec<DepositionPath>,
     /// Moves that changed `X Y Z` without increasing `E`.
     pub travel_moves: usize,
     /// Moves that changed `X Y Z` while increasing `E`.

@@ -38,7 +38,7 @@
 //!
 //! Everything is deterministic: no randomness, ties broken by index.
 
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use thiserror::Error;
 
 /// Settings of [`order`].
@@ -183,7 +183,7 @@ pub enum OrderError {
 }
 
 /// Groups `paths` into layers and orders them (see the module docs).
-pub fn order(paths: &[Vec<Vec3>], opts: &OrderOptions) -> Result<Ordering, OrderError> {
+pub fn order(paths: &[DepositionPath], opts: &OrderOptions) -> Result<Ordering, OrderError> {
     for (name, value) in [
         ("planar_tolerance", opts.planar_tolerance),
         ("layer_tolerance", opts.layer_tolerance),
@@ -315,7 +315,7 @@ pub fn travel_of(
     t
 }
 
-fn add_travel(t: &mut Travel, paths: &[Vec<Vec3>], from: Option<Vec3>, seq: &[OrderedPath]) {
+fn add_travel(t: &mut Travel, paths: &[DepositionPath], from: Option<Vec3>, seq: &[OrderedPath]) {
     let mut at = from;
     for &o in seq {
         let s = begin(paths, o);
@@ -330,7 +330,7 @@ fn add_travel(t: &mut Travel, paths: &[Vec<Vec3>], from: Option<Vec3>, seq: &[Or
     }
 }
 
-fn begin(paths: &[Vec<Vec3>], o: OrderedPath) -> Vec3 {
+fn begin(paths: &[DepositionPath], o: OrderedPath) -> Vec3 {
     let p = &paths[o.index];
     if o.reversed {
         p[p.len() - 1]
@@ -339,7 +339,7 @@ fn begin(paths: &[Vec<Vec3>], o: OrderedPath) -> Vec3 {
     }
 }
 
-fn end(paths: &[Vec<Vec3>], o: OrderedPath) -> Vec3 {
+fn end(paths: &[DepositionPath], o: OrderedPath) -> Vec3 {
     let p = &paths[o.index];
     if o.reversed {
         p[0]
@@ -349,7 +349,11 @@ fn end(paths: &[Vec<Vec3>], o: OrderedPath) -> Vec3 {
 }
 
 /// Greedy nearest-end tour over `members` (sorted indices) from `start`.
-fn greedy_tour(paths: &[Vec<Vec3>], members: &[usize], start: Option<Vec3>) -> Vec<OrderedPath> {
+fn greedy_tour(
+    paths: &[DepositionPath],
+    members: &[usize],
+    start: Option<Vec3>,
+) -> Vec<OrderedPath> {
     let mut left: Vec<usize> = members.to_vec();
     let mut tour = Vec::with_capacity(left.len());
     let mut at = start.unwrap_or(paths[members[0]][0]);

@@ -40,7 +40,7 @@
 //! none either).
 
 use crate::field::OrientationField;
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use thiserror::Error;
 
 /// Most roads (line candidates) over all layers before
@@ -160,7 +160,7 @@ pub struct BaselineLayer {
 pub struct Baseline {
     /// Roads (two points each, world coordinates), layer after layer in the
     /// order of the input Zs.
-    pub paths: Vec<Vec<Vec3>>,
+    pub paths: Vec<DepositionPath>,
     /// Per input Z.
     pub layers: Vec<BaselineLayer>,
 }

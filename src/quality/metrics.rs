@@ -198,7 +198,7 @@
 
 use crate::field::OrientationField;
 use crate::geometry::segment_segment_distance_sq;
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use rustc_hash::FxHashSet;
@@ -415,21 +415,14 @@ pub struct PlanMetrics {
     pub min_path_length: Real,
     /// Longest path (0 without paths).
     pub max_path_length: Real,
-    /// Smallest distance from a segment to another path (see module docs),
-    /// `None` if no segment has a neighbour within `spacing_radius`.
-    pub min_spacing: Option<Real>,
-    /// 1st percentile (nearest rank) of those distances.
-    pub p1_spacing: Option<Real>,
-    /// Segments that have a neighbour within `spacing_radius` (those
-    /// `min_spacing` and `p1_spacing` are taken over).
-    pub spaced_segment_count: usize,
-    /// `union_volume_in_solid / solid_volume`.
-    pub coverage: Real,
-    /// `(tube_volume − union_volume_total) / tube_volume`, 0 if nothing is
-    /// deposited.
-    pub overlap: Real,
-    /// `tube_volume / solid_volume − 1`; negative is under-deposition.
-    pub over_deposition: Real,
+    /// Spacing between paths (see the module docs); in JSON its fields are
+    /// `min_spacing`, `p1_spacing` and `spaced_segment_count`.
+    #[serde(flatten)]
+    pub spacing: SpacingSummary,
+    /// Coverage, overlap and over-deposition; in JSON `coverage`,
+    /// `overlap` and `over_deposition`.
+    #[serde(flatten)]
+    pub ratios: VolumeRatios,
     /// Volume of the tube union inside the solid.
     pub union_volume_in_solid: Real,
     /// Volume of the tube union, inside or outside the solid.
@@ -508,11 +501,24 @@ pub struct Spacing {
     /// the distance to the nearest segment of another path if one is within
     /// the radius.
     pub per_segment: Vec<Option<Real>>,
-    /// Minimum of the measured values.
+    /// Minimum, 1st percentile and count of the measured values.
+    pub summary: SpacingSummary,
+}
+
+/// The summary of a [`Spacing`], as [`PlanMetrics::spacing`] reports it.
+/// The serialised names are those of the metrics JSON.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SpacingSummary {
+    /// Smallest distance from a segment to another path, `None` if no
+    /// segment has a neighbour within the radius.
+    #[serde(rename = "min_spacing")]
     pub min: Option<Real>,
-    /// 1st percentile (nearest rank) of the measured values.
+    /// 1st percentile (nearest rank) of those distances.
+    #[serde(rename = "p1_spacing")]
     pub p1: Option<Real>,
-    /// Number of measured values.
+    /// Segments that have a neighbour within the radius (those `min` and
+    /// `p1` are taken over).
+    #[serde(rename = "spaced_segment_count")]
     pub measured: usize,
 }
 
@@ -520,7 +526,7 @@ pub struct Spacing {
 /// counting neighbours at most `radius` away; the same computation as in
 /// [`compute`]. Refuses non-finite points and a radius that is not positive
 /// and finite.
-pub fn spacing(paths: &[Vec<Vec3>], radius: Real) -> Result<Spacing, MetricsError> {
+pub fn spacing(paths: &[DepositionPath], radius: Real) -> Result<Spacing, MetricsError> {
     if !(radius.is_finite() && radius > 0.0) {
         return Err(MetricsError::NotPositive {
             name: "spacing_radius",
@@ -536,7 +542,7 @@ pub fn spacing(paths: &[Vec<Vec3>], radius: Real) -> Result<Spacing, MetricsErro
 /// Every metric of `paths` (world coordinates) against `field`.
 pub fn compute(
     field: &OrientationField,
-    paths: &[Vec<Vec3>],
+    paths: &[DepositionPath],
     cfg: &MetricsConfig,
 ) -> Result<PlanMetrics, MetricsError> {
     cfg.validate()?;
@@ -606,12 +612,8 @@ pub fn compute(
         },
         min_path_length: min_len,
         max_path_length: max_len,
-        min_spacing: spacing.min,
-        p1_spacing: spacing.p1,
-        spaced_segment_count: spacing.measured,
-        coverage: ratios.coverage,
-        overlap: ratios.overlap,
-        over_deposition: ratios.over_deposition,
+        spacing: spacing.summary,
+        ratios,
         union_volume_in_solid: union_in_solid,
         union_volume_total: union_total,
         tube_volume,
@@ -819,9 +821,11 @@ fn spacing_of(segs: &[Seg], index: &CandidateIndex, radius: Real) -> Spacing {
     });
     Spacing {
         per_segment,
-        min: measured.first().copied(),
-        p1,
-        measured: n,
+        summary: SpacingSummary {
+            min: measured.first().copied(),
+            p1,
+            measured: n,
+        },
     }
 }
 

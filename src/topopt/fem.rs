@@ -296,47 +296,43 @@ impl System {
             }
         }
 
-        let backend = match solver {
-            // Resolved above; Cholesky is what Auto picks at this size.
-            LinearSolver::Auto | LinearSolver::Cholesky => Backend::Cholesky(symbolic_cholesky(
-                &free_index,
-                nfree,
-                dim,
-                [sx, sy, sz],
-                &col_ptr,
-                &row_idx,
-            )?),
-            LinearSolver::Multigrid {
-                rel_tol,
-                max_iterations,
-                smoother,
-                sweeps,
-            } => {
-                let elems = if dim == 2 { [nx, ny, 1] } else { [nx, ny, nz] };
-                Backend::Multigrid {
-                    mg: Hierarchy::new(
-                        dim,
-                        elems,
-                        is_fixed,
-                        smoother,
-                        sweeps,
-                        super::multigrid::COARSE_MAX_DOFS,
-                    )?,
+        let backend =
+            match solver {
+                // Resolved above; Cholesky is what Auto picks at this size.
+                LinearSolver::Auto | LinearSolver::Cholesky => Backend::Cholesky(
+                    symbolic_cholesky(&free_index, nfree, dim, [sx, sy, sz], &col_ptr, &row_idx)?,
+                ),
+                LinearSolver::Multigrid {
                     rel_tol,
                     max_iterations,
                     smoother,
                     sweeps,
+                } => {
+                    let elems = if dim == 2 { [nx, ny, 1] } else { [nx, ny, nz] };
+                    Backend::Multigrid {
+                        mg: Hierarchy::new(
+                            dim,
+                            elems,
+                            is_fixed,
+                            smoother,
+                            sweeps,
+                            super::multigrid::COARSE_MAX_DOFS,
+                        )?,
+                        rel_tol,
+                        max_iterations,
+                        smoother,
+                        sweeps,
+                    }
                 }
-            }
-            LinearSolver::Pcg {
-                rel_tol,
-                max_iterations,
-            } => Backend::Pcg {
-                full: FullPattern::new(nfree, &col_ptr, &row_idx),
-                rel_tol,
-                max_iterations,
-            },
-        };
+                LinearSolver::Pcg {
+                    rel_tol,
+                    max_iterations,
+                } => Backend::Pcg {
+                    full: FullPattern::new(nfree, &col_ptr, &row_idx),
+                    rel_tol,
+                    max_iterations,
+                },
+            };
 
         let mut rhs = vec![0.0; nfree];
         for &(d, v) in &problem.loads {

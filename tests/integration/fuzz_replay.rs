@@ -97,10 +97,7 @@ fn every_target_has_a_seed_corpus() {
     dirs.sort();
     let mut names: Vec<String> = targets().iter().map(|t| t.0.to_owned()).collect();
     names.sort();
-    assert_eq!(
-        dirs, names,
-        "fuzz/corpus folders and the fuzz targets"
-    );
+    assert_eq!(dirs, names, "fuzz/corpus folders and the fuzz targets");
     for (name, _) in targets() {
         assert!(!seeds(name).is_empty(), "no seeds for {name}");
         assert!(

@@ -27,11 +27,15 @@ fn check(field: &OrientationField, want: Golden) {
     let raw = metrics::spacing(&result.streamlines, 0.7).unwrap();
 
     // The guarantee, exactly.
-    assert!(raw.min.unwrap() >= 0.4 - 1e-9, "raw spacing {:?}", raw.min);
     assert!(
-        m.min_spacing.unwrap() >= 0.4 - 1e-9,
+        raw.summary.min.unwrap() >= 0.4 - 1e-9,
+        "raw spacing {:?}",
+        raw.summary.min
+    );
+    assert!(
+        m.spacing.min.unwrap() >= 0.4 - 1e-9,
         "linearised spacing {:?}",
-        m.min_spacing
+        m.spacing.min
     );
 
     // The golden figures (deterministic planner; the estimator's own error
@@ -48,11 +52,11 @@ fn check(field: &OrientationField, want: Golden) {
         );
     };
     close("total length", m.total_length, want.length, 0.5);
-    close("coverage", m.coverage, want.coverage, 0.0005);
-    close("overlap", m.overlap, want.overlap, 0.0005);
+    close("coverage", m.ratios.coverage, want.coverage, 0.0005);
+    close("overlap", m.ratios.overlap, want.overlap, 0.0005);
     close(
         "over-deposition",
-        m.over_deposition,
+        m.ratios.over_deposition,
         want.over_deposition,
         0.0005,
     );

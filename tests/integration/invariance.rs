@@ -69,13 +69,13 @@ fn translating_the_grid_translates_the_plan() {
     let ma = vdpg::metrics::compute(&field, &a.paths, &cfg).unwrap();
     let mb = vdpg::metrics::compute(&moved, &b.paths, &cfg).unwrap();
     assert!(
-        (ma.coverage - mb.coverage).abs() < 1e-3,
+        (ma.ratios.coverage - mb.ratios.coverage).abs() < 1e-3,
         "{} vs {}",
-        ma.coverage,
-        mb.coverage
+        ma.ratios.coverage,
+        mb.ratios.coverage
     );
     assert_eq!(ma.path_count, mb.path_count);
-    let (sa, sb) = (ma.min_spacing.unwrap(), mb.min_spacing.unwrap());
+    let (sa, sb) = (ma.spacing.min.unwrap(), mb.spacing.min.unwrap());
     assert!((sa - sb).abs() < 1e-9);
 }
 

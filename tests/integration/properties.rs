@@ -41,7 +41,7 @@ fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseEr
         ("linearised", &result.paths),
     ] {
         let s = vdpg::metrics::spacing(lines, d_term * 2.0).expect("spacing");
-        if let Some(min) = s.min {
+        if let Some(min) = s.summary.min {
             prop_assert!(
                 min >= d_term - 1e-9,
                 "{name}: spacing {min} < d_term {d_term}"

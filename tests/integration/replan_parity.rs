@@ -30,10 +30,10 @@ fn figures(name: &str, m: &PlanMetrics) {
         "{name:>22}: paths {:4}  coverage {:.4}  overlap {:.4}  over-deposition {:.4}  \
          min spacing {:.4}  alignment {:.3}°",
         m.path_count,
-        m.coverage,
-        m.overlap,
-        m.over_deposition,
-        m.min_spacing.unwrap_or(f64::NAN),
+        m.ratios.coverage,
+        m.ratios.overlap,
+        m.ratios.over_deposition,
+        m.spacing.min.unwrap_or(f64::NAN),
         m.alignment_error_deg.unwrap_or(f64::NAN),
     );
 }
@@ -103,20 +103,20 @@ fn incremental_replans_over_an_mbb_history_match_a_full_replan() {
     figures("incremental", &m);
     eprintln!("{:>22}  ({added} paths added over the replans)", "");
     let d_term = params.d_term();
-    let s = m.min_spacing.expect("neighbours");
+    let s = m.spacing.min.expect("neighbours");
     assert!(s >= d_term - 1e-9, "min spacing {s}");
     let pp = |a: f64, b: f64| (a - b).abs() * 100.0;
     assert!(
-        pp(m.coverage, full_m.coverage) <= 1.0,
+        pp(m.ratios.coverage, full_m.ratios.coverage) <= 1.0,
         "coverage {} vs {}",
-        m.coverage,
-        full_m.coverage
+        m.ratios.coverage,
+        full_m.ratios.coverage
     );
     assert!(
-        pp(m.overlap, full_m.overlap) <= 1.0,
+        pp(m.ratios.overlap, full_m.ratios.overlap) <= 1.0,
         "overlap {} vs {}",
-        m.overlap,
-        full_m.overlap
+        m.ratios.overlap,
+        full_m.ratios.overlap
     );
     let (a, b) = (
         m.alignment_error_deg.expect("inside"),
@@ -158,7 +158,7 @@ fn incremental_variants_over_an_mbb_history() {
         let (m, added) = incremental(&fields, &params, tol, options, false);
         figures(name, &m);
         eprintln!("{:>22}  ({added} paths added over the replans)", "");
-        let s = m.min_spacing.expect("neighbours");
+        let s = m.spacing.min.expect("neighbours");
         assert!(s >= params.d_term() - 1e-9, "{name}: min spacing {s}");
     }
 }

@@ -50,22 +50,22 @@ pub(crate) fn print_metrics(m: &PlanMetrics, before: Option<&metrics::Spacing>, 
     if let Some(b) = before {
         println!(
             "  min spacing before linearisation: {}  (1st percentile {})",
-            fmt_opt(b.min),
-            fmt_opt(b.p1)
+            fmt_opt(b.summary.min),
+            fmt_opt(b.summary.p1)
         );
     }
     println!(
         "  min spacing after linearisation:  {}  (1st percentile {})",
-        fmt_opt(m.min_spacing),
-        fmt_opt(m.p1_spacing)
+        fmt_opt(m.spacing.min),
+        fmt_opt(m.spacing.p1)
     );
     println!(
         "  coverage {:.2} % (±{:.2} bound, ±{:.4} s.e.)  overlap {:.2} %  over-deposition {:+.2} %  outside solid {:.1} mm³",
-        m.coverage * 100.0,
+        m.ratios.coverage * 100.0,
         m.coverage_error_bound * 100.0,
         m.coverage_std_error * 100.0,
-        m.overlap * 100.0,
-        m.over_deposition * 100.0,
+        m.ratios.overlap * 100.0,
+        m.ratios.over_deposition * 100.0,
         m.outside_solid_volume
     );
     println!(

@@ -58,7 +58,7 @@
 use crate::order::{order, OrderError, OrderOptions, Travel};
 use crate::params::PlanParams;
 use crate::printer::PrinterProfile;
-use crate::{Real, Vec3};
+use crate::{DepositionPath, Real, Vec3};
 use serde::Serialize;
 use std::fmt::Write as _;
 use thiserror::Error;
@@ -265,7 +265,7 @@ const OFFSET_TAG: &str = ";vdpg:offset";
 
 /// Orders, places and writes `paths` as G-code (see the module docs).
 /// Never panics.
-pub fn emit(paths: &[Vec<Vec3>], opts: &EmitOptions<'_>) -> Result<Emitted, EmitError> {
+pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted, EmitError> {
     let p = opts.printer;
     let m = &p.machine;
     let (w, h) = (opts.road_width, opts.layer_height);

@@ -139,21 +139,25 @@ fn parallel_paths_have_exact_spacing() {
     // A third path 0.65 beyond the second: outside a 0.62 radius.
     let c = line(Vec3::new(0.0, 1.25, 1.0), Vec3::new(10.0, 1.25, 1.0), 40);
     let s = spacing(&[a.clone(), b.clone(), c.clone()], 0.62).unwrap();
-    assert!((s.min.unwrap() - 0.6).abs() < 1e-12, "{:?}", s.min);
-    assert!((s.p1.unwrap() - 0.6).abs() < 1e-12);
-    assert_eq!(s.measured, 80);
+    assert!(
+        (s.summary.min.unwrap() - 0.6).abs() < 1e-12,
+        "{:?}",
+        s.summary.min
+    );
+    assert!((s.summary.p1.unwrap() - 0.6).abs() < 1e-12);
+    assert_eq!(s.summary.measured, 80);
     assert_eq!(s.per_segment.len(), 120);
     assert!(s.per_segment[80..].iter().all(Option::is_none));
     // With a wider radius the third path is measured at 0.65.
     let s = spacing(&[a.clone(), b.clone(), c], 0.7).unwrap();
-    assert_eq!(s.measured, 120);
+    assert_eq!(s.summary.measured, 120);
     assert!(s.per_segment[80..]
         .iter()
         .all(|d| (d.unwrap() - 0.65).abs() < 1e-12));
     // Through `compute` (which works in local coordinates).
     let m = compute(&cube(), &[a, b], &cfg(0.1)).unwrap();
-    assert!((m.min_spacing.unwrap() - 0.6).abs() < 1e-12);
-    assert_eq!(m.spaced_segment_count, 80);
+    assert!((m.spacing.min.unwrap() - 0.6).abs() < 1e-12);
+    assert_eq!(m.spacing.measured, 80);
 }
 
 #[test]
@@ -161,7 +165,10 @@ fn spacing_of_one_path_is_none() {
     // A path folding back on itself has no *other* path to be close to.
     let p = vec![Vec3::ZERO, Vec3::X, Vec3::new(0.0, 0.1, 0.0)];
     let s = spacing(&[p], 1.0).unwrap();
-    assert_eq!((s.min, s.p1, s.measured), (None, None, 0));
+    assert_eq!(
+        (s.summary.min, s.summary.p1, s.summary.measured),
+        (None, None, 0)
+    );
 }
 
 #[test]
@@ -176,10 +183,14 @@ fn p1_is_the_nearest_rank_percentile() {
         paths.push(vec![Vec3::new(x, d, 0.0), Vec3::new(x + 1.0, d, 0.0)]);
     }
     let s = spacing(&paths, 3.0).unwrap();
-    assert_eq!(s.measured, 400);
-    assert!((s.min.unwrap() - 0.01).abs() < 1e-12);
+    assert_eq!(s.summary.measured, 400);
+    assert!((s.summary.min.unwrap() - 0.01).abs() < 1e-12);
     // ⌈0.01·400⌉ = 4th smallest of {0.01, 0.01, 0.02, 0.02, ...}.
-    assert!((s.p1.unwrap() - 0.02).abs() < 1e-12, "{:?}", s.p1);
+    assert!(
+        (s.summary.p1.unwrap() - 0.02).abs() < 1e-12,
+        "{:?}",
+        s.summary.p1
+    );
 }
 
 /// Every segment against every segment of other paths.
@@ -222,7 +233,7 @@ fn check_against_brute(mut point: impl FnMut(&mut ChaCha8Rng) -> Vec3, seed: u64
             "trial {trial}: {paths:?} radius {radius}"
         );
         let min = want.iter().flatten().copied().min_by(Real::total_cmp);
-        assert_eq!(got.min, min);
+        assert_eq!(got.summary.min, min);
     }
 }
 
@@ -327,7 +338,7 @@ fn single_straight_path_covers_a_cylinder() {
         let m = compute(&field, &[line(a, b, 37)], &cfg(0.05)).unwrap();
         assert_eq!(m.solid_volume, 1000.0);
         assert!((m.tube_volume - exact).abs() < 1e-9);
-        within_bound(m.coverage, exact / 1000.0, m.coverage_error_bound);
+        within_bound(m.ratios.coverage, exact / 1000.0, m.coverage_error_bound);
         within_bound(m.union_volume_total, exact, m.union_total_error_bound);
         assert!(m.coverage_error_bound < 0.01, "{}", m.coverage_error_bound);
         // Midpoint sampling is much better than its worst case.
@@ -338,13 +349,13 @@ fn single_straight_path_covers_a_cylinder() {
         );
         // Overlap is (tube − union)/tube: zero up to the estimator's bound.
         assert!(
-            m.overlap.abs() <= m.union_total_error_bound / m.tube_volume,
+            m.ratios.overlap.abs() <= m.union_total_error_bound / m.tube_volume,
             "{}",
-            m.overlap
+            m.ratios.overlap
         );
-        assert!(m.overlap.abs() < 0.002, "{}", m.overlap);
+        assert!(m.ratios.overlap.abs() < 0.002, "{}", m.ratios.overlap);
         assert!(m.outside_solid_volume.abs() < 1e-12);
-        assert!((m.over_deposition - (exact / 1000.0 - 1.0)).abs() < 1e-12);
+        assert!((m.ratios.over_deposition - (exact / 1000.0 - 1.0)).abs() < 1e-12);
         assert_eq!(m.lattice_cell, 0.05);
     }
 }
@@ -371,14 +382,14 @@ fn refinement_halves_the_bound_and_keeps_the_exact_value_inside() {
     let mut previous: Option<PlanMetrics> = None;
     for depth in 0..=4 {
         let m = compute(&cube(), &p, &cfg_refined(0.1, depth)).unwrap();
-        within_bound(m.coverage, exact, m.coverage_error_bound);
+        within_bound(m.ratios.coverage, exact, m.coverage_error_bound);
         assert!(m.coverage_std_error > 0.0 && m.coverage_std_error <= m.coverage_error_bound);
         // The estimate is far better than the bound, and within a few
         // standard errors of the exact value.
         assert!(
-            (m.coverage - exact).abs() <= 4.0 * m.coverage_std_error,
+            (m.ratios.coverage - exact).abs() <= 4.0 * m.coverage_std_error,
             "depth {depth}: {} vs {exact} (s.e. {})",
-            m.coverage,
+            m.ratios.coverage,
             m.coverage_std_error
         );
         if let Some(prev) = previous {
@@ -458,8 +469,8 @@ fn std_error_describes_the_scatter_of_shifted_estimates() {
             );
             let p = [line(a + shift, b + shift, 29)];
             let m = compute(&cube(), &p, &cfg_refined(0.1, depth)).unwrap();
-            within_bound(m.coverage, exact, m.coverage_error_bound);
-            sq += (m.coverage - exact).powi(2);
+            within_bound(m.ratios.coverage, exact, m.coverage_error_bound);
+            sq += (m.ratios.coverage - exact).powi(2);
             se += m.coverage_std_error;
         }
         let rms = (sq / n as Real).sqrt();
@@ -522,12 +533,12 @@ fn crossing_tubes_overlap_by_a_steinmetz_solid() {
     );
     let overlap = bicylinder / m.tube_volume;
     assert!(
-        (m.overlap - overlap).abs() < 0.005,
+        (m.ratios.overlap - overlap).abs() < 0.005,
         "{} vs {overlap}",
-        m.overlap
+        m.ratios.overlap
     );
     // They cross: spacing 0.
-    assert!(m.min_spacing.unwrap() < 1e-12);
+    assert!(m.spacing.min.unwrap() < 1e-12);
 }
 
 #[test]
@@ -674,11 +685,11 @@ fn translation_changes_nothing() {
         assert!((m.coverage_error_bound - base.coverage_error_bound).abs() <= 2.0 * cell3 / 1000.0);
         assert!((m.coverage_std_error - base.coverage_std_error).abs() <= 1e-6);
         assert!((m.total_length - base.total_length).abs() < 1e-6);
-        assert!((m.min_spacing.unwrap() - base.min_spacing.unwrap()).abs() < 1e-6);
-        assert!((m.p1_spacing.unwrap() - base.p1_spacing.unwrap()).abs() < 1e-6);
+        assert!((m.spacing.min.unwrap() - base.spacing.min.unwrap()).abs() < 1e-6);
+        assert!((m.spacing.p1.unwrap() - base.spacing.p1.unwrap()).abs() < 1e-6);
         assert!((m.alignment_error_deg.unwrap() - base.alignment_error_deg.unwrap()).abs() < 1e-6);
         assert_eq!(m.segment_count, base.segment_count);
-        assert_eq!(m.spaced_segment_count, base.spaced_segment_count);
+        assert_eq!(m.spacing.measured, base.spacing.measured);
     }
 }
 
@@ -702,8 +713,8 @@ fn results_do_not_depend_on_path_order() {
     assert_eq!(a.union_volume_in_solid, b.union_volume_in_solid);
     assert_eq!(a.coverage_error_bound, b.coverage_error_bound);
     assert_eq!(a.coverage_std_error, b.coverage_std_error);
-    assert_eq!(a.min_spacing, b.min_spacing);
-    assert_eq!(a.p1_spacing, b.p1_spacing);
+    assert_eq!(a.spacing.min, b.spacing.min);
+    assert_eq!(a.spacing.p1, b.spacing.p1);
 }
 
 #[test]
@@ -720,18 +731,23 @@ fn empty_input_gives_zeros() {
         assert_eq!(m.segment_count, 0);
         assert_eq!(m.total_length, 0.0);
         assert_eq!(
-            (m.min_spacing, m.p1_spacing, m.alignment_error_deg),
+            (m.spacing.min, m.spacing.p1, m.alignment_error_deg),
             (None, None, None)
         );
         assert_eq!(
-            (m.coverage, m.overlap, m.tube_volume, m.union_volume_total),
+            (
+                m.ratios.coverage,
+                m.ratios.overlap,
+                m.tube_volume,
+                m.union_volume_total
+            ),
             (0.0, 0.0, 0.0, 0.0)
         );
-        assert_eq!(m.over_deposition, -1.0);
+        assert_eq!(m.ratios.over_deposition, -1.0);
         assert_eq!(m.coverage_error_bound, 0.0);
         assert_eq!(m.coverage_std_error, 0.0);
     }
-    assert_eq!(spacing(&[], 1.0).unwrap().measured, 0);
+    assert_eq!(spacing(&[], 1.0).unwrap().summary.measured, 0);
 }
 
 #[test]
@@ -851,7 +867,11 @@ fn coverage_speed_on_an_mbb_sized_case() {
         .map(|p| p.iter().map(|&q| field.grid().to_local(q)).collect())
         .collect();
     let s = spacing(&local, 0.7).unwrap();
-    eprintln!("spacing alone: {:?} ({} measured)", t.elapsed(), s.measured);
+    eprintln!(
+        "spacing alone: {:?} ({} measured)",
+        t.elapsed(),
+        s.summary.measured
+    );
 }
 
 #[test]
@@ -869,10 +889,10 @@ fn coverage_convergence_on_an_mbb_sized_case() {
         let m = compute(&field, &paths, &cfg_refined(cell, depth)).unwrap();
         eprintln!(
             "cell {cell}, depth {depth}: coverage {:.5} ± {:.5} (s.e. {:.6}), overlap {:.5}, {:?}",
-            m.coverage,
+            m.ratios.coverage,
             m.coverage_error_bound,
             m.coverage_std_error,
-            m.overlap,
+            m.ratios.overlap,
             t.elapsed()
         );
     }
@@ -887,11 +907,11 @@ fn mbb_sized_case_is_consistent() {
     assert_eq!(m.path_count, 156);
     assert_eq!(m.segment_count, 156 * 960);
     // Neighbouring roads are 0.6 apart in y and z, wavy in phase.
-    let s = m.min_spacing.unwrap();
+    let s = m.spacing.min.unwrap();
     assert!(s > 0.55 && s <= 0.6 + 1e-9, "{s}");
     // Roads 0.7 wide at 0.6 pitch overlap; coverage is high but not full.
     assert!(
-        m.overlap > 0.0 && m.coverage > 0.5 && m.coverage < 1.0,
+        m.ratios.overlap > 0.0 && m.ratios.coverage > 0.5 && m.ratios.coverage < 1.0,
         "{m:?}"
     );
     let a = m.alignment_error_deg.unwrap();
@@ -919,17 +939,17 @@ fn layered_roads_commensurate_with_the_lattice_are_not_aliased() {
     let lens = 2.0 * r * r * (d / (2.0 * r)).acos() - d / 2.0 * (4.0 * r * r - d * d).sqrt();
     let section = 78.0 * PI * r * r - (12.0 * 6.0 + 13.0 * 5.0) * lens;
     let exact = section * 20.0 / m.solid_volume;
-    within_bound(m.coverage, exact, m.coverage_error_bound);
+    within_bound(m.ratios.coverage, exact, m.coverage_error_bound);
     assert!(
-        (m.coverage - exact).abs() < 0.0005,
+        (m.ratios.coverage - exact).abs() < 0.0005,
         "{} vs {exact}",
-        m.coverage
+        m.ratios.coverage
     );
     let overlap = 1.0 - section / (78.0 * PI * r * r);
     assert!(
-        (m.overlap - overlap).abs() < 0.005,
+        (m.ratios.overlap - overlap).abs() < 0.005,
         "{} vs {overlap}",
-        m.overlap
+        m.ratios.overlap
     );
 }
 
@@ -985,12 +1005,12 @@ mod fuzz {
             );
             prop_assert!(m.coverage_std_error >= 0.0);
             prop_assert!(m.coverage_std_error <= m.coverage_error_bound + 1e-15);
-            prop_assert!((0.0..=1.0).contains(&m.coverage));
+            prop_assert!((0.0..=1.0).contains(&m.ratios.coverage));
             prop_assert!(m.union_volume_in_solid <= m.union_volume_total + 1e-9);
             prop_assert!(m.union_volume_in_solid <= m.solid_volume + 1e-9);
             prop_assert!(m.coverage_error_bound >= 0.0);
             prop_assert!(m.union_in_solid_error_bound <= m.union_total_error_bound + 1e-12);
-            if let (Some(a), Some(b)) = (m.min_spacing, m.p1_spacing) {
+            if let (Some(a), Some(b)) = (m.spacing.min, m.spacing.p1) {
                 prop_assert!(a <= b && a >= 0.0 && b <= road + 1e-12);
             }
             if let Some(a) = m.alignment_error_deg {

@@ -124,12 +124,20 @@ pub(crate) fn print_table(
         format!("{:.1}", plan.total_length),
         format!("{:.1}", base.total_length),
     );
-    row("coverage", pct(plan.coverage), pct(base.coverage));
-    row("overlap", pct(plan.overlap), pct(base.overlap));
+    row(
+        "coverage",
+        pct(plan.ratios.coverage),
+        pct(base.ratios.coverage),
+    );
+    row(
+        "overlap",
+        pct(plan.ratios.overlap),
+        pct(base.ratios.overlap),
+    );
     row(
         "over-deposition",
-        pct(plan.over_deposition),
-        pct(base.over_deposition),
+        pct(plan.ratios.over_deposition),
+        pct(base.ratios.over_deposition),
     );
     row(
         "outside solid (mm³)",
@@ -138,8 +146,8 @@ pub(crate) fn print_table(
     );
     row(
         "min spacing (mm)",
-        opt(plan.min_spacing, ""),
-        opt(base.min_spacing, ""),
+        opt(plan.spacing.min, ""),
+        opt(base.spacing.min, ""),
     );
     row(
         "alignment error (°)",

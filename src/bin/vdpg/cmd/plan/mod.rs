@@ -230,8 +230,8 @@ fn write_previews(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
             "{} - {} paths, coverage {:.2} %, over-deposition {:.2} %",
             loaded.source,
             paths.len(),
-            f.after.coverage * 100.0,
-            f.after.over_deposition * 100.0
+            f.after.ratios.coverage * 100.0,
+            f.after.ratios.over_deposition * 100.0
         ),
         None => format!("{} - {} paths", loaded.source, paths.len()),
     };
@@ -291,7 +291,7 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
         "stats": p.result.stats,
         "metrics": figures.map(|f| &f.after),
         "spacing_before_linearization": figures.map(|f| json!({
-            "min_spacing": f.before.min, "p1_spacing": f.before.p1, "measured_segments": f.before.measured,
+            "min_spacing": f.before.summary.min, "p1_spacing": f.before.summary.p1, "measured_segments": f.before.summary.measured,
         })),
         "metrics_seconds": figures.map(|f| f.seconds),
         "printer": p.printer.name,
