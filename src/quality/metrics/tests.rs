@@ -1,4 +1,5 @@
 use super::*;
+use crate::geometry::segment_segment_distance_sq;
 use crate::grid::Grid;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
