@@ -40,8 +40,8 @@
 //!
 //! The folders follow the pipeline: [`model`] (grid, field, parameters,
 //! config, geometry), [`plan`] (steps 1–6 and replanning), [`quality`]
-//! (metrics, baseline), [`format`] (field and path files, STL, SVG),
-//! [`print`] (order, printer profiles, G-code, the serial host protocol),
+//! (metrics, baseline), [`format`](mod@format) (field and path files, STL, SVG),
+//! [`print`](mod@print) (order, printer profiles, G-code, the serial host protocol),
 //! [`topopt`] and [`cases`] (built-in fields). Every module is also
 //! re-exported at the crate root under its short name: `vdpg::grid`,
 //! `vdpg::metrics`, `vdpg::gcode`, … (`vdpg::io` is [`format::json`],

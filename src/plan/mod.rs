@@ -1,6 +1,6 @@
 //! The planner: the whole VDPG pipeline on one field ([`plan()`],
 //! [`plan_with`]) and its steps, in order — [`nodes`], [`interpolate`],
-//! [`integrate`], [`seed`], [`place`] (with the [`proximity`] index of
+//! [`integrate`], [`seed`], [`place`](mod@place) (with the [`proximity`] index of
 //! placed paths), [`linearize`] — plus [`replan`], which replans only where
 //! a new field generation changed. Coordinates in and out of [`plan()`]
 //! are world coordinates.
