@@ -1,11 +1,24 @@
-//! The whole VDPG pipeline on one field: node mapping, placement,
-//! linearisation. Coordinates in and out are world coordinates.
+//! The planner: the whole VDPG pipeline on one field ([`plan()`],
+//! [`plan_with`]) and its steps, in order — [`nodes`], [`interpolate`],
+//! [`integrate`], [`seed`], [`place`](mod@place) (with the [`proximity`] index of
+//! placed paths), [`linearize`] — plus [`replan`], which replans only where
+//! a new field generation changed. Coordinates in and out of [`plan()`]
+//! are world coordinates.
+
+pub mod integrate;
+pub mod interpolate;
+pub mod linearize;
+pub mod nodes;
+pub mod place;
+pub mod proximity;
+pub mod replan;
+pub mod seed;
 
 use crate::field::OrientationField;
 use crate::interpolate::DirectionField;
 use crate::params::PlanParams;
 use crate::place::{place, PlacementStats, Progress};
-use crate::Vec3;
+use crate::{DepositionPath, Vec3};
 
 /// The result of planning one field.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,7 +26,7 @@ pub struct Plan {
     /// Traced streamlines before linearisation (world coordinates).
     pub streamlines: Vec<Vec<Vec3>>,
     /// Linearised deposition paths, one per streamline, in the same order.
-    pub paths: Vec<Vec<Vec3>>,
+    pub paths: Vec<DepositionPath>,
     /// Counters of the placement run.
     pub stats: PlacementStats,
 }
