@@ -14,7 +14,7 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use std::time::Duration;
-use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
+use vdpg::replan::{BlockedEnds, ChangeTolerances, PlanState, ReplanOptions};
 mod common;
 
 use common::perturbed;
@@ -32,9 +32,13 @@ fn bench_replan(c: &mut Criterion) {
         Err(_) => vec![0.001, 0.01, 0.1, 0.5, 1.0],
     };
     let tol = ChangeTolerances::default();
-    // VDPG_REPLAN_RETRACE=0 turns ReplanOptions::retrace_blocked off.
+    // VDPG_REPLAN_RETRACE=0 leaves blocked ends alone (BlockedEnds::Keep).
     let options = ReplanOptions {
-        retrace_blocked: std::env::var("VDPG_REPLAN_RETRACE").map_or(true, |v| v != "0"),
+        blocked_ends: if std::env::var("VDPG_REPLAN_RETRACE").is_ok_and(|v| v == "0") {
+            BlockedEnds::Keep
+        } else {
+            BlockedEnds::Extend
+        },
         ..ReplanOptions::always_incremental()
     };
     eprintln!("{options:?}");

@@ -42,7 +42,7 @@
 //! the path the planner would trace again from its seed given the same
 //! obstacles, and a piece is an integral curve of the new field. Ends that
 //! may have stopped at cut-away geometry are re-opened
-//! ([`ReplanOptions::retrace_blocked`]). Spacing is exact: pieces keep
+//! ([`ReplanOptions::blocked_ends`]). Spacing is exact: pieces keep
 //! their old chords, and extensions and new paths are placed with every
 //! kept streamline, polyline and chord as obstacles, then linearised
 //! against them ([`crate::linearize::linearize_frozen`]), so no two
@@ -172,25 +172,14 @@ impl ChangeTolerances {
 /// Options of [`PlanState::replan`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReplanOptions {
-    /// Re-open kept paths with an end within `d_term + d_step` of a
-    /// cut-away segment (they may have ended because of it): extend them
-    /// there, or remove them and refill around them (see
-    /// [`ReplanOptions::extend_blocked`]). Default on: measured closer to a
-    /// full replan (docs/incremental.md).
-    pub retrace_blocked: bool,
+    /// What happens to kept paths with an end within `d_term + d_step`
+    /// of a cut-away segment (they may have ended because of it).
+    pub blocked_ends: BlockedEnds,
     /// Plan the whole field afresh ([`PlanState::replace`]) when more than
     /// this fraction of the solid elements changed: a large change costs an
     /// incremental replan more than a full plan (docs/incremental.md,
     /// "Speed"). `1.0` or more never falls back; `0.0` always does.
     pub full_above: Real,
-    /// Keep a run of a cut path (as a piece, extended at its cut ends) only
-    /// if it is at least this share of the path's length; shorter runs are
-    /// removed with the cut. `0` keeps every run, `> 1` removes every
-    /// path that comes near a change whole.
-    pub min_piece_share: Real,
-    /// With `retrace_blocked`: extend the blocked ends (`true`) instead of
-    /// removing the blocked paths whole and refilling around them.
-    pub extend_blocked: bool,
     /// Cut paths (keep their runs as pieces, extend blocked ends) only when
     /// at most this share of the plan's paths comes near the change;
     /// above it every such path is removed whole and blocked paths are
@@ -199,11 +188,26 @@ pub struct ReplanOptions {
     pub trim_below: Real,
 }
 
+/// What a replan does with a kept path whose end lies near a cut-away
+/// segment ([`ReplanOptions::blocked_ends`]): the path may have stopped
+/// there only because of what was cut, and left alone it leaves a gap that
+/// a full plan would not (docs/incremental.md, "The rule", step 6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BlockedEnds {
+    /// Leave such paths as they are: fastest, the plan fragments more.
+    Keep,
+    /// Extend them at the blocked end, keeping their chords (the default:
+    /// measured closest to a full replan). Applies when paths are cut
+    /// ([`ReplanOptions::trim_below`]); above that share they are
+    /// retraced.
+    #[default]
+    Extend,
+    /// Remove them whole and refill around them.
+    Retrace,
+}
+
 /// Default of [`ReplanOptions::trim_below`].
 pub const DEFAULT_TRIM_BELOW: Real = 0.25;
-
-/// Default of [`ReplanOptions::min_piece_share`].
-pub const DEFAULT_MIN_PIECE_SHARE: Real = 0.0;
 
 /// Default of [`ReplanOptions::full_above`].
 pub const DEFAULT_FULL_ABOVE: Real = 0.3;
@@ -222,10 +226,8 @@ impl ReplanOptions {
 impl Default for ReplanOptions {
     fn default() -> Self {
         Self {
-            retrace_blocked: true,
+            blocked_ends: BlockedEnds::Extend,
             full_above: DEFAULT_FULL_ABOVE,
-            min_piece_share: DEFAULT_MIN_PIECE_SHARE,
-            extend_blocked: true,
             trim_below: DEFAULT_TRIM_BELOW,
         }
     }
@@ -346,7 +348,7 @@ pub struct ReplanStats {
     /// runs are kept as pieces).
     pub removed_dirty: usize,
     /// Kept paths re-opened because an end was near a cut-away segment
-    /// ([`ReplanOptions::retrace_blocked`]).
+    /// ([`ReplanOptions::blocked_ends`]).
     pub removed_blocked: usize,
     /// Whether paths were cut into pieces ([`ReplanOptions::trim_below`]).
     pub trimmed: bool,
@@ -620,12 +622,10 @@ impl PlanState {
         touched.sort_unstable_by_key(|&s| self.slots[s as usize].as_ref().map(|p| p.id));
         let trim = touched.len() as Real <= options.trim_below * self.len() as Real;
         stats.trimmed = trim;
-        let min_share = if trim {
-            options.min_piece_share
-        } else {
-            Real::INFINITY
-        };
-        let extend_blocked = trim && options.extend_blocked;
+        // Cutting keeps every run of a cut path as a piece; otherwise the
+        // path goes whole.
+        let min_share = if trim { 0.0 } else { Real::INFINITY };
+        let extend_blocked = trim && options.blocked_ends == BlockedEnds::Extend;
         let mut removed_slots: Vec<u32> = Vec::new();
         let mut pieces: Vec<Piece> = Vec::new();
         let mut cut_away: Vec<[Vec3; 2]> = Vec::new();
@@ -705,7 +705,7 @@ impl PlanState {
             });
         }
         let near_cut = |q: Vec3| cut_index.any_within(q, q, reach, &|_| true);
-        if options.retrace_blocked && !cut_away.is_empty() {
+        if options.blocked_ends != BlockedEnds::Keep && !cut_away.is_empty() {
             if extend_blocked {
                 for piece in &mut pieces {
                     piece.extend_start |= near_cut(piece.points[0]);

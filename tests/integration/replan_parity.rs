@@ -6,7 +6,7 @@
 
 use vdpg::cases::{MBB_DIMS, MBB_ELEMENT_SIZE};
 use vdpg::metrics::{compute, MetricsConfig, PlanMetrics};
-use vdpg::replan::{ChangeTolerances, PlanState, ReplanOptions};
+use vdpg::replan::{BlockedEnds, ChangeTolerances, PlanState, ReplanOptions};
 use vdpg::topopt::{optimize, Options, Problem};
 use vdpg::{plan, OrientationField, PlanParams};
 
@@ -139,7 +139,7 @@ fn incremental_variants_over_an_mbb_history() {
             "no retrace",
             ChangeTolerances::default(),
             ReplanOptions {
-                retrace_blocked: false,
+                blocked_ends: BlockedEnds::Keep,
                 ..ReplanOptions::always_incremental()
             },
         ),

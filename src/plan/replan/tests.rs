@@ -229,7 +229,7 @@ proptest! {
     fn replans_never_violate_d_term(
         x0 in 0usize..12, y0 in 0usize..12, w in 1usize..6, h in 1usize..6,
         deg in prop_oneof![-80.0..-1.0f64, 1.0..80.0f64], retrace in any::<bool>(), void in any::<bool>(),
-        trim in any::<bool>(), extend in any::<bool>(), share in 0.0..0.6f64,
+        trim in any::<bool>(), extend in any::<bool>(),
     ) {
         let f = vortex();
         let mut state = PlanState::new(f.clone(), PlanParams::default());
@@ -243,10 +243,12 @@ proptest! {
             g = OrientationField::new(grid, dens, g.orientations().to_vec(), 0.5).unwrap();
         }
         let options = ReplanOptions {
-            retrace_blocked: retrace,
+            blocked_ends: match (retrace, extend) {
+                (false, _) => BlockedEnds::Keep,
+                (true, true) => BlockedEnds::Extend,
+                (true, false) => BlockedEnds::Retrace,
+            },
             full_above: f64::INFINITY,
-            min_piece_share: share,
-            extend_blocked: extend,
             trim_below: if trim { 1.0 } else { 0.0 },
         };
         let d = state.replan(&g, &ChangeTolerances::exact(), &options).unwrap();

@@ -19,7 +19,7 @@ use clap::{Args, ValueEnum};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use vdpg::replan::{
-    ChangeTolerances, Delta, PathId, PlanState, ReplanOptions, ReplanStats,
+    BlockedEnds, ChangeTolerances, Delta, PathId, PlanState, ReplanOptions, ReplanStats,
     DEFAULT_ANGLE_TOLERANCE_DEG, DEFAULT_DENSITY_TOLERANCE, DEFAULT_FULL_ABOVE,
 };
 use vdpg::{OrientationField, PlanParams, Vec3};
@@ -112,7 +112,11 @@ impl Policy {
             final_mode: args.final_mode,
             tolerances,
             options: ReplanOptions {
-                retrace_blocked: !args.no_retrace_blocked,
+                blocked_ends: if args.no_retrace_blocked {
+                    BlockedEnds::Keep
+                } else {
+                    BlockedEnds::Extend
+                },
                 full_above: args.full_above,
                 ..ReplanOptions::default()
             },
@@ -478,7 +482,7 @@ mod tests {
         assert_eq!((d.mode, d.final_mode), (p.mode, p.final_mode));
         assert_eq!((d.options, d.tolerances), (p.options, p.tolerances));
         let p = policy(&["--no-retrace-blocked", "--final", "incremental"]).unwrap();
-        assert!(!p.options.retrace_blocked);
+        assert_eq!(p.options.blocked_ends, BlockedEnds::Keep);
         assert_eq!(p.final_mode, Mode::Incremental);
     }
 
