@@ -9,6 +9,9 @@
 //!   dimension, no overflow, nothing allocated from an unchecked header).
 //! - [`transport`]: the iceoryx2 node, services and ports with the no-loss
 //!   settings every peer must share.
+//! - [`assembly`]: the daemon's block assembly (limits, generation order,
+//!   abandonment) as sans-IO state; [`sender`]: its segment-stream
+//!   counters (sequence, lost sends, heartbeat).
 //!
 //! The crate depends on no planner code.
 //!
@@ -22,6 +25,8 @@
 //! println!("delivered to {receivers} daemon(s)");
 //! ```
 
+pub mod assembly;
+pub mod sender;
 pub mod transport;
 pub mod validate;
 pub mod wire;
