@@ -24,7 +24,7 @@
 //! checked like a received block (the same validator, as one block
 //! covering the grid) and then like a received field.
 
-use crate::pipeline::serve::{Current, GridKey};
+use vdpg_ipc::assembly::{Generation, GridKey};
 use anyhow::{bail, ensure, Context, Result};
 use std::path::Path;
 use vdpg_ipc::validate::validate_block;
@@ -44,7 +44,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 /// The bytes of a checkpoint of `c`.
-pub(crate) fn encode(c: &Current) -> Vec<u8> {
+pub(crate) fn encode(c: &Generation) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_BYTES + 16 * c.cells.len() + 8);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -106,7 +106,7 @@ impl Reader<'_> {
 /// Decodes and checks a checkpoint: magic, version, reserved words,
 /// checksum, cell count against the grid, then every header field and
 /// cell with the block validator.
-pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
+pub(crate) fn decode(bytes: &[u8]) -> Result<Generation> {
     ensure!(
         bytes.len() >= HEADER_BYTES + 8,
         "checkpoint is truncated ({} bytes)",
@@ -163,7 +163,7 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
         });
     }
     validate_block(&header, &cells).context("checkpoint content")?;
-    Ok(Current {
+    Ok(Generation {
         field_id,
         generation,
         grid,
@@ -172,12 +172,12 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
 }
 
 /// Writes the checkpoint of `c` to `path` atomically.
-pub(crate) fn save(path: &Path, c: &Current) -> Result<()> {
+pub(crate) fn save(path: &Path, c: &Generation) -> Result<()> {
     crate::files::write_atomic(path, &encode(c))
 }
 
 /// Reads and checks the checkpoint at `path`.
-pub(crate) fn load(path: &Path) -> Result<Current> {
+pub(crate) fn load(path: &Path) -> Result<Generation> {
     let bytes = std::fs::read(path)
         .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
     decode(&bytes)
@@ -187,14 +187,14 @@ pub(crate) fn load(path: &Path) -> Result<Current> {
 mod tests {
     use super::*;
 
-    fn sample() -> Current {
+    fn sample() -> Generation {
         let cells = (0..24)
             .map(|i| Cell {
                 density: (i % 5) as f32 / 4.0,
                 orientation: [1.0, i as f32 * 0.1, -0.5],
             })
             .collect();
-        Current {
+        Generation {
             field_id: 7,
             generation: 42,
             grid: GridKey {

@@ -203,14 +203,6 @@ pub(crate) struct Planner {
 /// path) each.
 const PATH_LOOKUPS: usize = 32;
 
-impl Default for Planner {
-    /// No plan, the default policy and parameters (what `mem::take` leaves
-    /// while the daemon sends the published paths).
-    fn default() -> Self {
-        Self::new(Policy::default(), PlanParams::default())
-    }
-}
-
 impl Planner {
     pub(crate) fn new(policy: Policy, params: PlanParams) -> Self {
         Self {
