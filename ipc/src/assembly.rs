@@ -374,6 +374,47 @@ struct Assembly {
 }
 
 impl Assembly {
+    /// A new assembly for the generation of `h`. Its unsent blocks keep the
+    /// accepted field's values when the grid is the same (a delta), else
+    /// they are void.
+    fn start(
+        h: &FieldBlockHeader,
+        publisher: u128,
+        now: Instant,
+        current: Option<&Generation>,
+    ) -> Self {
+        let grid = GridKey::of(h);
+        let cells = match current {
+            Some(c) if c.grid == grid => c.cells.clone(),
+            _ => vec![Cell::default(); grid.elements()],
+        };
+        Self {
+            field_id: h.field_id,
+            generation: h.generation,
+            grid,
+            block_count: h.block_count,
+            received: vec![false; h.block_count as usize],
+            remaining: h.block_count,
+            cells,
+            final_flag: false,
+            publisher,
+            last_block: now,
+        }
+    }
+
+    /// The assembled generation (every block received).
+    fn finish(self) -> Complete {
+        Complete {
+            final_flag: self.final_flag,
+            generation: Generation {
+                field_id: self.field_id,
+                generation: self.generation,
+                grid: self.grid,
+                cells: self.cells,
+            },
+        }
+    }
+
     /// Writes a block (of this generation, validated, not received
     /// before) into the cells.
     fn fill(&mut self, h: &FieldBlockHeader, cells: &[Cell]) -> Result<(), Refusal> {
@@ -477,6 +518,7 @@ impl Assembler {
             .map(|a| a.abandon(AbandonReason::Timeout))
     }
 
+    /// Rules 1–5 of the module docs, then the block's cells.
     fn take(
         &mut self,
         h: &FieldBlockHeader,
@@ -487,7 +529,6 @@ impl Assembler {
     ) -> Result<Progress, Refusal> {
         self.limits.check(h)?;
         validate_block(h, cells)?;
-        let key = GridKey::of(h);
         if let Some(c) = &self.current {
             if c.field_id == h.field_id && h.generation <= c.generation {
                 return Err(Refusal::NotNewer {
@@ -497,41 +538,61 @@ impl Assembler {
                 });
             }
         }
-        let mut a = match self.assembly.take() {
+        let mut a = self.assembly_for(h, publisher, now, abandoned)?;
+        a.last_block = now;
+        if let Err(r) = a.fill(h, cells) {
+            self.assembly = Some(a);
+            return Err(r);
+        }
+        if a.remaining > 0 {
+            self.assembly = Some(a);
+            return Ok(Progress::Assembling);
+        }
+        Ok(Progress::Complete(a.finish()))
+    }
+
+    /// The assembly a block of `publisher` belongs to (rules 4 and 5),
+    /// taken out of `self`; on a refusal the assembly stays.
+    fn assembly_for(
+        &mut self,
+        h: &FieldBlockHeader,
+        publisher: u128,
+        now: Instant,
+        abandoned: &mut Option<Abandoned>,
+    ) -> Result<Assembly, Refusal> {
+        let key = GridKey::of(h);
+        let refusal = match self.assembly.take() {
             Some(a)
                 if a.field_id == h.field_id
                     && a.generation == h.generation
                     && a.publisher == publisher =>
             {
                 let refusal = if a.grid != key || a.block_count != h.block_count {
-                    Some(Refusal::Mismatch {
+                    Refusal::Mismatch {
                         generation: h.generation,
-                    })
+                    }
                 } else if a.received[h.block_index as usize] {
-                    Some(Refusal::Duplicate {
+                    Refusal::Duplicate {
                         block_index: h.block_index,
                         generation: h.generation,
-                    })
+                    }
                 } else {
-                    None
+                    return Ok(a);
                 };
-                if let Some(r) = refusal {
-                    self.assembly = Some(a);
-                    return Err(r);
-                }
-                a
+                self.assembly = Some(a);
+                refusal
             }
             Some(a)
                 if a.field_id == h.field_id
                     && a.publisher == publisher
                     && h.generation < a.generation =>
             {
-                let assembling = a.generation;
-                self.assembly = Some(a);
-                return Err(Refusal::Older {
+                let refusal = Refusal::Older {
                     generation: h.generation,
-                    assembling,
-                });
+                    assembling: a.generation,
+                };
+                self.assembly = Some(a);
+                refusal
             }
             other => {
                 if let Some(a) = other {
@@ -542,42 +603,10 @@ impl Assembler {
                     };
                     *abandoned = Some(a.abandon(reason));
                 }
-                let cells = match &self.current {
-                    Some(c) if c.grid == key => c.cells.clone(),
-                    _ => vec![Cell::default(); key.elements()],
-                };
-                Assembly {
-                    field_id: h.field_id,
-                    generation: h.generation,
-                    grid: key,
-                    block_count: h.block_count,
-                    received: vec![false; h.block_count as usize],
-                    remaining: h.block_count,
-                    cells,
-                    final_flag: false,
-                    publisher,
-                    last_block: now,
-                }
+                return Ok(Assembly::start(h, publisher, now, self.current.as_ref()));
             }
         };
-        a.last_block = now;
-        if let Err(r) = a.fill(h, cells) {
-            self.assembly = Some(a);
-            return Err(r);
-        }
-        if a.remaining > 0 {
-            self.assembly = Some(a);
-            return Ok(Progress::Assembling);
-        }
-        Ok(Progress::Complete(Complete {
-            final_flag: a.final_flag,
-            generation: Generation {
-                field_id: a.field_id,
-                generation: a.generation,
-                grid: a.grid,
-                cells: a.cells,
-            },
-        }))
+        Err(refusal)
     }
 }
 

@@ -23,10 +23,14 @@
 //! the old or the new checkpoint, never half of one. Read back, it is
 //! checked like a received block (the same validator, as one block
 //! covering the grid) and then like a received field.
+//!
+//! What it holds is the daemon's accepted field,
+//! `vdpg_ipc::assembly::Generation`: the checkpoint is that type's file
+//! format, private to the daemon.
 
-use vdpg_ipc::assembly::{Generation, GridKey};
 use anyhow::{bail, ensure, Context, Result};
 use std::path::Path;
+use vdpg_ipc::assembly::{Generation, GridKey};
 use vdpg_ipc::validate::validate_block;
 use vdpg_ipc::wire::Cell;
 
@@ -213,6 +217,32 @@ mod tests {
         assert_eq!((d.field_id, d.generation), (7, 42));
         assert_eq!(d.grid, c.grid);
         assert_eq!(d.cells, c.cells);
+    }
+
+    /// The bytes sit where the layout table in the module docs says (a
+    /// checkpoint of an earlier daemon must still load).
+    #[test]
+    fn the_bytes_follow_the_layout_table() {
+        let b = encode(&sample());
+        let at = |o: usize, n: usize| &b[o..o + n];
+        assert_eq!(at(0, 8), b"VDPGCKPT");
+        assert_eq!(at(8, 4), 1u32.to_le_bytes());
+        assert_eq!(at(12, 4), [0; 4]);
+        assert_eq!(at(16, 8), 7u64.to_le_bytes());
+        assert_eq!(at(24, 8), 42u64.to_le_bytes());
+        assert_eq!(at(32, 4), 4u32.to_le_bytes());
+        assert_eq!(at(36, 4), 3u32.to_le_bytes());
+        assert_eq!(at(40, 4), 2u32.to_le_bytes());
+        assert_eq!(at(44, 4), [0; 4]);
+        assert_eq!(at(48, 8), 2.5f64.to_le_bytes());
+        assert_eq!(at(56, 8), (-1.0f64).to_le_bytes());
+        assert_eq!(at(72, 8), 3.0f64.to_le_bytes());
+        assert_eq!(at(80, 8), 24u64.to_le_bytes());
+        // Cell 1: density 0.25, orientation (1, 0.1, -0.5).
+        assert_eq!(at(88 + 16, 4), 0.25f32.to_le_bytes());
+        assert_eq!(at(88 + 16 + 8, 4), 0.1f32.to_le_bytes());
+        assert_eq!(b.len(), 88 + 16 * 24 + 8);
+        assert_eq!(at(b.len() - 8, 8), fnv1a(&b[..b.len() - 8]).to_le_bytes());
     }
 
     /// The reason of a refusal, as the daemon reports it.

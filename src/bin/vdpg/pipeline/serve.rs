@@ -38,7 +38,7 @@ use vdpg_ipc::assembly::{Abandoned, Assembler, Complete, GridKey, Limits, Progre
 use vdpg_ipc::sender::{Delivery, PlanRef, SegmentSender};
 use vdpg_ipc::transport::{
     self, fresh_nonce, send_copy, send_slice, BlockSubscriber, ControlSubscriber, Endpoint,
-    HeartbeatPublisher, Notifier, SegmentPublisher, StatusPublisher, StuckPeers,
+    HeartbeatPublisher, Listener, Notifier, SegmentPublisher, StatusPublisher, StuckPeers,
     UpdateConnections, HEARTBEAT_INTERVAL,
 };
 use vdpg_ipc::validate::validate_control;
@@ -162,7 +162,14 @@ impl Outbox<'_> {
     /// Sends one segment message; a failed send (backpressure timeout) is
     /// logged once per run of failures: the sequence number still
     /// advances, so a streamer sees the gap and resyncs.
-    fn send_segment(&mut self, about: PlanRef, op: u32, path_id: u64, layer: u32, points: &[Point]) {
+    fn send_segment(
+        &mut self,
+        about: PlanRef,
+        op: u32,
+        path_id: u64,
+        layer: u32,
+        points: &[Point],
+    ) {
         let header = self.sender.next_segment(op, path_id, layer, about);
         match send_slice(self.ports.segments, "segments", header, points) {
             Ok(_) => {
@@ -275,7 +282,9 @@ impl Daemon<'_> {
                     self.out.status.blocks_received += 1;
                     let h = *s.user_header();
                     let publisher = s.header().publisher_id().value();
-                    let fed = self.assembler.feed(&h, s.payload(), publisher, Instant::now());
+                    let fed = self
+                        .assembler
+                        .feed(&h, s.payload(), publisher, Instant::now());
                     (h, fed)
                 }
                 Ok(None) => break,
@@ -302,7 +311,8 @@ impl Daemon<'_> {
                 },
                 Err(r) => (r.to_string(), r.is_oversize()),
             };
-            self.out.reject(h.field_id, h.generation, &refusal.0, refusal.1);
+            self.out
+                .reject(h.field_id, h.generation, &refusal.0, refusal.1);
         }
         if let Some(done) = newest {
             self.plan_and_publish(done);
@@ -366,7 +376,8 @@ impl Daemon<'_> {
                     "field {} generation {} not planned: {e}; the previous plan stays",
                     done.field_id, done.generation
                 );
-                self.out.reject(done.field_id, done.generation, &text, false);
+                self.out
+                    .reject(done.field_id, done.generation, &text, false);
                 return;
             }
         };
@@ -551,33 +562,43 @@ fn serve(
         d.accept(&done);
         d.plan_and_publish(done);
     }
-    let mut last_cleanup = Instant::now();
-    let mut last_beat: Option<Instant> = None;
-    while !ep.termination_requested() {
-        if last_beat.is_none_or(|t| t.elapsed() >= HEARTBEAT_INTERVAL) {
-            d.out.send_heartbeat();
-            last_beat = Some(Instant::now());
-        }
-        transport::wait(&listener, Duration::from_millis(100));
-        let requests = receive_requests(&control);
-        if !requests.is_empty() {
-            // Attach every peer that appeared, then answer.
-            let _ = blocks.update_connections();
-            d.answer(&requests);
-        }
-        d.take_blocks(&blocks);
-        d.poll_assembly();
-        if last_cleanup.elapsed() > Duration::from_secs(1) {
-            let n = ep.cleanup_dead_nodes();
-            if n > 0 {
-                tracing::info!(target: "vdpg serve", "removed {n} dead node(s)");
-            }
-            last_cleanup = Instant::now();
-        }
-    }
-    d.out.send_status(STATUS_SHUTDOWN, 0);
-    // Whatever peers killed since the last periodic cleanup left.
-    ep.cleanup_dead_nodes();
-    tracing::info!(target: "vdpg serve", "shutting down");
+    d.run(&listener, &control, &blocks);
     Ok(())
+}
+
+impl Daemon<'_> {
+    /// The loop: heartbeat, wait for a notification, answer requests, take
+    /// blocks and plan, give up a stale assembly, clean up dead peers;
+    /// until SIGINT or SIGTERM.
+    fn run(&mut self, listener: &Listener, control: &ControlSubscriber, blocks: &BlockSubscriber) {
+        let ep = self.out.ports.endpoint;
+        let mut last_cleanup = Instant::now();
+        let mut last_beat: Option<Instant> = None;
+        while !ep.termination_requested() {
+            if last_beat.is_none_or(|t| t.elapsed() >= HEARTBEAT_INTERVAL) {
+                self.out.send_heartbeat();
+                last_beat = Some(Instant::now());
+            }
+            transport::wait(listener, Duration::from_millis(100));
+            let requests = receive_requests(control);
+            if !requests.is_empty() {
+                // Attach every peer that appeared, then answer.
+                let _ = blocks.update_connections();
+                self.answer(&requests);
+            }
+            self.take_blocks(blocks);
+            self.poll_assembly();
+            if last_cleanup.elapsed() > Duration::from_secs(1) {
+                let n = ep.cleanup_dead_nodes();
+                if n > 0 {
+                    tracing::info!(target: "vdpg serve", "removed {n} dead node(s)");
+                }
+                last_cleanup = Instant::now();
+            }
+        }
+        self.out.send_status(STATUS_SHUTDOWN, 0);
+        // Whatever peers killed since the last periodic cleanup left.
+        ep.cleanup_dead_nodes();
+        tracing::info!(target: "vdpg serve", "shutting down");
+    }
 }
