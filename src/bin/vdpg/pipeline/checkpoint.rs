@@ -23,10 +23,14 @@
 //! the old or the new checkpoint, never half of one. Read back, it is
 //! checked like a received block (the same validator, as one block
 //! covering the grid) and then like a received field.
+//!
+//! What it holds is the daemon's accepted field,
+//! `vdpg_ipc::assembly::Generation`: the checkpoint is that type's file
+//! format, private to the daemon.
 
-use crate::pipeline::serve::{Current, GridKey};
 use anyhow::{bail, ensure, Context, Result};
 use std::path::Path;
+use vdpg_ipc::assembly::{Generation, GridKey};
 use vdpg_ipc::validate::validate_block;
 use vdpg_ipc::wire::Cell;
 
@@ -44,7 +48,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 /// The bytes of a checkpoint of `c`.
-pub(crate) fn encode(c: &Current) -> Vec<u8> {
+pub(crate) fn encode(c: &Generation) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_BYTES + 16 * c.cells.len() + 8);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -106,7 +110,7 @@ impl Reader<'_> {
 /// Decodes and checks a checkpoint: magic, version, reserved words,
 /// checksum, cell count against the grid, then every header field and
 /// cell with the block validator.
-pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
+pub(crate) fn decode(bytes: &[u8]) -> Result<Generation> {
     ensure!(
         bytes.len() >= HEADER_BYTES + 8,
         "checkpoint is truncated ({} bytes)",
@@ -163,7 +167,7 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
         });
     }
     validate_block(&header, &cells).context("checkpoint content")?;
-    Ok(Current {
+    Ok(Generation {
         field_id,
         generation,
         grid,
@@ -172,12 +176,12 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<Current> {
 }
 
 /// Writes the checkpoint of `c` to `path` atomically.
-pub(crate) fn save(path: &Path, c: &Current) -> Result<()> {
+pub(crate) fn save(path: &Path, c: &Generation) -> Result<()> {
     crate::files::write_atomic(path, &encode(c))
 }
 
 /// Reads and checks the checkpoint at `path`.
-pub(crate) fn load(path: &Path) -> Result<Current> {
+pub(crate) fn load(path: &Path) -> Result<Generation> {
     let bytes = std::fs::read(path)
         .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
     decode(&bytes)
@@ -187,14 +191,14 @@ pub(crate) fn load(path: &Path) -> Result<Current> {
 mod tests {
     use super::*;
 
-    fn sample() -> Current {
+    fn sample() -> Generation {
         let cells = (0..24)
             .map(|i| Cell {
                 density: (i % 5) as f32 / 4.0,
                 orientation: [1.0, i as f32 * 0.1, -0.5],
             })
             .collect();
-        Current {
+        Generation {
             field_id: 7,
             generation: 42,
             grid: GridKey {
@@ -213,6 +217,32 @@ mod tests {
         assert_eq!((d.field_id, d.generation), (7, 42));
         assert_eq!(d.grid, c.grid);
         assert_eq!(d.cells, c.cells);
+    }
+
+    /// The bytes sit where the layout table in the module docs says (a
+    /// checkpoint of an earlier daemon must still load).
+    #[test]
+    fn the_bytes_follow_the_layout_table() {
+        let b = encode(&sample());
+        let at = |o: usize, n: usize| &b[o..o + n];
+        assert_eq!(at(0, 8), b"VDPGCKPT");
+        assert_eq!(at(8, 4), 1u32.to_le_bytes());
+        assert_eq!(at(12, 4), [0; 4]);
+        assert_eq!(at(16, 8), 7u64.to_le_bytes());
+        assert_eq!(at(24, 8), 42u64.to_le_bytes());
+        assert_eq!(at(32, 4), 4u32.to_le_bytes());
+        assert_eq!(at(36, 4), 3u32.to_le_bytes());
+        assert_eq!(at(40, 4), 2u32.to_le_bytes());
+        assert_eq!(at(44, 4), [0; 4]);
+        assert_eq!(at(48, 8), 2.5f64.to_le_bytes());
+        assert_eq!(at(56, 8), (-1.0f64).to_le_bytes());
+        assert_eq!(at(72, 8), 3.0f64.to_le_bytes());
+        assert_eq!(at(80, 8), 24u64.to_le_bytes());
+        // Cell 1: density 0.25, orientation (1, 0.1, -0.5).
+        assert_eq!(at(88 + 16, 4), 0.25f32.to_le_bytes());
+        assert_eq!(at(88 + 16 + 8, 4), 0.1f32.to_le_bytes());
+        assert_eq!(b.len(), 88 + 16 * 24 + 8);
+        assert_eq!(at(b.len() - 8, 8), fnv1a(&b[..b.len() - 8]).to_le_bytes());
     }
 
     /// The reason of a refusal, as the daemon reports it.
