@@ -18,6 +18,92 @@ pub struct Config {
     pub plan: PlanConfig,
     /// The `[metrics]` table: settings of the quality figures.
     pub metrics: MetricsSettings,
+    /// The `[serve]` table: the daemon's limits (`vdpg serve`).
+    pub serve: ServeSettings,
+    /// The `[replan]` table: how the daemon plans each generation.
+    pub replan: ReplanSettings,
+}
+
+/// The `[serve]` table: what the daemon (`vdpg serve`) accepts. Its flags
+/// of the same names override these.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServeSettings {
+    /// Largest field block accepted, in elements; a larger block is
+    /// rejected from its header (its payload is never read).
+    pub max_block_elements: u64,
+    /// Largest grid accepted, in elements (at most
+    /// [`PROTOCOL_MAX_ELEMENTS`]); the daemon allocates the assembled field
+    /// from the grid.
+    pub max_grid_elements: u64,
+    /// Seconds without a block after which an incomplete generation is
+    /// abandoned (its producer is gone).
+    pub assembly_timeout: Real,
+}
+
+/// Largest grid the wire protocol carries, in elements (2^24; docs/ipc.md,
+/// `vdpg_ipc::validate::MAX_ELEMENTS`).
+pub const PROTOCOL_MAX_ELEMENTS: u64 = 1 << 24;
+
+impl Default for ServeSettings {
+    fn default() -> Self {
+        Self {
+            max_block_elements: 1 << 20,
+            max_grid_elements: PROTOCOL_MAX_ELEMENTS,
+            assembly_timeout: 10.0,
+        }
+    }
+}
+
+/// How a generation is planned (`[replan] mode` and `final`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReplanMode {
+    /// Replan only where the field changed
+    /// ([`crate::replan::PlanState::replan`]) and send the delta.
+    Incremental,
+    /// Plan the whole field afresh, as `vdpg plan` does.
+    Full,
+}
+
+/// The `[replan]` table: how the daemon plans a generation on the grid it
+/// already planned (docs/incremental.md). Its flags override these.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReplanSettings {
+    /// Incremental or full replanning.
+    pub mode: ReplanMode,
+    /// How the final generation (the producer's final flag) is planned:
+    /// `full` makes the printed part equal `vdpg plan --field` of the final
+    /// field bit for bit.
+    #[serde(rename = "final")]
+    pub final_mode: ReplanMode,
+    /// A solid element counts as changed when its density changed by more
+    /// than this (absolute, 0 ..= 1).
+    pub change_density: Real,
+    /// A solid element counts as changed when its orientation line turned
+    /// by more than this (degrees, 0 ..= 90).
+    pub change_angle: Real,
+    /// Plan in full instead when more than this fraction of the solid
+    /// elements changed (0 always, 1 or more never).
+    pub full_above: Real,
+    /// Kept paths that ended near a cut-away one: `keep`, `extend` or
+    /// `retrace` ([`crate::replan::BlockedEnds`]).
+    pub blocked_ends: crate::replan::BlockedEnds,
+}
+
+impl Default for ReplanSettings {
+    fn default() -> Self {
+        use crate::replan;
+        Self {
+            mode: ReplanMode::Incremental,
+            final_mode: ReplanMode::Full,
+            change_density: replan::DEFAULT_DENSITY_TOLERANCE,
+            change_angle: replan::DEFAULT_ANGLE_TOLERANCE_DEG,
+            full_above: replan::DEFAULT_FULL_ABOVE,
+            blocked_ends: replan::BlockedEnds::default(),
+        }
+    }
 }
 
 /// The `[metrics]` table. The road width and the spacing radius follow
@@ -200,5 +286,54 @@ mod tests {
     fn shipped_default_config_is_the_built_in_default() {
         let text = include_str!("../../config/default.toml");
         assert_eq!(Config::from_toml(text, &[]).unwrap(), Config::default());
+    }
+
+    /// Every setting appears (and so is documented) in the shipped file,
+    /// optional ones as comments (`# road_width = …`).
+    #[test]
+    fn shipped_default_config_names_every_key() {
+        let text = include_str!("../../config/default.toml");
+        let mut schema = Config::default();
+        schema.metrics.road_width = Some(0.0);
+        schema.metrics.spacing_radius = Some(0.0);
+        let defaults = toml::Table::try_from(schema).unwrap();
+        for (section, keys) in &defaults {
+            assert!(
+                text.contains(&format!("[{section}]")),
+                "[{section}] missing"
+            );
+            for key in keys.as_table().unwrap().keys() {
+                let set = format!("\n{key} = ");
+                let commented = format!("\n# {key} = ");
+                assert!(
+                    text.contains(&set) || text.contains(&commented),
+                    "{section}.{key} missing from config/default.toml"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn serve_and_replan_tables_take_overrides() {
+        let c = Config::from_toml(
+            "[serve]\nmax_grid_elements = 1000\n[replan]\nmode = \"full\"\n",
+            &[
+                "replan.blocked_ends=keep".into(),
+                "assembly_timeout=2.5".into(),
+                "final=incremental".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.serve.max_grid_elements, 1000);
+        assert_eq!(c.serve.assembly_timeout, 2.5);
+        assert_eq!(
+            c.serve.max_block_elements,
+            ServeSettings::default().max_block_elements
+        );
+        assert_eq!(c.replan.mode, ReplanMode::Full);
+        assert_eq!(c.replan.final_mode, ReplanMode::Incremental);
+        assert_eq!(c.replan.blocked_ends, crate::replan::BlockedEnds::Keep);
+        let e = Config::from_toml("[replan]\nblocked_ends = \"sometimes\"\n", &[]).unwrap_err();
+        assert!(e.to_string().contains("sometimes"), "{e}");
     }
 }

@@ -192,7 +192,8 @@ pub struct ReplanOptions {
 /// segment ([`ReplanOptions::blocked_ends`]): the path may have stopped
 /// there only because of what was cut, and left alone it leaves a gap that
 /// a full plan would not (docs/incremental.md, "The rule", step 6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum BlockedEnds {
     /// Leave such paths as they are: fastest, the plan fragments more.
     Keep,

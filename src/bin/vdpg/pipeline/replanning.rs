@@ -18,9 +18,9 @@ use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use vdpg::config::{ReplanMode, ReplanSettings};
 use vdpg::replan::{
     BlockedEnds, ChangeTolerances, Delta, PathId, PlanState, ReplanOptions, ReplanStats,
-    DEFAULT_ANGLE_TOLERANCE_DEG, DEFAULT_DENSITY_TOLERANCE, DEFAULT_FULL_ABOVE,
 };
 use vdpg::{OrientationField, PlanParams, Vec3};
 use vdpg_ipc::wire::Point;
@@ -36,37 +36,53 @@ pub(crate) enum Mode {
     Full,
 }
 
-/// Flags of `vdpg serve` that choose how generations are planned.
+/// Flags of `vdpg serve` that choose how generations are planned; each
+/// overrides its key in the `[replan]` table (config/default.toml).
 #[derive(Args, Debug, Clone)]
 pub(crate) struct ReplanArgs {
     /// How a generation on the planned grid is planned: `incremental`
     /// replans only the region the change reaches and publishes only the
     /// paths removed and added; `full` plans every generation afresh (every
     /// path removed and added). A first plan, a new grid, a field from a
-    /// checkpoint are always planned in full.
-    #[arg(long, value_enum, default_value_t = Mode::Incremental, value_name = "MODE")]
-    replan: Mode,
+    /// checkpoint are always planned in full. Default: `[replan] mode`
+    /// (incremental).
+    #[arg(long, value_enum, value_name = "MODE")]
+    replan: Option<Mode>,
     /// Incremental: a solid element counts as changed when its density
-    /// changed by more than this (absolute, 0 ..= 1).
-    #[arg(long, default_value_t = DEFAULT_DENSITY_TOLERANCE, value_name = "DENSITY", allow_negative_numbers = true)]
-    change_density: f64,
+    /// changed by more than this (absolute, 0 ..= 1). Default: `[replan]
+    /// change_density` (0.05).
+    #[arg(long, value_name = "DENSITY", allow_negative_numbers = true)]
+    change_density: Option<f64>,
     /// Incremental: a solid element counts as changed when its orientation
-    /// line turned by more than this (degrees, 0 ..= 90).
-    #[arg(long, default_value_t = DEFAULT_ANGLE_TOLERANCE_DEG, value_name = "DEGREES", allow_negative_numbers = true)]
-    change_angle: f64,
+    /// line turned by more than this (degrees, 0 ..= 90). Default:
+    /// `[replan] change_angle` (1).
+    #[arg(long, value_name = "DEGREES", allow_negative_numbers = true)]
+    change_angle: Option<f64>,
     /// Incremental: plan in full instead when more than this fraction of
-    /// the solid elements changed (0 always, 1 or more never).
-    #[arg(long, default_value_t = DEFAULT_FULL_ABOVE, value_name = "FRACTION", allow_negative_numbers = true)]
-    full_above: f64,
+    /// the solid elements changed (0 always, 1 or more never). Default:
+    /// `[replan] full_above` (0.3).
+    #[arg(long, value_name = "FRACTION", allow_negative_numbers = true)]
+    full_above: Option<f64>,
     /// Incremental: do not also retrace the kept paths that ended near a
-    /// removed one (faster, the plan fragments more; docs/incremental.md).
+    /// removed one (faster, the plan fragments more; docs/incremental.md);
+    /// `[replan] blocked_ends = "keep"`.
     #[arg(long)]
     no_retrace_blocked: bool,
     /// How the final generation (the producer's final flag) is planned:
-    /// `full` (default) makes the printed part equal `vdpg plan --field` of
-    /// the final field bit for bit; `incremental` follows `--replan`.
-    #[arg(long = "final", value_enum, default_value_t = Mode::Full, value_name = "MODE")]
-    final_mode: Mode,
+    /// `full` makes the printed part equal `vdpg plan --field` of the final
+    /// field bit for bit; `incremental` follows `--replan`. Default:
+    /// `[replan] final` (full).
+    #[arg(long = "final", value_enum, value_name = "MODE")]
+    final_mode: Option<Mode>,
+}
+
+impl From<ReplanMode> for Mode {
+    fn from(m: ReplanMode) -> Self {
+        match m {
+            ReplanMode::Incremental => Mode::Incremental,
+            ReplanMode::Full => Mode::Full,
+        }
+    }
 }
 
 /// The validated planning policy.
@@ -91,33 +107,33 @@ impl Default for Policy {
 }
 
 impl Policy {
-    /// Checks the flags.
-    pub(crate) fn of(args: &ReplanArgs) -> Result<Self> {
-        let tolerances = match ChangeTolerances::new(args.change_density, args.change_angle) {
+    /// Checks the flags over the `[replan]` table.
+    pub(crate) fn of(args: &ReplanArgs, table: &ReplanSettings) -> Result<Self> {
+        let change_density = args.change_density.unwrap_or(table.change_density);
+        let change_angle = args.change_angle.unwrap_or(table.change_angle);
+        let full_above = args.full_above.unwrap_or(table.full_above);
+        let tolerances = match ChangeTolerances::new(change_density, change_angle) {
             Ok(t) => t,
-            Err(e) => bail!(
-                "--change-density {} / --change-angle {}: {e}",
-                args.change_density,
-                args.change_angle
-            ),
+            Err(e) => {
+                bail!("--change-density {change_density} / --change-angle {change_angle}: {e}")
+            }
         };
-        if args.full_above.is_nan() || args.full_above < 0.0 {
+        if full_above.is_nan() || full_above < 0.0 {
             bail!(
-                "--full-above {} must be a fraction of at least 0 (0: always plan in full, 1 or more: never)",
-                args.full_above
+                "--full-above {full_above} must be a fraction of at least 0 (0: always plan in full, 1 or more: never)"
             );
         }
         Ok(Self {
-            mode: args.replan,
-            final_mode: args.final_mode,
+            mode: args.replan.unwrap_or(table.mode.into()),
+            final_mode: args.final_mode.unwrap_or(table.final_mode.into()),
             tolerances,
             options: ReplanOptions {
                 blocked_ends: if args.no_retrace_blocked {
                     BlockedEnds::Keep
                 } else {
-                    BlockedEnds::Extend
+                    table.blocked_ends
                 },
-                full_above: args.full_above,
+                full_above,
                 ..ReplanOptions::default()
             },
         })
@@ -432,7 +448,7 @@ mod tests {
 
     fn policy(args: &[&str]) -> Result<Policy> {
         let cli = Cli::try_parse_from(std::iter::once("t").chain(args.iter().copied()))?;
-        Policy::of(&cli.r)
+        Policy::of(&cli.r, &ReplanSettings::default())
     }
 
     /// A 16 × 12 × 1 solid block along +x, with the elements in `turned`

@@ -59,17 +59,20 @@ pub(crate) struct ServeArgs {
     #[arg(long, value_name = "FILE")]
     checkpoint: Option<PathBuf>,
     /// Largest field block accepted, in elements; a larger block is
-    /// rejected from its header (its payload is never read).
-    #[arg(long, default_value_t = 1 << 20, value_name = "N")]
-    max_block_elements: u64,
+    /// rejected from its header (its payload is never read). Default:
+    /// `[serve] max_block_elements` (2^20).
+    #[arg(long, value_name = "N")]
+    max_block_elements: Option<u64>,
     /// Largest grid accepted, in elements (at most 2^24, the protocol's
     /// limit); the daemon allocates the assembled field from the grid.
-    #[arg(long, default_value_t = vdpg_ipc::validate::MAX_ELEMENTS, value_name = "N")]
-    max_grid_elements: u64,
+    /// Default: `[serve] max_grid_elements` (2^24).
+    #[arg(long, value_name = "N")]
+    max_grid_elements: Option<u64>,
     /// Seconds without a block after which an incomplete generation is
-    /// abandoned (its producer is gone).
-    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
-    assembly_timeout: f64,
+    /// abandoned (its producer is gone). Default: `[serve]
+    /// assembly_timeout` (10).
+    #[arg(long, value_name = "SECONDS")]
+    assembly_timeout: Option<f64>,
     #[command(flatten)]
     replan: ReplanArgs,
 }
@@ -506,15 +509,16 @@ fn receive_requests(control: &ControlSubscriber) -> Vec<ControlMessage> {
 pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     p.init_log();
-    let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
+    let (config, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
+    let table = &config.serve;
     let limits = Limits::new(
-        args.max_block_elements,
-        args.max_grid_elements,
-        args.assembly_timeout,
+        args.max_block_elements.unwrap_or(table.max_block_elements),
+        args.max_grid_elements.unwrap_or(table.max_grid_elements),
+        args.assembly_timeout.unwrap_or(table.assembly_timeout),
     )
     .map_err(anyhow::Error::from)
     .code(EXIT_INPUT)?;
-    let policy = Policy::of(&args.replan).code(EXIT_INPUT)?;
+    let policy = Policy::of(&args.replan, &config.replan).code(EXIT_INPUT)?;
     serve(p, params, limits, policy, args.checkpoint.clone()).code(EXIT_FAILURE)
 }
 
@@ -600,5 +604,22 @@ impl Daemon<'_> {
         // Whatever peers killed since the last periodic cleanup left.
         ep.cleanup_dead_nodes();
         tracing::info!(target: "vdpg serve", "shutting down");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The library states the protocol's grid limit for `[serve]` without
+    /// linking vdpg-ipc: the two must agree.
+    #[test]
+    fn the_config_default_grid_limit_is_the_protocols() {
+        assert_eq!(
+            vdpg::config::PROTOCOL_MAX_ELEMENTS,
+            vdpg_ipc::validate::MAX_ELEMENTS
+        );
+        assert_eq!(
+            vdpg::config::ServeSettings::default().max_grid_elements,
+            vdpg_ipc::validate::MAX_ELEMENTS
+        );
     }
 }
