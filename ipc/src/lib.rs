@@ -9,6 +9,10 @@
 //!   dimension, no overflow, nothing allocated from an unchecked header).
 //! - [`transport`]: the iceoryx2 node, services and ports with the no-loss
 //!   settings every peer must share.
+//! - [`producer`]: the producer's tiling, block headers, deltas and
+//!   verdicts, without I/O; [`publish`]: [`FieldProducer`], that state
+//!   over the transport (a Rust TO code publishes a field with it).
+//! - [`mirror`]: the streamer's mirror of the plan, without I/O.
 //!
 //! The crate depends on no planner code.
 //!
@@ -22,8 +26,12 @@
 //! println!("delivered to {receivers} daemon(s)");
 //! ```
 
+pub mod mirror;
+pub mod producer;
+pub mod publish;
 pub mod transport;
 pub mod validate;
 pub mod wire;
 
+pub use publish::FieldProducer;
 pub use wire::PROTOCOL_VERSION;
