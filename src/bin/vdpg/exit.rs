@@ -15,13 +15,17 @@ pub(crate) const EXIT_INPUT: u8 = 3;
 /// An output file could not be written.
 pub(crate) const EXIT_OUTPUT: u8 = 4;
 
-/// Attaches an exit code to an `anyhow` result.
+/// Attaches an exit code to a result whose error `anyhow` takes (an
+/// `anyhow` error, or a library's error enum).
 pub(crate) trait Code<T> {
     fn code(self, code: u8) -> Result<T, Failure>;
 }
 
-impl<T> Code<T> for anyhow::Result<T> {
+impl<T, E: Into<anyhow::Error>> Code<T> for Result<T, E> {
     fn code(self, code: u8) -> Result<T, Failure> {
-        self.map_err(|error| Failure { error, code })
+        self.map_err(|error| Failure {
+            error: error.into(),
+            code,
+        })
     }
 }

@@ -5,11 +5,14 @@ use crate::args::FieldArgs;
 use anyhow::{anyhow, Context, Result};
 use std::io::Write;
 use std::path::Path;
+use std::time::Duration;
 use vdpg::config::Config;
 use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::metrics::MetricsConfig;
 use vdpg::printer::PrinterProfile;
 use vdpg::{cases, io, OrientationField, PlanParams};
+use vdpg_ipc::producer::{cell_f64, ProducerConfig, WireField};
+use vdpg_ipc::publish::ProducerOptions;
 
 /// The configuration, the validated parameters and the field.
 pub(crate) struct Loaded {
@@ -90,6 +93,33 @@ pub(crate) fn read_raw_field_file(path: &Path) -> Result<io::RawField> {
         .with_context(|| format!("cannot read field file {}", path.display()))?;
     fieldio::read_raw_field(&bytes, format, &ReadOptions::default())
         .with_context(|| format!("invalid field file {}", path.display()))
+}
+
+/// A field's values as the producer puts them on the wire (rounded to
+/// `f32`).
+pub(crate) fn wire_field(raw: &io::RawField) -> Result<WireField> {
+    let dims = raw
+        .grid
+        .dims()
+        .map(|d| u32::try_from(d).unwrap_or(u32::MAX));
+    let cells = raw
+        .densities
+        .iter()
+        .zip(&raw.orientations)
+        .map(|(&d, o)| cell_f64(d, o.to_array()))
+        .collect();
+    let (size, origin) = (raw.grid.element_size(), raw.grid.origin().to_array());
+    Ok(WireField::new(dims, size, origin, cells)?)
+}
+
+/// The producer options of `vdpg publish` and `vdpg optimize --publish`:
+/// `timeout` in seconds, per generation.
+pub(crate) fn producer_options(config: ProducerConfig, timeout: f64) -> ProducerOptions {
+    ProducerOptions {
+        config,
+        timeout: Duration::from_secs_f64(timeout.clamp(0.0, 1e6)),
+        ..ProducerOptions::default()
+    }
 }
 
 /// Writes a field file (atomically) in the format its extension names.

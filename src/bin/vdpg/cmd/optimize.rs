@@ -6,8 +6,7 @@ use crate::args::PipelineArgs;
 use crate::exit::{Code, Failure};
 use crate::exit::{EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
 use crate::files::wire_exact_json;
-use crate::files::{load_config, write_atomic, write_field_file};
-use crate::pipeline::publish::{Producer, ProducerOptions};
+use crate::files::{load_config, producer_options, wire_field, write_atomic, write_field_file};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -15,6 +14,8 @@ use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::io::RawField;
 use vdpg::topopt::{self, LinearSolver, Options, Problem, Smoother};
 use vdpg::OrientationField;
+use vdpg_ipc::producer::{ProducerConfig, Until, Verdict};
+use vdpg_ipc::FieldProducer;
 
 /// Flags of `vdpg optimize`.
 #[derive(Args)]
@@ -161,7 +162,7 @@ fn raw_of(field: &OrientationField) -> RawField {
 
 /// The producer of `--publish` and what it printed.
 struct Publishing {
-    producer: Producer,
+    producer: FieldProducer,
     field_id: u64,
     quiet: bool,
 }
@@ -171,10 +172,15 @@ impl Publishing {
     fn send(&mut self, field: &OrientationField, what: &str, final_flag: bool) -> Result<()> {
         // A further generation follows a non-final one: wait for its plan
         // first (the daemon is busy meanwhile), as `vdpg publish` does.
+        let until = if final_flag {
+            Until::Accepted
+        } else {
+            Until::Planned
+        };
         let sent = self
             .producer
-            .send(&raw_of(field), final_flag, !final_flag)?;
-        if let Some(reason) = sent.rejected {
+            .send(wire_field(&raw_of(field))?, final_flag, until)?;
+        if let Verdict::Rejected(reason) = sent.verdict {
             bail!(
                 "field {} generation {} ({what}) rejected by the daemon: {reason}",
                 self.field_id,
@@ -279,17 +285,17 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     };
     // The daemon must answer before the optimiser starts.
     let mut publishing = if a.publish {
-        let producer = Producer::open(ProducerOptions {
-            prefix: a.pipeline.prefix.clone(),
-            block_elements: a.block_elements,
+        let config = ProducerConfig {
             field_id: a.field_id,
+            block_elements: a.block_elements,
             all_blocks: false,
             first_generation: None,
-            timeout: a.timeout,
-        })
-        .and_then(|p| p.ready().map(|_| p))
-        .with_context(|| format!("no daemon under prefix {:?}", a.pipeline.prefix))
-        .code(EXIT_FAILURE)?;
+        };
+        let options = producer_options(config, a.timeout);
+        let producer = FieldProducer::connect(&a.pipeline.prefix, options)
+            .and_then(|p| p.ready().map(|_| p))
+            .with_context(|| format!("no daemon under prefix {:?}", a.pipeline.prefix))
+            .code(EXIT_FAILURE)?;
         Some(Publishing {
             producer,
             field_id: a.field_id,

@@ -20,18 +20,15 @@ use crate::files::{load_config, load_printer};
 use crate::sink::{deliver, Sink, SinkArgs};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vdpg::gcode::emit::{self, EmitOptions};
 use vdpg::printer::PrinterProfile;
 use vdpg::{PlanParams, Vec3};
+use vdpg_ipc::mirror::{Action, Commit, Mirror};
 use vdpg_ipc::transport::{self, fresh_nonce, send_copy, Endpoint, UpdateConnections};
-use vdpg_ipc::validate::{validate_heartbeat, validate_segment};
-use vdpg_ipc::wire::{
-    ControlMessage, CONTROL_RESYNC, OP_GENERATION_COMPLETE, OP_PATH_ADDED, OP_PATH_REMOVED,
-    OP_RESET, PROTOCOL_VERSION,
-};
+use vdpg_ipc::validate::validate_heartbeat;
+use vdpg_ipc::wire::{ControlMessage, CONTROL_RESYNC, PROTOCOL_VERSION};
 
 /// Flags of `vdpg stream`.
 #[derive(Args)]
@@ -75,16 +72,72 @@ pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
     stream(&args, &sink, &params, &printer).code(EXIT_FAILURE)
 }
 
-/// The mirrored plan.
-#[derive(Default)]
-struct Mirror {
-    /// Trusted: a reset was seen and no gap since.
-    synced: bool,
-    /// The daemon whose sequence numbers these are.
-    daemon_id: u64,
-    last_sequence: u64,
-    /// Paths by id; ids grow in plan order, so this is the plan's order.
-    paths: BTreeMap<u64, Vec<Vec3>>,
+/// What became of a committed generation.
+enum Progress {
+    /// The emitter refused it (logged); keep mirroring.
+    Skipped,
+    /// Written; keep mirroring.
+    Written,
+    /// Done: the printer got it, or `--once` wrote it.
+    Done,
+}
+
+/// Writes a committed generation: G-code through the emitter, to the sink.
+fn commit(
+    args: &StreamArgs,
+    sink: &Sink,
+    params: &PlanParams,
+    printer: &PrinterProfile,
+    c: &Commit,
+) -> Result<Progress> {
+    let log = |t: &str| tracing::info!(target: "vdpg stream", "{t}");
+    let paths: Vec<Vec<Vec3>> = c
+        .paths
+        .iter()
+        .map(|p| p.iter().map(|&q| Vec3::from_array(q)).collect())
+        .collect();
+    // A plan the emitter refuses (non-planar, off the bed) is logged; the
+    // streamer keeps mirroring.
+    let text = match emit::emit(&paths, &EmitOptions::for_plan(params, printer)) {
+        Ok(e) => e.text,
+        Err(e) => {
+            log(&format!(
+                "plan generation {}: no G-code written: {e}",
+                c.plan_generation
+            ));
+            return Ok(Progress::Skipped);
+        }
+    };
+    let quiet = args.pipeline.quiet;
+    if sink.is_printer() {
+        log(&format!(
+            "plan generation {} (field {} generation {}): {} paths; printing it (later generations are not printed)",
+            c.plan_generation,
+            c.field_id,
+            c.field_generation,
+            paths.len(),
+        ));
+        let name = format!("vdpg-plan-{}.gcode", c.plan_generation);
+        deliver(sink, &text, &args.sink, printer, &name, quiet)?;
+        return Ok(Progress::Done);
+    }
+    deliver(sink, &text, &args.sink, printer, "", quiet)?;
+    let Sink::File(out) = sink else {
+        unreachable!("printers returned above")
+    };
+    log(&format!(
+        "plan generation {} (field {} generation {}): {} paths written to {}",
+        c.plan_generation,
+        c.field_id,
+        c.field_generation,
+        paths.len(),
+        out.display()
+    ));
+    Ok(if args.once {
+        Progress::Done
+    } else {
+        Progress::Written
+    })
 }
 
 fn stream(
@@ -93,7 +146,6 @@ fn stream(
     params: &PlanParams,
     printer: &PrinterProfile,
 ) -> Result<()> {
-    let quiet = args.pipeline.quiet;
     let log = |t: &str| tracing::info!(target: "vdpg stream", "{t}");
     let ep = Endpoint::open(&args.pipeline.prefix, "vdpg-stream")?;
     let listener = ep.client_listener()?;
@@ -103,7 +155,7 @@ fn stream(
     let daemon = ep.daemon_notifier()?;
     let timeout = Duration::from_secs_f64(args.timeout.clamp(0.0, 1e6));
     let started = Instant::now();
-    let mut mirror = Mirror::default();
+    let mut mirror = Mirror::new();
     let mut last_request: Option<Instant> = None;
     let mut written = 0u64;
     while !ep.termination_requested() {
@@ -112,7 +164,9 @@ fn stream(
         }
         // Not trusted: ask for a snapshot, again every 500 ms until the
         // reset arrives (the daemon may not be up yet).
-        if !mirror.synced && last_request.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
+        if !mirror.is_synced()
+            && last_request.is_none_or(|t| t.elapsed() > Duration::from_millis(500))
+        {
             let _ = segments.update_connections();
             let _ = heartbeats.update_connections();
             let msg = ControlMessage {
@@ -143,125 +197,28 @@ fn stream(
                 Err(e) => log(&format!("bad heartbeat ignored ({e})")),
             }
         }
-        loop {
-            let sample = segments
-                .receive()
-                .map_err(|e| anyhow!("segment receive failed: {e:?}"))?;
-            let Some(sample) = sample else { break };
-            let h = *sample.user_header();
-            if let Err(e) = validate_segment(&h, sample.payload()) {
-                log(&format!("bad segment message ({e}); resyncing"));
-                mirror = Mirror::default();
-                continue;
-            }
-            if h.op == OP_RESET {
-                mirror = Mirror {
-                    synced: true,
-                    daemon_id: h.daemon_id,
-                    last_sequence: h.sequence,
-                    paths: BTreeMap::new(),
-                };
-                continue;
-            }
-            if !mirror.synced {
-                continue;
-            }
-            if h.daemon_id != mirror.daemon_id {
-                log("segment from another daemon (restarted); resyncing");
-                mirror = Mirror::default();
-                last_request = None;
-                continue;
-            }
-            if h.sequence != mirror.last_sequence.wrapping_add(1) {
-                log(&format!(
-                    "sequence gap: expected {}, got {}; resyncing",
-                    mirror.last_sequence.wrapping_add(1),
-                    h.sequence
-                ));
-                mirror = Mirror::default();
-                last_request = None;
-                continue;
-            }
-            mirror.last_sequence = h.sequence;
-            match h.op {
-                OP_PATH_ADDED => {
-                    let pts = sample
-                        .payload()
-                        .iter()
-                        .map(|p| Vec3::new(p.x, p.y, p.z))
-                        .collect();
-                    mirror.paths.insert(h.path_id, pts);
-                }
-                OP_PATH_REMOVED => {
-                    mirror.paths.remove(&h.path_id);
-                }
-                OP_GENERATION_COMPLETE => {
-                    if mirror.paths.len() as u64 != h.path_id {
-                        log(&format!(
-                            "plan generation {} has {} paths, mirror holds {}; resyncing",
-                            h.plan_generation,
-                            h.path_id,
-                            mirror.paths.len()
-                        ));
-                        mirror = Mirror::default();
+        while let Some(sample) = segments
+            .receive()
+            .map_err(|e| anyhow!("segment receive failed: {e:?}"))?
+        {
+            match mirror.on_segment(sample.user_header(), sample.payload()) {
+                Action::Commit(c) => match commit(args, sink, params, printer, &c)? {
+                    Progress::Skipped => {}
+                    Progress::Written => written += 1,
+                    Progress::Done => return Ok(()),
+                },
+                Action::Resync(reason) => {
+                    log(&format!("{reason}; resyncing"));
+                    if reason.request_now() {
                         last_request = None;
-                        continue;
-                    }
-                    let paths: Vec<Vec<Vec3>> = mirror.paths.values().cloned().collect();
-                    // A plan the emitter refuses (non-planar, off the bed)
-                    // is logged; the streamer keeps mirroring.
-                    let text = match emit::emit(&paths, &EmitOptions::for_plan(params, printer)) {
-                        Ok(e) => e.text,
-                        Err(e) => {
-                            log(&format!(
-                                "plan generation {}: no G-code written: {e}",
-                                h.plan_generation
-                            ));
-                            continue;
-                        }
-                    };
-                    if sink.is_printer() {
-                        log(&format!(
-                            "plan generation {} (field {} generation {}): {} paths; printing it (later generations are not printed)",
-                            h.plan_generation,
-                            h.field_id,
-                            h.field_generation,
-                            paths.len(),
-                        ));
-                        let name = format!("vdpg-plan-{}.gcode", h.plan_generation);
-                        return deliver(sink, &text, &args.sink, printer, &name, quiet);
-                    }
-                    deliver(sink, &text, &args.sink, printer, "", quiet)?;
-                    written += 1;
-                    let Sink::File(out) = sink else {
-                        unreachable!("printers returned above")
-                    };
-                    log(&format!(
-                        "plan generation {} (field {} generation {}): {} paths written to {}",
-                        h.plan_generation,
-                        h.field_id,
-                        h.field_generation,
-                        paths.len(),
-                        out.display()
-                    ));
-                    if args.once {
-                        return Ok(());
                     }
                 }
-                _ => {}
+                Action::Applied | Action::Ignored => {}
             }
         }
-        if let (Some(b), true) = (beat, mirror.synced) {
-            if b.daemon_id != mirror.daemon_id {
-                log("heartbeat of another daemon (restarted); resyncing");
-                mirror = Mirror::default();
-                last_request = None;
-            } else if b.last_sequence > mirror.last_sequence {
-                log(&format!(
-                    "sequence gap at the tail: the daemon sent up to {}, received up to {}; resyncing",
-                    b.last_sequence, mirror.last_sequence
-                ));
-                mirror = Mirror::default();
+        if let Some(b) = beat {
+            if let Action::Resync(reason) = mirror.on_heartbeat(&b) {
+                log(&format!("{reason}; resyncing"));
                 last_request = None;
             }
         }
