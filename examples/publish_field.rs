@@ -53,7 +53,6 @@ fn publish(prefix: &str, timeout: Duration, bad: bool) -> Result<Vec<Sent>, Publ
         config,
         timeout,
         node_name: "publish-field-example".into(),
-        ..ProducerOptions::default()
     };
     let mut producer = FieldProducer::connect(prefix, options)?;
     let mut verdicts = Vec::new();
