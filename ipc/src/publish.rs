@@ -2,7 +2,7 @@
 //! to publish its fields to the daemon (`vdpg serve`) in a few lines.
 //!
 //! [`FieldProducer`] is the [sans-IO producer](crate::producer) driven
-//! through the [transport](crate::transport): per generation the ready
+//! through the [`transport`]: per generation the ready
 //! handshake, the blocks (a delta when the daemon holds the previous
 //! generation), then the wait for the daemon's verdict.
 //!
