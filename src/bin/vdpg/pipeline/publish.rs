@@ -140,16 +140,11 @@ pub(crate) fn field_files(
 pub(crate) fn run(args: PublishArgs) -> std::result::Result<(), Failure> {
     args.pipeline.init_log();
     let files = field_files(&args.field, args.first, args.count).code(EXIT_INPUT)?;
-    // Every file is read and checked before anything is sent.
-    let mut fields = Vec::with_capacity(files.len());
-    for f in &files {
-        let raw = read_raw_field_file(f).code(EXIT_INPUT)?;
-        fields.push(raw);
-    }
-    // Every file is converted before anything is sent, too.
-    let fields = fields
+    // Every file is read and checked before anything is sent (and held
+    // as it goes on the wire).
+    let fields = files
         .iter()
-        .map(wire_field)
+        .map(|f| read_raw_field_file(f).and_then(|raw| wire_field(&raw)))
         .collect::<Result<Vec<_>>>()
         .code(EXIT_INPUT)?;
     let config = ProducerConfig {
