@@ -12,6 +12,10 @@
 //! - [`assembly`]: the daemon's block assembly (limits, generation order,
 //!   abandonment) as sans-IO state; [`sender`]: its segment-stream
 //!   counters (sequence, lost sends, heartbeat).
+//! - [`producer`]: the producer's tiling, block headers, deltas and
+//!   verdicts, without I/O; [`publish`]: [`FieldProducer`], that state
+//!   over the transport (a Rust TO code publishes a field with it).
+//! - [`mirror`]: the streamer's mirror of the plan, without I/O.
 //!
 //! The crate depends on no planner code.
 //!
@@ -26,9 +30,13 @@
 //! ```
 
 pub mod assembly;
+pub mod mirror;
+pub mod producer;
+pub mod publish;
 pub mod sender;
 pub mod transport;
 pub mod validate;
 pub mod wire;
 
+pub use publish::FieldProducer;
 pub use wire::PROTOCOL_VERSION;
