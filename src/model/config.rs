@@ -22,6 +22,84 @@ pub struct Config {
     pub serve: ServeSettings,
     /// The `[replan]` table: how the daemon plans each generation.
     pub replan: ReplanSettings,
+    /// The `[optimize]` table: the topology optimiser (`vdpg optimize`).
+    pub optimize: OptimizeSettings,
+}
+
+/// Linear solver of the optimiser's FE solves (`[optimize] solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolverChoice {
+    /// By mesh size (docs/topopt.md).
+    Auto,
+    /// Sparse Cholesky.
+    Cholesky,
+    /// Jacobi-preconditioned CG.
+    Pcg,
+    /// Multigrid-preconditioned CG.
+    Mg,
+}
+
+/// Multigrid smoother (`[optimize] smoother`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SmootherChoice {
+    /// Damped Jacobi.
+    Jacobi,
+    /// Chebyshev polynomial.
+    Chebyshev,
+}
+
+/// The `[optimize]` table: settings of the SIMP optimiser
+/// ([`crate::topopt::Options`]); `vdpg optimize`'s flags override them.
+/// The load case and mesh are flags only (they name a problem, not a
+/// setting).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OptimizeSettings {
+    /// SIMP penalty.
+    pub penalty: Real,
+    /// Density filter radius, in elements.
+    pub filter_radius: Real,
+    /// OC move limit.
+    pub move_limit: Real,
+    /// Poisson's ratio.
+    pub poisson: Real,
+    /// Iterations at most.
+    pub max_iterations: usize,
+    /// Stop when the largest density change falls below this.
+    pub tolerance: Real,
+    /// Linear solver.
+    pub solver: SolverChoice,
+    /// Multigrid smoother (with `solver = "mg"`).
+    pub smoother: SmootherChoice,
+    /// Multigrid pre- and post-smoothing steps (with `solver = "mg"`).
+    pub mg_sweeps: usize,
+    /// Relative residual at which PCG or multigrid CG stops (with `pcg` or
+    /// `mg`).
+    pub cg_tolerance: Real,
+    /// CG iterations at most per solve (with `pcg` or `mg`); unset: 20 000
+    /// for `pcg`, 500 for `mg`.
+    pub cg_max_iterations: Option<usize>,
+}
+
+impl Default for OptimizeSettings {
+    fn default() -> Self {
+        let o = crate::topopt::Options::default();
+        Self {
+            penalty: o.penalty,
+            filter_radius: o.filter_radius,
+            move_limit: o.move_limit,
+            poisson: o.poisson,
+            max_iterations: o.max_iterations,
+            tolerance: o.tolerance,
+            solver: SolverChoice::Auto,
+            smoother: SmootherChoice::Jacobi,
+            mg_sweeps: crate::topopt::fem::DEFAULT_MG_SWEEPS,
+            cg_tolerance: crate::topopt::fem::DEFAULT_PCG_TOLERANCE,
+            cg_max_iterations: None,
+        }
+    }
 }
 
 /// The `[serve]` table: what the daemon (`vdpg serve`) accepts. Its flags
@@ -178,6 +256,7 @@ impl Config {
         let mut schema = Config::default();
         schema.metrics.road_width = Some(0.0);
         schema.metrics.spacing_radius = Some(0.0);
+        schema.optimize.cg_max_iterations = Some(0);
         let defaults =
             toml::Table::try_from(schema).map_err(|e| ConfigError::Parse(e.to_string()))?;
         for o in overrides {
@@ -296,6 +375,7 @@ mod tests {
         let mut schema = Config::default();
         schema.metrics.road_width = Some(0.0);
         schema.metrics.spacing_radius = Some(0.0);
+        schema.optimize.cg_max_iterations = Some(0);
         let defaults = toml::Table::try_from(schema).unwrap();
         for (section, keys) in &defaults {
             assert!(

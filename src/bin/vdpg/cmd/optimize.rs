@@ -10,6 +10,7 @@ use crate::files::{load_config, producer_options, wire_field, write_atomic, writ
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
+use vdpg::config::{OptimizeSettings, SmootherChoice, SolverChoice};
 use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::io::RawField;
 use vdpg::topopt::{self, LinearSolver, Options, Problem, Smoother};
@@ -77,44 +78,105 @@ pub(crate) struct OptimizeArgs {
     /// Volume fraction of the design domain (default: the case's).
     #[arg(long)]
     volfrac: Option<f64>,
-    /// SIMP penalty.
-    #[arg(long, default_value_t = Options::default().penalty)]
-    penal: f64,
-    /// Density filter radius, in elements.
-    #[arg(long, default_value_t = Options::default().filter_radius)]
-    rmin: f64,
-    /// OC move limit.
-    #[arg(long = "move", default_value_t = Options::default().move_limit)]
-    move_limit: f64,
-    /// Poisson's ratio.
-    #[arg(long, default_value_t = Options::default().poisson)]
-    nu: f64,
-    /// Iterations at most.
-    #[arg(long, default_value_t = Options::default().max_iterations)]
-    max_iter: usize,
-    /// Stop when the largest density change falls below this.
-    #[arg(long, default_value_t = Options::default().tolerance)]
-    tol: f64,
+    /// SIMP penalty (default: `[optimize] penalty`, 3).
+    #[arg(long)]
+    penal: Option<f64>,
+    /// Density filter radius, in elements (default: `[optimize]
+    /// filter_radius`, 1.5).
+    #[arg(long)]
+    rmin: Option<f64>,
+    /// OC move limit (default: `[optimize] move_limit`, 0.2).
+    #[arg(long = "move")]
+    move_limit: Option<f64>,
+    /// Poisson's ratio (default: `[optimize] poisson`, 0.3).
+    #[arg(long)]
+    nu: Option<f64>,
+    /// Iterations at most (default: `[optimize] max_iterations`, 200).
+    #[arg(long)]
+    max_iter: Option<usize>,
+    /// Stop when the largest density change falls below this (default:
+    /// `[optimize] tolerance`, 0.01).
+    #[arg(long)]
+    tol: Option<f64>,
     /// Linear solver: auto (see docs/topopt.md), cholesky, pcg (Jacobi
-    /// preconditioner) or mg (multigrid preconditioner).
-    #[arg(long, default_value = "auto", value_parser = ["auto", "cholesky", "pcg", "mg"])]
-    solver: String,
+    /// preconditioner) or mg (multigrid preconditioner). Default:
+    /// `[optimize] solver` (auto).
+    #[arg(long, value_parser = ["auto", "cholesky", "pcg", "mg"])]
+    solver: Option<String>,
     /// Multigrid smoother (with --solver mg): jacobi or chebyshev.
-    #[arg(long, default_value = "jacobi", value_parser = ["jacobi", "chebyshev"])]
-    smoother: String,
+    /// Default: `[optimize] smoother` (jacobi).
+    #[arg(long, value_parser = ["jacobi", "chebyshev"])]
+    smoother: Option<String>,
     /// Multigrid pre- and post-smoothing steps (with --solver mg).
-    #[arg(long, default_value_t = topopt::fem::DEFAULT_MG_SWEEPS)]
-    mg_sweeps: usize,
-    /// Relative residual at which PCG (or multigrid CG) stops.
-    #[arg(long, default_value_t = topopt::fem::DEFAULT_PCG_TOLERANCE)]
-    cg_tol: f64,
+    /// Default: `[optimize] mg_sweeps` (2).
+    #[arg(long)]
+    mg_sweeps: Option<usize>,
+    /// Relative residual at which PCG (or multigrid CG) stops. Default:
+    /// `[optimize] cg_tolerance` (1e-8).
+    #[arg(long)]
+    cg_tol: Option<f64>,
     /// PCG iterations at most per solve (multigrid CG: default 500).
+    /// Default: `[optimize] cg_max_iterations`.
     #[arg(long)]
     cg_max_iter: Option<usize>,
     /// Density at or above which an element of the field is solid
     /// (default: the configuration's, `--config` / `--set`).
     #[arg(long)]
     threshold: Option<f64>,
+}
+
+/// The optimiser's options: each flag over its key in the `[optimize]`
+/// table.
+fn options(a: &OptimizeArgs, t: &OptimizeSettings) -> Result<Options> {
+    let solver = match a.solver.as_deref() {
+        Some("cholesky") => SolverChoice::Cholesky,
+        Some("pcg") => SolverChoice::Pcg,
+        Some("mg") => SolverChoice::Mg,
+        Some(_) => SolverChoice::Auto,
+        None => t.solver,
+    };
+    let smoother = match a.smoother.as_deref() {
+        Some("chebyshev") => SmootherChoice::Chebyshev,
+        Some(_) => SmootherChoice::Jacobi,
+        None => t.smoother,
+    };
+    let cg_tol = a.cg_tol.unwrap_or(t.cg_tolerance);
+    let cg_max_iter = a.cg_max_iter.or(t.cg_max_iterations);
+    let mg_sweeps = a.mg_sweeps.unwrap_or(t.mg_sweeps);
+    let solver = match solver {
+        SolverChoice::Cholesky => LinearSolver::Cholesky,
+        SolverChoice::Pcg => LinearSolver::Pcg {
+            rel_tol: cg_tol,
+            max_iterations: cg_max_iter.unwrap_or(topopt::fem::DEFAULT_PCG_ITERATIONS),
+        },
+        SolverChoice::Mg => LinearSolver::Multigrid {
+            rel_tol: cg_tol,
+            max_iterations: cg_max_iter.unwrap_or(topopt::fem::DEFAULT_MG_ITERATIONS),
+            smoother: match smoother {
+                SmootherChoice::Chebyshev => Smoother::Chebyshev,
+                SmootherChoice::Jacobi => Smoother::Jacobi,
+            },
+            sweeps: mg_sweeps,
+        },
+        _ if cg_tol != topopt::fem::DEFAULT_PCG_TOLERANCE || cg_max_iter.is_some() => {
+            bail!("--cg-tol and --cg-max-iter need --solver pcg or mg")
+        }
+        _ if smoother != SmootherChoice::Jacobi || mg_sweeps != topopt::fem::DEFAULT_MG_SWEEPS => {
+            bail!("--smoother and --mg-sweeps need --solver mg")
+        }
+        SolverChoice::Auto => LinearSolver::Auto,
+    };
+    Ok(Options {
+        volume_fraction: a.volfrac,
+        penalty: a.penal.unwrap_or(t.penalty),
+        filter_radius: a.rmin.unwrap_or(t.filter_radius),
+        move_limit: a.move_limit.unwrap_or(t.move_limit),
+        poisson: a.nu.unwrap_or(t.poisson),
+        max_iterations: a.max_iter.unwrap_or(t.max_iterations),
+        tolerance: a.tol.unwrap_or(t.tolerance),
+        solver,
+        ..Options::default()
+    })
 }
 
 /// Writes a field in the format its extension names (`.json`, `.vtk`,
@@ -203,7 +265,7 @@ impl Publishing {
 
 pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     a.pipeline.init_log();
-    let (_, params) =
+    let (config, params) =
         load_config(a.pipeline.config.as_deref(), &a.pipeline.set).code(EXIT_INPUT)?;
     let threshold = a.threshold.unwrap_or_else(|| params.solid_threshold());
     // An unknown extension is refused before hours of optimisation.
@@ -246,43 +308,9 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     if !(threshold > 0.0 && threshold <= 1.0) {
         return Err(anyhow!("--threshold must be in (0, 1], got {threshold}")).code(EXIT_INPUT);
     }
-    let options = Options {
-        volume_fraction: a.volfrac,
-        penalty: a.penal,
-        filter_radius: a.rmin,
-        move_limit: a.move_limit,
-        poisson: a.nu,
-        max_iterations: a.max_iter,
-        tolerance: a.tol,
-        solver: match a.solver.as_str() {
-            "cholesky" => LinearSolver::Cholesky,
-            "pcg" => LinearSolver::Pcg {
-                rel_tol: a.cg_tol,
-                max_iterations: a.cg_max_iter.unwrap_or(topopt::fem::DEFAULT_PCG_ITERATIONS),
-            },
-            "mg" => LinearSolver::Multigrid {
-                rel_tol: a.cg_tol,
-                max_iterations: a.cg_max_iter.unwrap_or(topopt::fem::DEFAULT_MG_ITERATIONS),
-                smoother: if a.smoother == "chebyshev" {
-                    Smoother::Chebyshev
-                } else {
-                    Smoother::Jacobi
-                },
-                sweeps: a.mg_sweeps,
-            },
-            _ if a.cg_tol != topopt::fem::DEFAULT_PCG_TOLERANCE || a.cg_max_iter.is_some() => {
-                return Err(anyhow!(
-                    "--cg-tol and --cg-max-iter need --solver pcg or mg"
-                ))
-                .code(EXIT_INPUT)
-            }
-            _ if a.smoother != "jacobi" || a.mg_sweeps != topopt::fem::DEFAULT_MG_SWEEPS => {
-                return Err(anyhow!("--smoother and --mg-sweeps need --solver mg")).code(EXIT_INPUT)
-            }
-            _ => LinearSolver::Auto,
-        },
-        ..Options::default()
-    };
+    let options = options(&a, &config.optimize).code(EXIT_INPUT)?;
+    let max_iterations = options.max_iterations;
+    let tolerance = options.tolerance;
     // The daemon must answer before the optimiser starts.
     let mut publishing = if a.publish {
         let config = ProducerConfig {
@@ -340,7 +368,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
         if let Some(p) = &mut publishing {
             // The last iteration's field is followed by the final one at
             // once: only that is published.
-            let last = it.index == a.max_iter || it.change < a.tol;
+            let last = it.index == max_iterations || it.change < tolerance;
             if it.index % every == 0 && !last {
                 write_error = it
                     .field(element_size, threshold)
