@@ -125,6 +125,84 @@ pub(crate) struct OptimizeArgs {
     threshold: Option<f64>,
 }
 
+/// The load case, its mesh and the output's element size, from the flags.
+fn problem_of(a: &OptimizeArgs) -> Result<(Problem, [usize; 3], f64)> {
+    let defaults = topopt::default_dims(&a.case).ok_or_else(|| {
+        anyhow!(
+            "unknown load case {:?}; known cases: {}",
+            a.case,
+            topopt::PROBLEM_NAMES.join(", ")
+        )
+    })?;
+    let dims = [
+        a.nelx.unwrap_or(defaults[0]),
+        a.nely.unwrap_or(defaults[1]),
+        a.nelz.unwrap_or(defaults[2]),
+    ];
+    let problem =
+        Problem::by_name(&a.case, dims).with_context(|| format!("load case {}", a.case))?;
+    let element_size = a.element_size.unwrap_or(if a.case == "mbb" {
+        vdpg::cases::MBB_ELEMENT_SIZE
+    } else {
+        1.0
+    });
+    if !(element_size.is_finite() && element_size > 0.0) {
+        bail!("--element-size must be positive, got {element_size}");
+    }
+    Ok((problem, dims, element_size))
+}
+
+/// With `--publish`: the producer, once the daemon answered.
+fn connect(a: &OptimizeArgs) -> Result<Option<Publishing>> {
+    if !a.publish {
+        return Ok(None);
+    }
+    let config = ProducerConfig {
+        field_id: a.field_id,
+        block_elements: a.block_elements,
+        all_blocks: false,
+        first_generation: None,
+    };
+    let options = producer_options(config, a.timeout);
+    let producer = FieldProducer::connect(&a.pipeline.prefix, options)
+        .and_then(|p| p.ready().map(|_| p))
+        .with_context(|| format!("no daemon under prefix {:?}", a.pipeline.prefix))?;
+    Ok(Some(Publishing {
+        producer,
+        field_id: a.field_id,
+        quiet: a.pipeline.quiet,
+    }))
+}
+
+/// The closing line: how the optimisation ended and what it cost.
+fn print_outcome(outcome: &topopt::Outcome, field: &OrientationField, output: Option<&Path>) {
+    println!(
+        "{} after {} iterations: compliance {:.6}, {} of {} elements solid; \
+         {:.2} s ({:.2} s in solves, {:?}, {} free dofs, {} matrix entries, {} in the factor, \
+         {} CG iterations){}",
+        if outcome.converged {
+            "converged"
+        } else {
+            "stopped at the iteration limit"
+        },
+        outcome.iterations,
+        outcome.compliance,
+        field.solid_count(),
+        field.grid().element_count(),
+        outcome.seconds,
+        outcome.solve_seconds,
+        outcome.solver,
+        outcome.free_dofs,
+        outcome.matrix_entries,
+        outcome.factor_entries,
+        outcome.cg_iterations,
+        match output {
+            Some(o) => format!("; wrote {}", o.display()),
+            None => String::new(),
+        }
+    );
+}
+
 /// The optimiser's options: each flag over its key in the `[optimize]`
 /// table.
 fn options(a: &OptimizeArgs, t: &OptimizeSettings) -> Result<Options> {
@@ -274,34 +352,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
             .with_context(|| format!("-o {}", o.display()))
             .code(EXIT_INPUT)?;
     }
-    let defaults = topopt::default_dims(&a.case)
-        .ok_or_else(|| {
-            anyhow!(
-                "unknown load case {:?}; known cases: {}",
-                a.case,
-                topopt::PROBLEM_NAMES.join(", ")
-            )
-        })
-        .code(EXIT_INPUT)?;
-    let dims = [
-        a.nelx.unwrap_or(defaults[0]),
-        a.nely.unwrap_or(defaults[1]),
-        a.nelz.unwrap_or(defaults[2]),
-    ];
-    let problem = Problem::by_name(&a.case, dims)
-        .with_context(|| format!("load case {}", a.case))
-        .code(EXIT_INPUT)?;
-    let element_size = a.element_size.unwrap_or(if a.case == "mbb" {
-        vdpg::cases::MBB_ELEMENT_SIZE
-    } else {
-        1.0
-    });
-    if !(element_size.is_finite() && element_size > 0.0) {
-        return Err(anyhow!(
-            "--element-size must be positive, got {element_size}"
-        ))
-        .code(EXIT_INPUT);
-    }
+    let (problem, dims, element_size) = problem_of(&a).code(EXIT_INPUT)?;
     if a.every == Some(0) {
         return Err(anyhow!("--every must be at least 1")).code(EXIT_INPUT);
     }
@@ -312,26 +363,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
     let max_iterations = options.max_iterations;
     let tolerance = options.tolerance;
     // The daemon must answer before the optimiser starts.
-    let mut publishing = if a.publish {
-        let config = ProducerConfig {
-            field_id: a.field_id,
-            block_elements: a.block_elements,
-            all_blocks: false,
-            first_generation: None,
-        };
-        let options = producer_options(config, a.timeout);
-        let producer = FieldProducer::connect(&a.pipeline.prefix, options)
-            .and_then(|p| p.ready().map(|_| p))
-            .with_context(|| format!("no daemon under prefix {:?}", a.pipeline.prefix))
-            .code(EXIT_FAILURE)?;
-        Some(Publishing {
-            producer,
-            field_id: a.field_id,
-            quiet: a.pipeline.quiet,
-        })
-    } else {
-        None
-    };
+    let mut publishing = connect(&a).code(EXIT_FAILURE)?;
     let every = a.every.unwrap_or(1);
     if !a.pipeline.quiet {
         println!(
@@ -411,31 +443,7 @@ pub(crate) fn run(a: OptimizeArgs) -> std::result::Result<(), Failure> {
         .code(EXIT_FAILURE)?;
     }
     if !a.pipeline.quiet {
-        println!(
-            "{} after {} iterations: compliance {:.6}, {} of {} elements solid; \
-             {:.2} s ({:.2} s in solves, {:?}, {} free dofs, {} matrix entries, {} in the factor, \
-             {} CG iterations){}",
-            if outcome.converged {
-                "converged"
-            } else {
-                "stopped at the iteration limit"
-            },
-            outcome.iterations,
-            outcome.compliance,
-            field.solid_count(),
-            field.grid().element_count(),
-            outcome.seconds,
-            outcome.solve_seconds,
-            outcome.solver,
-            outcome.free_dofs,
-            outcome.matrix_entries,
-            outcome.factor_entries,
-            outcome.cg_iterations,
-            match &a.output {
-                Some(o) => format!("; wrote {}", o.display()),
-                None => String::new(),
-            }
-        );
+        print_outcome(&outcome, &field, a.output.as_deref());
     }
     Ok(())
 }
