@@ -9,6 +9,7 @@ mod harness;
 mod baseline;
 mod cli;
 mod daemon_replan;
+mod example_producer;
 mod fuzz_replay;
 mod gcode_output;
 mod gcode_safety;
