@@ -122,7 +122,14 @@ use crate::{Real, Vec3};
 use thiserror::Error;
 
 /// Names accepted by [`by_name`].
-pub const CASE_NAMES: &[&str] = &["mbb", "mbb-beam", "block", "bench3d"];
+pub const CASE_NAMES: &[&str] = &[
+    "mbb",
+    "mbb-beam",
+    "mbb-thick",
+    "mbb-plate",
+    "block",
+    "bench3d",
+];
 
 /// Elements of the MBB beam along x, y and z (the paper's mesh).
 pub const MBB_DIMS: [usize; 3] = [60, 8, 1];
@@ -172,6 +179,8 @@ pub fn by_name(name: &str, solid_threshold: Real) -> Result<OrientationField, Ca
     let (case, result): (&'static str, _) = match name {
         "mbb" => ("mbb", mbb(solid_threshold)),
         "mbb-beam" => ("mbb-beam", mbb_beam(solid_threshold)),
+        "mbb-thick" => ("mbb-thick", mbb_thick(solid_threshold)),
+        "mbb-plate" => ("mbb-plate", mbb_plate(solid_threshold)),
         "block" => {
             let [nx, ny, nz] = BLOCK_DIMS;
             (
@@ -320,6 +329,46 @@ pub fn mbb_beam(solid_threshold: Real) -> Result<OrientationField, FieldError> {
         .collect();
     let orientations = model.stress.iter().map(principal_direction).collect();
     OrientationField::new(grid, densities, orientations, solid_threshold)
+}
+
+/// [`mbb`]'s design on 1 mm elements, four through its 4 mm thickness
+/// (240 × 32 × 4): every element of the optimiser's 60 × 8 × 1 grid of
+/// 4 mm elements becomes 4 × 4 × 4 elements with its density and
+/// orientation. The same part as [`mbb`], meshed the way a part several
+/// elements thick is (the layer lattice must not depend on the mesh).
+pub fn mbb_thick(solid_threshold: Real) -> Result<OrientationField, FieldError> {
+    refine(&mbb(solid_threshold)?, [4, 4, 4])
+}
+
+/// A thin plate: [`mbb`]'s outline 1 mm thick on 1 mm elements
+/// (240 × 32 × 1), each 4 mm element of the design split 4 × 4 in plane.
+/// A slicer prints it as two layers of 0.5 mm.
+pub fn mbb_plate(solid_threshold: Real) -> Result<OrientationField, FieldError> {
+    refine(&mbb(solid_threshold)?, [4, 4, 1])
+}
+
+/// `field` with every element split into `k[0] × k[1] × k[2]` elements of
+/// edge `e / k[0]` (`k[0] == k[1]`), each with its parent's density and
+/// orientation; a `k[2]` below `k[0]` makes the part thinner by `k[2] / k[0]`.
+fn refine(field: &OrientationField, k: [usize; 3]) -> Result<OrientationField, FieldError> {
+    let g = field.grid();
+    let [nx, ny, nz] = g.dims();
+    let grid = Grid::new(
+        nx * k[0],
+        ny * k[1],
+        nz * k[2],
+        g.element_size() / k[0] as Real,
+        g.origin(),
+    )?;
+    let n = grid.element_count();
+    let (mut dens, mut orients) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for i in 0..n {
+        let [x, y, z] = grid.element_coords(i);
+        let parent = g.element_index(x / k[0], y / k[1], z / k[2]);
+        dens.push(field.densities()[parent]);
+        orients.push(field.orientations()[parent]);
+    }
+    OrientationField::new(grid, dens, orients, field.solid_threshold())
 }
 
 /// The paper's MBB beam (60 × 8 × 1 elements of edge 4) designed by the
@@ -771,7 +820,8 @@ mod tests {
         let e = by_name("mmb", 0.5).unwrap_err();
         let msg = e.to_string();
         assert!(
-            msg.contains("mmb") && msg.contains("mbb, mbb-beam, block, bench3d"),
+            msg.contains("mmb")
+                && msg.contains("mbb, mbb-beam, mbb-thick, mbb-plate, block, bench3d"),
             "{msg}"
         );
         let e = by_name("block", 1.5).unwrap_err();

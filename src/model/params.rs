@@ -36,6 +36,15 @@ pub enum ProximityKind {
     KdTree,
 }
 
+/// What the planner adds to `d_term` (mm) so that the spacing of the
+/// written G-code, not only of the plan, stays at or above `d_term`: each
+/// road moves by at most 0.002 mm where the emitter's short-segment floor
+/// drops points (`print::gcode::emit::DEFAULT_MAX_MERGE_DEVIATION`) plus
+/// 0.0005·√2 mm when X and Y are rounded to 0.001 mm (a layer's Z is the
+/// same for all its roads), so two roads by at most
+/// 2·(0.002 + 0.00071) = 0.0054 mm; rounded up.
+pub const GCODE_SPACING_MARGIN: Real = 0.006;
+
 /// Raw planner settings, as read from the `[plan]` table of a config file.
 /// Unknown keys are an error, so a typo never silently keeps a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +76,17 @@ pub struct PlanConfig {
     pub max_path_length: Real,
     /// Proximity index of the placement loop.
     pub proximity: ProximityKind,
+    /// Plan nearly planar fields on one layer lattice (see
+    /// [`crate::plan::layers`]); `false` keeps the paper's volumetric
+    /// hexagon seeding for every field.
+    pub layered: bool,
+    /// Largest out-of-plane angle (degrees, 0..=60) of any solid element's
+    /// orientation for which a field is planned in layers (its orientations
+    /// projected onto the layer plane).
+    pub max_layer_tilt: Real,
+    /// Target layer height (mm) the lattice is fitted around; 0 means the
+    /// hexagon's row pitch `d_sep·sin 60°`.
+    pub layer_height: Real,
 }
 
 impl Default for PlanConfig {
@@ -85,6 +105,9 @@ impl Default for PlanConfig {
             substeps: 4,
             max_path_length: 10_000.0,
             proximity: ProximityKind::Grid,
+            layered: true,
+            max_layer_tilt: 15.0,
+            layer_height: 0.0,
         }
     }
 }
@@ -201,6 +224,21 @@ impl PlanParams {
                 cfg.max_path_length, cfg.l_min
             )));
         }
+        non_negative("layer_height", cfg.layer_height)?;
+        if cfg.layer_height > 0.0 && cfg.layer_height < cfg.d_term + GCODE_SPACING_MARGIN {
+            return Err(ParamError::Inconsistent(format!(
+                "layer_height ({}) must be at least d_term ({}) plus the G-code margin \
+                 ({GCODE_SPACING_MARGIN}): roads stacked in adjacent layers would be closer \
+                 than d_term",
+                cfg.layer_height, cfg.d_term
+            )));
+        }
+        if !(0.0..=60.0).contains(&cfg.max_layer_tilt) {
+            return Err(ParamError::Inconsistent(format!(
+                "max_layer_tilt must be in 0..=60 degrees, got {}",
+                cfg.max_layer_tilt
+            )));
+        }
         for (name, value, min, max) in [
             ("end_refinements", cfg.end_refinements, 0, 12),
             ("substeps", cfg.substeps, 1, 64),
@@ -226,14 +264,40 @@ impl PlanParams {
     pub fn d_sep(&self) -> Real {
         self.cfg.d_sep
     }
-    /// Layer spacing of planar plans (mm), `d_sep·sin 60°`: the hexagon's
-    /// rows, and the bead height G-code is written with.
+    /// Target layer height (mm) of layered plans: `layer_height` if set,
+    /// else the hexagon's row pitch `d_sep·sin 60°`. The plan's own height
+    /// is fitted to the part around it ([`crate::plan::layers::LayerLattice`]).
     pub fn layer_height(&self) -> Real {
-        self.cfg.d_sep * (std::f64::consts::PI / 3.0).sin()
+        if self.cfg.layer_height > 0.0 {
+            self.cfg.layer_height
+        } else {
+            self.cfg.d_sep * (std::f64::consts::PI / 3.0).sin()
+        }
     }
-    /// Termination distance (mm).
+    /// Whether nearly planar fields are planned in layers.
+    pub fn layered(&self) -> bool {
+        self.cfg.layered
+    }
+    /// Largest orientation tilt (degrees) planned in layers.
+    pub fn max_layer_tilt(&self) -> Real {
+        self.cfg.max_layer_tilt
+    }
+    /// Termination distance (mm): the closest two distinct roads may come,
+    /// in the plan and in the G-code.
     pub fn d_term(&self) -> Real {
         self.cfg.d_term
+    }
+    /// The distance the planner keeps between distinct paths (mm):
+    /// `d_term` plus [`GCODE_SPACING_MARGIN`], so the spacing stays at or
+    /// above `d_term` in the written G-code too.
+    pub fn d_term_planned(&self) -> Real {
+        self.cfg.d_term + GCODE_SPACING_MARGIN
+    }
+    /// The seed clearance the planner applies (mm): `seed_clearance` plus
+    /// [`GCODE_SPACING_MARGIN`], so a seed is never refused by the first
+    /// check of its own path.
+    pub fn seed_clearance_planned(&self) -> Real {
+        self.cfg.seed_clearance + GCODE_SPACING_MARGIN
     }
     /// Integration step (mm).
     pub fn d_step(&self) -> Real {
@@ -284,7 +348,7 @@ impl PlanParams {
     /// circumference of a circle of diameter `2·d_term`. A smooth path cannot
     /// come back within `d_term` of a point that far behind without looping.
     pub fn self_gap(&self) -> Real {
-        std::f64::consts::PI * self.cfg.d_term
+        std::f64::consts::PI * self.d_term_planned()
     }
 }
 

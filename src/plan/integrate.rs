@@ -77,11 +77,13 @@ pub fn hermite(a: Vec3, ta: Vec3, b: Vec3, tb: Vec3, t: Real) -> Vec3 {
     let len = (b - a).length();
     let t2 = t * t;
     let t3 = t2 * t;
-    let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
     let h10 = t3 - 2.0 * t2 + t;
     let h01 = -2.0 * t3 + 3.0 * t2;
     let h11 = t3 - t2;
-    a * h00 + ta * (h10 * len) + b * h01 + tb * (h11 * len)
+    // `a·h00 + b·h01` written as `a + (b − a)·h01` (h00 = 1 − h01): a
+    // curve between two points of one layer, with horizontal tangents,
+    // then keeps their Z bit for bit.
+    a + (b - a) * h01 + ta * (h10 * len) + tb * (h11 * len)
 }
 
 #[cfg(test)]

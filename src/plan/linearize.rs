@@ -15,6 +15,14 @@
 //! guarantees it) and from every earlier linearised chord (those were checked
 //! against it), so a valid chord always exists and the final spacing of
 //! distinct paths is never below `d_term`.
+//!
+//! **A path's own far parts count too.** A chord also keeps the clearance
+//! from the parts of its own path more than `π·clearance` away along the
+//! path (the placement's near-self rule, [`crate::params::PlanParams::self_gap`]):
+//! its own earlier chords and its own later original pieces, by the same
+//! argument. Otherwise a loop of a spiral could be cut `d_lin` towards its
+//! previous turn, and once an incremental replan cut that path into two
+//! pieces (two distinct paths) they would be closer than `d_term`.
 
 use crate::geometry::point_segment_distance_sq;
 use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
@@ -71,10 +79,26 @@ pub fn linearize_frozen(
 ) -> Vec<Vec<Vec3>> {
     // Cells of twice the query radius measured fastest (docs/benchmarks.md).
     let cell = (2.0 * clearance).max(1e-6);
+    let self_gap = std::f64::consts::PI * clearance;
+    // Arc length at every point of every line.
+    let arcs: Vec<Vec<Real>> = lines
+        .iter()
+        .map(|line| {
+            let mut a = Vec::with_capacity(line.len());
+            let mut s = 0.0;
+            for (i, p) in line.iter().enumerate() {
+                if i > 0 {
+                    s += (*p - line[i - 1]).length();
+                }
+                a.push(s);
+            }
+            a
+        })
+        .collect();
     let mut original = GridIndex::new(cell);
     for (k, line) in lines.iter().enumerate() {
-        for w in line.windows(2) {
-            original.insert(record(w[0], w[1], k));
+        for (i, w) in line.windows(2).enumerate() {
+            original.insert(record_arc(w[0], w[1], k, arcs[k][i], arcs[k][i + 1]));
         }
     }
     let mut done = GridIndex::new(cell);
@@ -83,9 +107,21 @@ pub fn linearize_frozen(
             done.insert(record(w[0], w[1], u32::MAX as usize));
         }
     }
+    // Each line's own chords, with their arcs (the self check).
+    let mut own: Vec<Vec<SegmentRecord>> = vec![Vec::new(); lines.len()];
     for (k, f) in frozen.iter().enumerate() {
-        for w in f.iter().flat_map(|f| f.chords.windows(2)) {
+        let Some(f) = f else { continue };
+        let Some(at) = chord_arcs(&lines[k], &arcs[k], f) else {
+            // Not a subsequence of the line: no arcs, checked as another
+            // path's chords (stricter).
+            for w in f.chords.windows(2) {
+                done.insert(record(w[0], w[1], u32::MAX as usize - 1));
+            }
+            continue;
+        };
+        for (m, w) in f.chords.windows(2).enumerate() {
             done.insert(record(w[0], w[1], k));
+            own[k].push(record_arc(w[0], w[1], k, at[m], at[m + 1]));
         }
     }
     let d_lin_sq = d_lin * d_lin;
@@ -113,7 +149,6 @@ pub fn linearize_frozen(
         range
             .map(|k| {
                 let (line, k32, f) = (&lines[k], k as u32, frozen_of(k));
-                let later = |r: &SegmentRecord| r.path > k32;
                 let mut ids = Vec::new();
                 line.windows(2)
                     .enumerate()
@@ -121,6 +156,14 @@ pub fn linearize_frozen(
                         if f.is_some_and(|f| s >= f.start && s < f.end) {
                             return Vec::new();
                         }
+                        // Later lines, and this line's own pieces far
+                        // along it (a chord spanning piece `s` is no
+                        // farther from them along the line than `s` is).
+                        let (a0, a1) = (arcs[k][s], arcs[k][s + 1]);
+                        let later = |r: &SegmentRecord| {
+                            r.path > k32
+                                || (r.path == k32 && arc_gap(r.arc_a, r.arc_b, a0, a1) > self_gap)
+                        };
                         ids.clear();
                         original.all_within_ids(w[0], w[1], reach, &later, &mut ids);
                         ids.iter().map(|&i| 2 * i).collect()
@@ -136,8 +179,14 @@ pub fn linearize_frozen(
     let mut stamp = 0u32;
     let mut candidates: Vec<Candidate> = Vec::new();
     let mut ids: Vec<u32> = Vec::new();
+    let mut own_index = GridIndex::new(cell);
     let mut process = |k: usize, mut near: Vec<Vec<u32>>| {
         let (line, k32, frozen) = (&lines[k], k as u32, frozen_of(k));
+        let arc = &arcs[k];
+        own_index.clear();
+        for r in &own[k] {
+            own_index.insert(*r);
+        }
         let other = |r: &SegmentRecord| r.path != k32;
         // Per piece: ids near it in `original` (even) or `done` (odd).
         for (s, w) in line.windows(2).enumerate() {
@@ -198,13 +247,23 @@ pub fn linearize_frozen(
                     &mut candidates,
                 );
                 let (lo, hi) = (a.min(b), a.max(b));
+                let (ai, aj) = (arc[i], arc[j]);
+                let far = |r: &SegmentRecord| {
+                    r.path != k32 || arc_gap(r.arc_a, r.arc_b, ai, aj) > self_gap
+                };
                 if candidates.iter().any(|c| {
-                    c.box_gap_sq(lo, hi) < clearance_sq && c.seg.distance_sq_to(a, b) < clearance_sq
+                    c.box_gap_sq(lo, hi) < clearance_sq
+                        && far(&c.seg)
+                        && c.seg.distance_sq_to(a, b) < clearance_sq
                 }) {
+                    break;
+                }
+                if own_index.any_within(a, b, clearance, &far) {
                     break;
                 }
                 best = j;
             }
+            own_index.insert(record_arc(line[i], line[best], k, arc[i], arc[best]));
             kept.push(line[best]);
             i = best;
         }
@@ -279,6 +338,41 @@ impl Candidate {
     fn box_gap_sq(&self, lo: Vec3, hi: Vec3) -> Real {
         let gap = (lo - self.hi).max(self.lo - hi).max(Vec3::ZERO);
         gap.length_squared()
+    }
+}
+
+/// The arc (along `line`) of every vertex of `f.chords`, which lie on
+/// `line[f.start..=f.end]` in order; `None` if they do not.
+fn chord_arcs(line: &[Vec3], arc: &[Real], f: &Frozen) -> Option<Vec<Real>> {
+    let mut out = Vec::with_capacity(f.chords.len());
+    let mut i = f.start;
+    for c in &f.chords {
+        while i <= f.end.min(line.len() - 1) && line[i] != *c {
+            i += 1;
+        }
+        if i > f.end.min(line.len() - 1) {
+            return None;
+        }
+        out.push(arc[i]);
+    }
+    Some(out)
+}
+
+/// Smallest gap between arc intervals `[a0, a1]` and `[b0, b1]`.
+#[inline]
+fn arc_gap(a0: Real, a1: Real, b0: Real, b1: Real) -> Real {
+    let (alo, ahi) = (a0.min(a1), a0.max(a1));
+    let (blo, bhi) = (b0.min(b1), b0.max(b1));
+    (blo - ahi).max(alo - bhi).max(0.0)
+}
+
+fn record_arc(a: Vec3, b: Vec3, path: usize, arc_a: Real, arc_b: Real) -> SegmentRecord {
+    SegmentRecord {
+        a,
+        b,
+        path: path as u32,
+        arc_a,
+        arc_b,
     }
 }
 

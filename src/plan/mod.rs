@@ -7,6 +7,7 @@
 
 pub mod integrate;
 pub mod interpolate;
+pub mod layers;
 pub mod linearize;
 pub mod nodes;
 pub mod place;
@@ -16,6 +17,7 @@ pub mod seed;
 
 use crate::field::OrientationField;
 use crate::interpolate::DirectionField;
+use crate::layers::Layout;
 use crate::params::PlanParams;
 use crate::place::{place, PlacementStats, Progress};
 use crate::{DepositionPath, Vec3};
@@ -29,12 +31,24 @@ pub struct Plan {
     pub paths: Vec<DepositionPath>,
     /// Counters of the placement run.
     pub stats: PlacementStats,
+    /// Layered (with its lattice, local z) or volumetric, and the field's
+    /// tilt ([`layers`]).
+    pub layout: Layout,
 }
 
 impl Plan {
     /// Total number of points over all linearised paths.
     pub fn path_points(&self) -> usize {
         self.paths.iter().map(Vec::len).sum()
+    }
+
+    /// The layer height the plan is printed with (mm): its lattice's, or
+    /// for a volumetric plan the hexagon's row pitch
+    /// ([`PlanParams::layer_height`]).
+    pub fn layer_height(&self, params: &PlanParams) -> crate::Real {
+        self.layout
+            .lattice()
+            .map_or(params.layer_height(), |l| l.height)
     }
 }
 
@@ -52,14 +66,26 @@ pub fn plan_with(
     progress: &mut dyn FnMut(Progress),
 ) -> Plan {
     let grid = *field.grid();
+    let (layout, projected) = crate::layers::layout(field, params);
+    let field = projected.as_ref().unwrap_or(field);
+    let lattice = layout.lattice();
     let df = DirectionField::new(field);
-    let initial = match seeds {
-        Some(s) => s.iter().map(|&p| grid.to_local(p)).collect(),
-        None => crate::seed::element_centres(field),
+    let initial = match (seeds, lattice) {
+        // Given seeds go onto the nearest layer of a layered plan.
+        (Some(s), Some(l)) => s
+            .iter()
+            .map(|&p| {
+                let q = grid.to_local(p);
+                Vec3::new(q.x, q.y, l.level(l.index(q.z)))
+            })
+            .collect(),
+        (Some(s), None) => s.iter().map(|&p| grid.to_local(p)).collect(),
+        (None, Some(l)) => l.seeds(field),
+        (None, None) => crate::seed::element_centres(field),
     };
-    let (lines, stats) = place(&df, params, initial, progress);
+    let (lines, stats) = place(&df, params, lattice, initial, progress);
     let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
-    let linear = crate::linearize::linearize(&local, params.d_lin(), params.d_term());
+    let linear = crate::linearize::linearize(&local, params.d_lin(), params.d_term_planned());
     let world = |v: Vec<Vec<Vec3>>| -> Vec<Vec<Vec3>> {
         v.into_iter()
             .map(|l| l.into_iter().map(|p| grid.to_world(p)).collect())
@@ -69,5 +95,6 @@ pub fn plan_with(
         streamlines: world(local),
         paths: world(linear),
         stats,
+        layout,
     }
 }

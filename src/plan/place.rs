@@ -24,6 +24,7 @@
 use crate::field::OrientationField;
 use crate::integrate::{hermite, rk4_step, StepFailure};
 use crate::interpolate::DirectionField;
+use crate::layers::LayerLattice;
 use crate::params::{PlanParams, ProximityKind, SeedOrder};
 use crate::proximity::{GridIndex, KdIndex, SegmentIndex, SegmentRecord};
 use crate::seed::hexagon;
@@ -202,6 +203,8 @@ struct Context<'a, P> {
     /// While a piece is extended: its id in `placed`, whose own segments
     /// are checked through the self-index (near-self) instead.
     exclude: Option<u32>,
+    /// The layer lattice of a layered plan: hexagon seeds go onto it.
+    layers: Option<LayerLattice>,
 }
 
 /// The mutable state of a placement run: `ctx.placed` holds every path an
@@ -268,6 +271,22 @@ enum Refusal {
 }
 
 impl<P: SegmentIndex> Context<'_, P> {
+    /// The hexagon seeds around `x` (tangent `t`), appended to `out`: the
+    /// paper's hexagon, or in a layered plan the lattice hexagon.
+    fn hexagon(&self, x: Vec3, t: Vec3, out: &mut Vec<Vec3>) {
+        let d_sep = self.params.d_sep();
+        match &self.layers {
+            Some(l) => l.hexagon(x, t, d_sep, out),
+            None => out.extend(hexagon(x, t, d_sep)),
+        }
+    }
+
+    /// How many seeds [`Self::hexagon`] gives at height `z` (the same all
+    /// along a path: a layered path keeps its layer).
+    fn hexagon_len(&self, z: Real) -> usize {
+        self.layers.as_ref().map_or(6, |l| l.hexagon_len(z))
+    }
+
     /// Checks a candidate step's stage points and curve pieces; on success
     /// returns the new curve points.
     /// `current` holds the path being traced; with `log`, near-self
@@ -281,7 +300,7 @@ impl<P: SegmentIndex> Context<'_, P> {
         out: &mut Vec<(Vec3, Real)>,
         log: &mut Option<&mut SpeculationLog>,
     ) -> Result<(), Refusal> {
-        let d_term = self.params.d_term();
+        let d_term = self.params.d_term_planned();
         let exclude = self.exclude;
         let any = |r: &SegmentRecord| Some(r.path) != exclude;
         for &p in &step.stages {
@@ -393,8 +412,7 @@ impl<P: SegmentIndex> Context<'_, P> {
                         prev_s = s;
                     }
                     half.length = prev_s;
-                    half.seeds
-                        .extend(hexagon(step.end, step.end_tangent, p.d_sep()));
+                    self.hexagon(step.end, step.end_tangent, &mut half.seeds);
                     d = (step.end - x).normalize_or(step.end_tangent);
                     tx = step.end_tangent;
                     x = step.end;
@@ -432,7 +450,7 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         }
         if ctx
             .placed
-            .any_within(seed, seed, ctx.params.seed_clearance(), &|_| true)
+            .any_within(seed, seed, ctx.params.seed_clearance_planned(), &|_| true)
         {
             self.stats.seeds_too_close += 1;
             return None;
@@ -498,7 +516,7 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         self.stats.absorb_trace(&fwd_stats);
         let budget = max - fwd.length;
         let self_gap = ctx.params.self_gap();
-        let d_term = ctx.params.d_term();
+        let d_term = ctx.params.d_term_planned();
         let over_budget = self.log.steps.iter().any(|&(len, h)| h > budget - len);
         let sees_fwd = || {
             self.log.near_self_misses.iter().any(|&(a, b, ga, gb)| {
@@ -539,10 +557,11 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         points.extend(&fwd.points);
         // Seeds in path order: backward end → seed → forward end.
         let mut seeds = Vec::with_capacity(fwd.seeds.len() + bwd.seeds.len() + 6);
-        for chunk in bwd.seeds.chunks(6).rev() {
+        let per_point = self.ctx.hexagon_len(seed.z).max(1);
+        for chunk in bwd.seeds.chunks(per_point).rev() {
             seeds.extend_from_slice(chunk);
         }
-        seeds.extend(hexagon(seed, dir, p.d_sep()));
+        self.ctx.hexagon(seed, dir, &mut seeds);
         seeds.extend(fwd.seeds);
         Some((
             Streamline {
@@ -570,9 +589,12 @@ pub struct Piece {
 }
 
 impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
-    /// Loads `points` into the self-index with arc coordinates measured
-    /// from `points[origin]` (negative before it).
-    fn load_self(&mut self, points: &[Vec3], origin: usize, path: u32) {
+    /// Loads `points`, and the chords `chords` (vertices among `points`, in
+    /// order), into the self-index with arc coordinates measured from
+    /// `points[origin]` (negative before it). The chords count as the
+    /// path's own geometry: an extension that loops back must keep
+    /// `d_term` from them too, since the piece keeps them.
+    fn load_self(&mut self, points: &[Vec3], chords: &[Vec3], origin: usize, path: u32) {
         self.current.clear();
         let mut arc = vec![0.0; points.len()];
         for i in 1..points.len() {
@@ -586,6 +608,28 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
                 path,
                 arc_a: arc[i] - o,
                 arc_b: arc[i + 1] - o,
+            });
+        }
+        // Each chord vertex's arc; a vertex not found (not a subsequence)
+        // leaves the chords out, the points still checked.
+        let mut at = Vec::with_capacity(chords.len());
+        let mut i = 0;
+        for c in chords {
+            while i < points.len() && points[i] != *c {
+                i += 1;
+            }
+            if i == points.len() {
+                return;
+            }
+            at.push(arc[i] - o);
+        }
+        for (k, w) in chords.windows(2).enumerate() {
+            self.current.insert(SegmentRecord {
+                a: w[0],
+                b: w[1],
+                path,
+                arc_a: at[k],
+                arc_b: at[k + 1],
             });
         }
     }
@@ -605,7 +649,7 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         if piece.extend_end && points.len() >= 2 {
             let n = points.len();
             if let Some(dir) = (points[n - 1] - points[n - 2]).try_normalize() {
-                self.load_self(&points, n - 1, id);
+                self.load_self(&points, &piece.chords, n - 1, id);
                 let budget = p.max_path_length() - length(&points);
                 let (ctx, cur, stats) = (&self.ctx, &mut self.current, &mut self.stats);
                 let half = ctx.trace_half(cur, stats, (points[n - 1], dir, 1.0), id, budget, None);
@@ -615,7 +659,7 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
         }
         if piece.extend_start && points.len() >= 2 {
             if let Some(dir) = (points[0] - points[1]).try_normalize() {
-                self.load_self(&points, 0, id);
+                self.load_self(&points, &piece.chords, 0, id);
                 let budget = p.max_path_length() - length(&points);
                 let (ctx, cur, stats) = (&self.ctx, &mut self.current, &mut self.stats);
                 let half = ctx.trace_half(cur, stats, (points[0], dir, -1.0), id, budget, None);
@@ -637,6 +681,7 @@ impl<P: SegmentIndex, I: SegmentIndex> Placer<'_, P, I> {
 pub fn place(
     df: &DirectionField<'_>,
     params: &PlanParams,
+    layers: Option<&LayerLattice>,
     initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
 ) -> (Vec<Streamline>, PlacementStats) {
@@ -644,13 +689,14 @@ pub fn place(
         ProximityKind::Grid => {
             let cell = grid_cell(params);
             let placed = GridIndex::new(cell);
-            place_with(df, params, placed, initial_seeds, progress, || {
+            place_with(df, params, layers, placed, initial_seeds, progress, || {
                 GridIndex::new(cell)
             })
         }
         ProximityKind::KdTree => place_with(
             df,
             params,
+            layers,
             KdIndex::new(),
             initial_seeds,
             progress,
@@ -663,7 +709,7 @@ pub fn place(
 /// query radii measured fastest (docs/benchmarks.md, "Proximity index").
 pub fn grid_cell(params: &PlanParams) -> Real {
     2.0 * params
-        .d_term()
+        .d_term_planned()
         .max(params.d_step() / params.substeps() as Real)
 }
 
@@ -684,9 +730,11 @@ pub fn grid_cell(params: &PlanParams) -> Real {
 /// `pieces.len()` on in `placed`; the last value returned counts, per
 /// piece, the points added before its first one. The index of the path
 /// being traced is always a [`GridIndex`].
+#[allow(clippy::too_many_arguments)]
 pub fn place_around<P: SegmentIndex>(
     df: &DirectionField<'_>,
     params: &PlanParams,
+    layers: Option<&LayerLattice>,
     placed: P,
     pieces: Vec<Piece>,
     path_seeds: Vec<Vec<Vec3>>,
@@ -697,6 +745,7 @@ pub fn place_around<P: SegmentIndex>(
     let done = place_with_index(
         df,
         params,
+        layers,
         placed,
         pieces,
         path_seeds,
@@ -714,6 +763,7 @@ pub fn place_around<P: SegmentIndex>(
 fn place_with<P: SegmentIndex + Sync, I: SegmentIndex + Send + Sync>(
     df: &DirectionField<'_>,
     params: &PlanParams,
+    layers: Option<&LayerLattice>,
     placed: P,
     initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
@@ -727,6 +777,7 @@ fn place_with<P: SegmentIndex + Sync, I: SegmentIndex + Send + Sync>(
     let done = place_with_index(
         df,
         params,
+        layers,
         placed,
         Vec::new(),
         Vec::new(),
@@ -745,6 +796,7 @@ type TraceFn<'a, P, I> = fn(&mut Placer<'a, P, I>, Vec3, u32) -> Option<(Streaml
 fn place_with_index<'a, P: SegmentIndex, I: SegmentIndex>(
     df: &'a DirectionField<'a>,
     params: &'a PlanParams,
+    layers: Option<&LayerLattice>,
     placed: P,
     pieces: Vec<Piece>,
     path_seeds: Vec<Vec<Vec3>>,
@@ -765,6 +817,7 @@ fn place_with_index<'a, P: SegmentIndex, I: SegmentIndex>(
             },
             placed,
             exclude: None,
+            layers: layers.copied(),
         },
         current: new_index(),
         current_bwd: new_index(),
@@ -898,11 +951,17 @@ mod tests {
     fn run(field: &OrientationField, params: &PlanParams) -> (Vec<Streamline>, PlacementStats) {
         let df = DirectionField::new(field);
         let seeds = crate::seed::element_centres(field);
-        let grid = place(&df, params, seeds.clone(), &mut |_| {});
+        let grid = place(&df, params, None, seeds.clone(), &mut |_| {});
         // The k-d tree index must give the very same plan.
         let mut cfg = params.config().clone();
         cfg.proximity = ProximityKind::KdTree;
-        let kd = place(&df, &PlanParams::new(cfg).unwrap(), seeds, &mut |_| {});
+        let kd = place(
+            &df,
+            &PlanParams::new(cfg).unwrap(),
+            None,
+            seeds,
+            &mut |_| {},
+        );
         assert_eq!(grid.0, kd.0, "grid and k-d tree placements differ");
         grid
     }
@@ -926,6 +985,7 @@ mod tests {
             place_with_index(
                 df,
                 params,
+                None,
                 GridIndex::new(cell),
                 Vec::new(),
                 Vec::new(),
@@ -1045,7 +1105,7 @@ mod tests {
         let c = Vec3::new(4.0, 4.0, 0.5);
         let df = DirectionField::new(&f);
         let seed = c + Vec3::new(2.0, 0.0, 0.0);
-        let (lines, stats) = place(&df, &PlanParams::default(), vec![seed], &mut |_| {});
+        let (lines, stats) = place(&df, &PlanParams::default(), None, vec![seed], &mut |_| {});
         assert!(stats.ends.near_self >= 1, "{stats:?}");
         let first = &lines[0];
         let circumference = 2.0 * std::f64::consts::PI * 2.0;

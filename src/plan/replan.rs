@@ -88,6 +88,7 @@
 
 use crate::field::{FieldError, OrientationField};
 use crate::interpolate::DirectionField;
+use crate::layers::Layout;
 use crate::linearize::Frozen;
 use crate::nodes::{map_to_nodes, NodeField};
 use crate::params::PlanParams;
@@ -407,6 +408,11 @@ struct Stored {
 #[derive(Debug, Clone)]
 pub struct PlanState {
     params: PlanParams,
+    /// Layered (and the lattice) or volumetric, decided on the first field;
+    /// a generation that needs another lattice is planned in full.
+    layout: Layout,
+    /// The field the paths follow: projected onto the layer plane in a
+    /// layered plan.
     reference: OrientationField,
     nodes: NodeField,
     /// Slots of paths; `None` for a free slot.
@@ -430,11 +436,14 @@ impl PlanState {
 
     /// Plans `field` in full with ids from `first_id`.
     fn fresh(field: OrientationField, params: PlanParams, first_id: u64) -> Self {
+        let (layout, projected) = crate::layers::layout(&field, &params);
+        let field = projected.unwrap_or(field);
         let nodes = map_to_nodes(&field);
         let n = field.grid().element_count();
-        let margin = params.d_step().max(params.d_term());
+        let margin = params.d_step().max(params.d_term_planned());
         let mut state = Self {
             params,
+            layout,
             reference: field,
             nodes,
             slots: Vec::new(),
@@ -446,11 +455,18 @@ impl PlanState {
             scratch: RefCell::new((Vec::new(), 0)),
         };
         let df = DirectionField::with_nodes(&state.reference, state.nodes.clone());
-        let seeds = crate::seed::element_centres(&state.reference);
-        let (lines, stats) = crate::place::place(&df, &state.params, seeds, &mut |_| {});
+        let lattice = state.layout.lattice();
+        let seeds = match lattice {
+            Some(l) => l.seeds(&state.reference),
+            None => crate::seed::element_centres(&state.reference),
+        };
+        let (lines, stats) = crate::place::place(&df, &state.params, lattice, seeds, &mut |_| {});
         let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
-        let linear =
-            crate::linearize::linearize(&local, state.params.d_lin(), state.params.d_term());
+        let linear = crate::linearize::linearize(
+            &local,
+            state.params.d_lin(),
+            state.params.d_term_planned(),
+        );
         state.stats = stats;
         for (s, l) in local.into_iter().zip(linear) {
             // Ids run out only after 2^64 paths; such a path is dropped.
@@ -488,6 +504,11 @@ impl PlanState {
     /// The parameters the plan is made with.
     pub fn params(&self) -> &PlanParams {
         &self.params
+    }
+
+    /// Layered (with the lattice) or volumetric.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
     }
 
     /// The reference field: the field the current paths follow (see the
@@ -534,6 +555,7 @@ impl PlanState {
             streamlines: stored.iter().map(|s| w(&s.streamline)).collect(),
             paths: stored.iter().map(|s| w(&s.linear)).collect(),
             stats: self.stats,
+            layout: self.layout.clone(),
         }
     }
 
@@ -546,6 +568,16 @@ impl PlanState {
         tol: &ChangeTolerances,
         options: &ReplanOptions,
     ) -> Result<Delta, ReplanError> {
+        check_grid(self.reference.grid(), field.grid())?;
+        // The generation as the planner follows it: projected when layered.
+        // Another lattice (the solid grew or shrank through its height, or
+        // it now tilts too much to be layered) moves every road: plan anew.
+        let (layout, projected) = crate::layers::layout(field, &self.params);
+        if layout.lattice() != self.layout.lattice() {
+            return Ok(self.replace(field.clone()));
+        }
+        self.layout = layout;
+        let field = projected.as_ref().unwrap_or(field);
         let changed = detect_changes(&self.reference, field, tol)?;
         let mut stats = ReplanStats {
             changed_elements: changed.len(),
@@ -635,7 +667,7 @@ impl PlanState {
                 .as_ref()
                 .expect("registered slot is set");
             let line = &stored.streamline;
-            let taint: Vec<bool> = line
+            let mut taint: Vec<bool> = line
                 .windows(2)
                 .map(|w| self.meets(&dirty, w[0], w[1], self.margin))
                 .collect();
@@ -643,6 +675,7 @@ impl PlanState {
                 // Only its polyline came near: it reads no changed value.
                 continue;
             }
+            separate_pieces(line, &mut taint, self.params.self_gap());
             removed_slots.push(s);
             let vertices = vertex_indices(line, &stored.linear);
             let arc = |lo: usize, hi: usize| -> Real {
@@ -694,7 +727,7 @@ impl PlanState {
 
         // Ends that may have stopped at a cut-away segment are extended too:
         // the free ends of pieces, and those of kept paths (re-opened).
-        let reach = self.params.d_term() + self.params.d_step();
+        let reach = self.params.d_term_planned() + self.params.d_step();
         let mut cut_index = GridIndex::new(2.0 * reach);
         for &[a, b] in &cut_away {
             cut_index.insert(SegmentRecord {
@@ -775,11 +808,17 @@ impl PlanState {
         }
         stats.path_seeds = path_seeds.iter().map(Vec::len).sum();
         gap.sort_unstable();
-        let centres: Vec<Vec3> = gap
-            .iter()
-            .filter(|&&e| self.reference.is_solid(e))
-            .map(|&e| grid.element_center_local(grid.element_coords(e)))
-            .collect();
+        let centres: Vec<Vec3> = match self.layout.lattice() {
+            Some(l) => gap
+                .iter()
+                .flat_map(|&e| l.element_seeds(&self.reference, e))
+                .collect(),
+            None => gap
+                .iter()
+                .filter(|&&e| self.reference.is_solid(e))
+                .map(|&e| grid.element_center_local(grid.element_coords(e)))
+                .collect(),
+        };
         stats.centre_seeds = centres.len();
 
         // Extend the pieces and place into the gap, with the kept paths as
@@ -792,9 +831,11 @@ impl PlanState {
             .iter()
             .map(|p| (p.points.len(), p.chords.clone()))
             .collect();
+        let lattice = self.layout.lattice().copied();
         let (lines, placement, obstacles, heads) = place_around(
             &df,
             &self.params,
+            lattice.as_ref(),
             obstacles,
             pieces,
             path_seeds,
@@ -825,7 +866,7 @@ impl PlanState {
         // Linearise the new parts against the kept polylines near them;
         // the pieces keep their chords.
         // 1e-6 beyond the linearisation's own reach (clearance + d_lin + 1e-9).
-        let reach = self.params.d_term() + self.params.d_lin() + 1e-6;
+        let reach = self.params.d_term_planned() + self.params.d_lin() + 1e-6;
         let fixed_slots = self.kept_near(&local, reach);
         let fixed: Vec<&[Vec3]> = fixed_slots
             .iter()
@@ -837,7 +878,7 @@ impl PlanState {
             &local,
             &frozen,
             self.params.d_lin(),
-            self.params.d_term(),
+            self.params.d_term_planned(),
         );
         let mut added = Vec::with_capacity(local.len());
         for (s, l) in local.into_iter().zip(linear) {
@@ -1053,7 +1094,12 @@ impl PlanState {
             let (a, b) = (p[i.saturating_sub(1)], p[(i + 1).min(p.len() - 1)]);
             let t = (b - a).normalize_or_zero();
             if t != Vec3::ZERO {
-                for q in hexagon(p[i], t, d_sep) {
+                let mut hex = Vec::with_capacity(6);
+                match self.layout.lattice() {
+                    Some(l) => l.hexagon(p[i], t, d_sep, &mut hex),
+                    None => hex.extend(hexagon(p[i], t, d_sep)),
+                }
+                for q in hex {
                     let in_it = grid
                         .locate_local(q)
                         .is_some_and(|(c, _)| in_gap[grid.element_index(c[0], c[1], c[2])]);
@@ -1065,6 +1111,47 @@ impl PlanState {
             i += step.max(1);
         }
         seeds
+    }
+}
+
+/// Grows every cut inside `line` (a run of `taint`ed segments with
+/// untainted ones on both sides) until it is longer than `self_gap` along
+/// the line. The runs left on either side become distinct paths; parts of
+/// one path farther apart along it than `self_gap` keep `d_term` from each
+/// other (the near-self rule of the placement and the linearisation), but
+/// nearer parts need not — a hairpin's two legs — and would end closer
+/// than `d_term` as two paths.
+fn separate_pieces(line: &[Vec3], taint: &mut [bool], self_gap: Real) {
+    let seg: Vec<Real> = line.windows(2).map(|w| (w[1] - w[0]).length()).collect();
+    let n = taint.len();
+    let mut k = 0;
+    while k < n {
+        if !taint[k] {
+            k += 1;
+            continue;
+        }
+        let (mut lo, mut hi) = (k, k);
+        while hi < n && taint[hi] {
+            hi += 1;
+        }
+        if lo == 0 || hi == n {
+            k = hi;
+            continue;
+        }
+        let mut len: Real = seg[lo..hi].iter().sum();
+        while len <= self_gap && (lo > 0 || hi < n) {
+            if hi < n {
+                len += seg[hi];
+                taint[hi] = true;
+                hi += 1;
+            }
+            if len <= self_gap && lo > 0 {
+                lo -= 1;
+                len += seg[lo];
+                taint[lo] = true;
+            }
+        }
+        k = hi;
     }
 }
 

@@ -8,7 +8,6 @@ use vdpg::baseline::{self, Baseline, BaselineOptions};
 use vdpg::gcode::emit::{self, EmitError, EmitOptions, EmitReport, Emitted};
 use vdpg::metrics::{self, MetricsConfig, PlanMetrics};
 use vdpg::order::{self, OrderOptions};
-use vdpg::printer::PrinterProfile;
 use vdpg::{OrientationField, PlanParams, Vec3};
 
 /// The baseline of a plan and what was computed from it.
@@ -28,7 +27,7 @@ pub(crate) fn build(
     plan_paths: &[Vec<Vec3>],
     params: &PlanParams,
     metrics_cfg: &MetricsConfig,
-    printer: &PrinterProfile,
+    emit_options: &EmitOptions,
     with_metrics: bool,
     spacing: Option<f64>,
 ) -> Result<Compared> {
@@ -58,7 +57,7 @@ pub(crate) fn build(
     } else {
         None
     };
-    let emitted = emit::emit(&base.paths, &EmitOptions::for_plan(params, printer));
+    let emitted = emit::emit(&base.paths, emit_options);
     Ok(Compared {
         baseline: base,
         spacing: opts.spacing,

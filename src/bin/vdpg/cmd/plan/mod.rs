@@ -190,14 +190,19 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     };
 
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
-    let emitted = emit::emit(&result.paths, &EmitOptions::for_plan(params, &printer));
+    let layer_height = result.layer_height(params);
+    let emit_options = EmitOptions {
+        layer_height,
+        ..EmitOptions::for_plan(params, &printer)
+    };
+    let emitted = emit::emit(&result.paths, &emit_options);
     let compared = (args.compare || args.baseline_gcode.is_some()).then(|| {
         baseline::build(
             field,
             &result.paths,
             params,
             &loaded.metrics,
-            &printer,
+            &emit_options,
             args.compare,
             args.baseline_spacing,
         )
@@ -239,7 +244,7 @@ fn write_previews(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
         title: Some(title),
         road_width: loaded.params.d_sep(),
         layer: args.layer,
-        layer_height: loaded.params.layer_height(),
+        layer_height: p.result.layer_height(&loaded.params),
         colour: if args.colour_by == "alignment" {
             preview::PathColour::Alignment
         } else {
@@ -289,6 +294,7 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
         "plan_seconds": p.plan_seconds,
         "threads": rayon::current_num_threads(),
         "stats": p.result.stats,
+        "layout": layout_json(&p.result, &p.loaded.params),
         "metrics": figures.map(|f| &f.after),
         "spacing_before_linearization": figures.map(|f| json!({
             "min_spacing": f.before.summary.min, "p1_spacing": f.before.summary.p1, "measured_segments": f.before.summary.measured,
@@ -311,6 +317,50 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
     write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)
 }
 
+/// The summary's `layout`: layered (the lattice in world z) or volumetric,
+/// and the field's tilt.
+fn layout_json(plan: &plan::Plan, params: &vdpg::PlanParams) -> serde_json::Value {
+    let tilt = plan.layout.tilt();
+    match plan.layout.lattice() {
+        Some(l) => json!({
+            "kind": "layered",
+            "layers": l.count,
+            "layer_height": l.height,
+            "tilt_mean_deg": tilt.mean_deg,
+            "tilt_max_deg": tilt.max_deg,
+            "max_layer_tilt_deg": params.max_layer_tilt(),
+        }),
+        None => json!({
+            "kind": "volumetric",
+            "tilt_mean_deg": tilt.mean_deg,
+            "tilt_max_deg": tilt.max_deg,
+            "max_layer_tilt_deg": params.max_layer_tilt(),
+            "layered_enabled": params.layered(),
+        }),
+    }
+}
+
+/// One line on how the plan was laid out.
+fn layout_line(plan: &plan::Plan, params: &vdpg::PlanParams) -> String {
+    let tilt = plan.layout.tilt();
+    match plan.layout.lattice() {
+        Some(l) if tilt.max_deg > 0.0 => format!(
+            "  layered: {} layers of {:.3} mm; orientations projected onto the layers \
+             (out-of-plane angle given up: mean {:.2}°, max {:.2}°)",
+            l.count, l.height, tilt.mean_deg, tilt.max_deg
+        ),
+        Some(l) => format!("  layered: {} layers of {:.3} mm", l.count, l.height),
+        None if !params.layered() => "  volumetric (layered = false)".to_owned(),
+        None => format!(
+            "  volumetric: orientations leave the layer plane by up to {:.1}° \
+             (mean {:.1}°), more than max_layer_tilt {}°; G-code needs a planar plan",
+            tilt.max_deg,
+            tilt.mean_deg,
+            params.max_layer_tilt()
+        ),
+    }
+}
+
 /// The report on standard output.
 fn print_report(p: &Planned) {
     let paths = &p.result.paths;
@@ -320,6 +370,7 @@ fn print_report(p: &Planned) {
         paths.len(),
         p.plan_seconds
     );
+    println!("{}", layout_line(&p.result, &p.loaded.params));
     let s = &p.result.stats;
     println!(
         "  {} integration steps ({:.0}/s), {} seeds considered, {} short paths dropped",
