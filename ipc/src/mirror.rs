@@ -11,8 +11,11 @@
 //! - every later message must carry that daemon id and the next sequence
 //!   number; another daemon id (a restarted daemon), a gap or a repeat
 //!   (a duplicate is no `previous + 1` either), a message that fails
-//!   validation, or a `generation complete` whose path count differs from
-//!   the mirror's clears the mirror and asks for a resync;
+//!   validation, a `generation complete` whose path count differs from
+//!   the mirror's, or a `path added` whose layer height differs from the
+//!   one of its generation (the other `path added` messages and the
+//!   `generation complete` since the last commit or reset) clears the
+//!   mirror and asks for a resync;
 //! - a heartbeat counting messages the mirror never received (the tail of
 //!   a burst it missed) or from another daemon does the same.
 //!
@@ -45,6 +48,10 @@ pub struct Commit {
     pub field_id: u64,
     /// The field generation it was planned from.
     pub field_generation: u64,
+    /// The plan's layer height (nm) from its `generation complete`; 0 for
+    /// a plan without a layer lattice. The streamer's emitter uses it, so
+    /// its G-code equals the planner's.
+    pub layer_height_nm: u32,
     /// The paths in plan order.
     pub paths: Vec<PathPoints>,
 }
@@ -72,6 +79,16 @@ pub enum ResyncReason {
         daemon: u64,
         /// Paths the mirror holds.
         mirror: usize,
+    },
+    /// A `path added` whose layer height differs from an earlier one of
+    /// its generation or from the generation's `generation complete`.
+    LayerHeight {
+        /// The plan generation of the message that disagreed.
+        plan_generation: u64,
+        /// The height (nm) of the generation's earlier `path added`.
+        expected: u32,
+        /// The height (nm) of the message that disagreed.
+        got: u32,
     },
     /// A heartbeat of another daemon (it restarted).
     HeartbeatOfAnotherDaemon,
@@ -109,6 +126,14 @@ impl fmt::Display for ResyncReason {
                 f,
                 "plan generation {plan_generation} has {daemon} paths, mirror holds {mirror}"
             ),
+            Self::LayerHeight {
+                plan_generation,
+                expected,
+                got,
+            } => write!(
+                f,
+                "plan generation {plan_generation}: layer height {got} nm, its paths have {expected} nm"
+            ),
             Self::HeartbeatOfAnotherDaemon => {
                 write!(f, "heartbeat of another daemon (restarted)")
             }
@@ -145,6 +170,9 @@ pub struct Mirror {
     last_sequence: u64,
     /// Paths by id; ids grow in plan order, so this is the plan's order.
     paths: BTreeMap<u64, PathPoints>,
+    /// Layer height (nm) of the `path added` messages since the last
+    /// commit or reset (`None`: none since).
+    pending_height: Option<u32>,
 }
 
 impl Mirror {
@@ -192,6 +220,7 @@ impl Mirror {
                 daemon_id: h.daemon_id,
                 last_sequence: h.sequence,
                 paths: BTreeMap::new(),
+                pending_height: None,
             };
             return Action::Applied;
         }
@@ -211,6 +240,16 @@ impl Mirror {
         self.last_sequence = h.sequence;
         match h.op {
             OP_PATH_ADDED => {
+                if let Some(expected) = self.pending_height {
+                    if expected != h.layer_height_nm {
+                        return self.resync(ResyncReason::LayerHeight {
+                            plan_generation: h.plan_generation,
+                            expected,
+                            got: h.layer_height_nm,
+                        });
+                    }
+                }
+                self.pending_height = Some(h.layer_height_nm);
                 let pts = points.iter().map(|p| [p.x, p.y, p.z]).collect();
                 self.paths.insert(h.path_id, pts);
                 Action::Applied
@@ -227,10 +266,20 @@ impl Mirror {
                         mirror: self.paths.len(),
                     });
                 }
+                if let Some(expected) = self.pending_height.take() {
+                    if expected != h.layer_height_nm {
+                        return self.resync(ResyncReason::LayerHeight {
+                            plan_generation: h.plan_generation,
+                            expected,
+                            got: h.layer_height_nm,
+                        });
+                    }
+                }
                 Action::Commit(Commit {
                     plan_generation: h.plan_generation,
                     field_id: h.field_id,
                     field_generation: h.field_generation,
+                    layer_height_nm: h.layer_height_nm,
                     paths: self.paths.values().cloned().collect(),
                 })
             }
@@ -273,6 +322,8 @@ mod tests {
         sequence: u64,
         next_path: u64,
         plan_generation: u64,
+        /// The layer height (nm) every message carries.
+        layer_height_nm: u32,
     }
 
     impl Daemon {
@@ -282,6 +333,7 @@ mod tests {
                 sequence: 0,
                 next_path: 1,
                 plan_generation: 0,
+                layer_height_nm: 606_218,
             }
         }
         fn header(&mut self, op: u32, path_id: u64) -> SegmentHeader {
@@ -294,6 +346,7 @@ mod tests {
                 field_id: 1,
                 field_generation: self.plan_generation,
                 path_id,
+                layer_height_nm: self.layer_height_nm,
                 daemon_id: self.id,
                 ..SegmentHeader::default()
             }
@@ -362,6 +415,64 @@ mod tests {
             (m.daemon_id(), m.last_sequence(), m.path_count()),
             (DAEMON, 7, 2)
         );
+    }
+
+    #[test]
+    fn a_commit_carries_its_generations_layer_height() {
+        let (mut d, mut m) = (Daemon::new(DAEMON), Mirror::new());
+        feed(&mut m, d.reset());
+        feed(&mut m, d.add(1.0));
+        assert_eq!(commit(feed(&mut m, d.complete(1))).layer_height_nm, 606_218);
+        // The next plan has another lattice (a whole replan): its paths and
+        // its commit carry the new height.
+        d.layer_height_nm = 571_000;
+        feed(&mut m, d.remove(1));
+        feed(&mut m, d.add(2.0));
+        feed(&mut m, d.add(3.0));
+        let c = commit(feed(&mut m, d.complete(2)));
+        assert_eq!((c.layer_height_nm, xs(&c)), (571_000, vec![2.0, 3.0]));
+        // A generation that adds nothing takes the commit's height; so
+        // does a volumetric plan (0).
+        d.layer_height_nm = 0;
+        assert_eq!(commit(feed(&mut m, d.complete(2))).layer_height_nm, 0);
+    }
+
+    #[test]
+    fn a_layer_height_that_differs_within_a_generation_resyncs() {
+        let (mut d, mut m) = (Daemon::new(DAEMON), Mirror::new());
+        feed(&mut m, d.reset());
+        feed(&mut m, d.add(1.0));
+        d.layer_height_nm = 500_000;
+        let a = feed(&mut m, d.add(2.0));
+        let reason = ResyncReason::LayerHeight {
+            plan_generation: 0,
+            expected: 606_218,
+            got: 500_000,
+        };
+        assert_eq!(
+            reason.to_string(),
+            "plan generation 0: layer height 500000 nm, its paths have 606218 nm"
+        );
+        assert!(reason.request_now());
+        assert_eq!(a, Action::Resync(reason));
+        assert!(!m.is_synced());
+        // The paths agree but the commit does not.
+        feed(&mut m, d.reset());
+        feed(&mut m, d.add(3.0));
+        d.layer_height_nm = 606_218;
+        let a = feed(&mut m, d.complete(1));
+        assert_eq!(
+            a,
+            Action::Resync(ResyncReason::LayerHeight {
+                plan_generation: 1,
+                expected: 500_000,
+                got: 606_218,
+            })
+        );
+        // After the snapshot all agree again.
+        feed(&mut m, d.reset());
+        feed(&mut m, d.add(3.0));
+        assert_eq!(commit(feed(&mut m, d.complete(1))).layer_height_nm, 606_218);
     }
 
     #[test]

@@ -23,8 +23,10 @@
 
 use crate::wire::{Heartbeat, SegmentHeader, PROTOCOL_VERSION};
 
-/// What the segment messages are about: the plan generation and the field
-/// generation it answers (all 0 before the first plan / field).
+/// What the segment messages are about: the plan generation, the field
+/// generation it answers and the plan's layer height (all 0 before the
+/// first plan / field). Every header built from one `PlanRef` carries the
+/// same layer height, so all messages of a generation agree on it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PlanRef {
     /// [`SegmentHeader::plan_generation`].
@@ -33,6 +35,9 @@ pub struct PlanRef {
     pub field_id: u64,
     /// [`SegmentHeader::field_generation`].
     pub field_generation: u64,
+    /// [`SegmentHeader::layer_height_nm`]: the plan's layer height (nm),
+    /// 0 for a plan without a layer lattice.
+    pub layer_height_nm: u32,
 }
 
 /// What one send's result means for the log ([`SegmentSender::record`]).
@@ -97,7 +102,8 @@ impl SegmentSender {
     }
 
     /// The header of the next segment message: the next sequence number
-    /// (used up whether or not the send then succeeds).
+    /// (used up whether or not the send then succeeds), and the plan
+    /// generation, field and layer height of `plan`.
     pub fn next_segment(
         &mut self,
         op: u32,
@@ -115,7 +121,7 @@ impl SegmentSender {
             field_generation: plan.field_generation,
             path_id,
             layer,
-            reserved: 0,
+            layer_height_nm: plan.layer_height_nm,
             daemon_id: self.daemon_id,
         }
     }
@@ -167,6 +173,7 @@ mod tests {
         plan_generation: 3,
         field_id: 7,
         field_generation: 12,
+        layer_height_nm: 606_218,
     };
 
     #[test]
@@ -192,7 +199,7 @@ mod tests {
                 field_generation: 12,
                 path_id: 5,
                 layer: 2,
-                reserved: 0,
+                layer_height_nm: 606_218,
                 daemon_id: 99,
             }
         );
@@ -202,10 +209,64 @@ mod tests {
         let removed = s.next_segment(OP_PATH_REMOVED, 5, 0, PLAN);
         let done = s.next_segment(OP_GENERATION_COMPLETE, 0, 0, PlanRef::default());
         assert_eq!((removed.sequence, done.sequence), (2, 3));
-        assert_eq!((done.field_id, done.plan_generation), (0, 0));
+        assert_eq!(
+            (done.field_id, done.plan_generation, done.layer_height_nm),
+            (0, 0, 0)
+        );
         validate_segment(&removed, &[]).expect("a valid header");
         assert_eq!(s.sequence(), 3);
         assert_eq!(s.daemon_id(), 99);
+    }
+
+    /// Every message of one generation carries its plan's layer height,
+    /// and the next generation's messages carry the next plan's.
+    #[test]
+    fn every_message_of_a_generation_carries_its_layer_height() {
+        let mut s = SegmentSender::new(8);
+        let first = PlanRef {
+            layer_height_nm: 500_000,
+            ..PLAN
+        };
+        let second = PlanRef {
+            plan_generation: 4,
+            layer_height_nm: 571_000,
+            ..PLAN
+        };
+        let points = [
+            Point::default(),
+            Point {
+                y: 1.0,
+                ..Point::default()
+            },
+        ];
+        let burst = |s: &mut SegmentSender, plan| {
+            [
+                s.next_segment(OP_PATH_REMOVED, 1, 0, plan),
+                s.next_segment(OP_PATH_ADDED, 2, 0, plan),
+                s.next_segment(OP_PATH_ADDED, 3, 1, plan),
+                s.next_segment(OP_GENERATION_COMPLETE, 2, 0, plan),
+            ]
+        };
+        for h in burst(&mut s, first) {
+            assert_eq!((h.plan_generation, h.layer_height_nm), (3, 500_000));
+        }
+        for h in burst(&mut s, second) {
+            assert_eq!((h.plan_generation, h.layer_height_nm), (4, 571_000));
+            let payload: &[Point] = if h.op == OP_PATH_ADDED { &points } else { &[] };
+            validate_segment(&h, payload).expect("a valid header");
+        }
+        // A volumetric plan: no lattice, height 0.
+        let h = s.next_segment(
+            OP_PATH_ADDED,
+            4,
+            0,
+            PlanRef {
+                layer_height_nm: 0,
+                ..PLAN
+            },
+        );
+        assert_eq!(h.layer_height_nm, 0);
+        assert_eq!(s.sequence(), 9);
     }
 
     #[test]

@@ -214,9 +214,9 @@ pub enum SegmentError {
     /// A sequence number of 0 (they start at 1).
     #[error("sequence number 0")]
     Sequence,
-    /// A daemon id of 0 or a non-zero reserved field.
-    #[error("daemon id 0 or reserved field {0} set")]
-    Reserved(u32),
+    /// A daemon id of 0 (daemons choose a non-zero one).
+    #[error("daemon id 0")]
+    DaemonId,
     /// Payload length wrong for the operation: an added path needs 2 to
     /// [`MAX_PATH_POINTS`] points, the other operations none.
     #[error("operation {op} with {points} points")]
@@ -245,8 +245,10 @@ pub fn validate_segment(h: &SegmentHeader, points: &[Point]) -> Result<(), Segme
     if h.sequence == 0 {
         return Err(SegmentError::Sequence);
     }
-    if h.daemon_id == 0 || h.reserved != 0 {
-        return Err(SegmentError::Reserved(h.reserved));
+    // `layer_height_nm` may be any value: 0 is a plan without a layer
+    // lattice, and no height is too small or too large to describe.
+    if h.daemon_id == 0 {
+        return Err(SegmentError::DaemonId);
     }
     let len_ok = match h.op {
         OP_PATH_ADDED => (2..=MAX_PATH_POINTS).contains(&points.len()),
@@ -747,12 +749,26 @@ mod tests {
         );
         assert_eq!(
             validate_segment(&SegmentHeader { daemon_id: 0, ..h }, &pts),
-            Err(SegmentError::Reserved(0))
+            Err(SegmentError::DaemonId)
         );
-        assert_eq!(
-            validate_segment(&SegmentHeader { reserved: 1, ..h }, &pts),
-            Err(SegmentError::Reserved(1))
-        );
+        // Version 4: the former reserved word is the layer height, any u32.
+        for layer_height_nm in [0, 1, 606_218, u32::MAX] {
+            let with = SegmentHeader {
+                layer_height_nm,
+                ..h
+            };
+            assert_eq!(validate_segment(&with, &pts), Ok(()));
+            assert_eq!(
+                validate_segment(
+                    &SegmentHeader {
+                        op: OP_GENERATION_COMPLETE,
+                        ..with
+                    },
+                    &[]
+                ),
+                Ok(())
+            );
+        }
         assert!(matches!(
             validate_segment(
                 &SegmentHeader {

@@ -21,8 +21,10 @@ use iceoryx2::prelude::ZeroCopySend;
 /// service (`IncompatibleTypes`).
 ///
 /// Version 2 added the [`Heartbeat`] service and [`SegmentHeader::daemon_id`];
-/// version 3 the overload counters of [`StatusMessage`] (368 bytes, was 344).
-pub const PROTOCOL_VERSION: u32 = 3;
+/// version 3 the overload counters of [`StatusMessage`] (368 bytes, was 344);
+/// version 4 [`SegmentHeader::layer_height_nm`] (the field that was
+/// reserved, same size and offset).
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// [`FieldBlockHeader::flags`]: the last block the producer sends for this
 /// generation (informative; completeness is decided by the block count).
@@ -34,7 +36,7 @@ pub const FLAGS_KNOWN: u32 = FLAG_END_OF_GENERATION | FLAG_FINAL;
 
 /// One element of a field block: density and orientation.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Cell.v3")]
+#[type_name("vdpg.Cell.v4")]
 #[repr(C)]
 pub struct Cell {
     /// Element density in `[0, 1]`.
@@ -46,7 +48,7 @@ pub struct Cell {
 /// User header of a field block (producer → daemon); the payload is
 /// `block_dims[0]·block_dims[1]·block_dims[2]` [`Cell`]s, `x` fastest.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.FieldBlockHeader.v3")]
+#[type_name("vdpg.FieldBlockHeader.v4")]
 #[repr(C)]
 pub struct FieldBlockHeader {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -80,7 +82,7 @@ pub struct FieldBlockHeader {
 /// lengths, and `f32` would change those digits, so the streamer's G-code
 /// would no longer equal the in-process plan's.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Point.v3")]
+#[type_name("vdpg.Point.v4")]
 #[repr(C)]
 pub struct Point {
     /// x (mm).
@@ -105,7 +107,7 @@ pub const OP_RESET: u32 = 4;
 /// User header of a segment message (daemon → streamers); the payload is
 /// the path's points for [`OP_PATH_ADDED`], empty otherwise.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.SegmentHeader.v3")]
+#[type_name("vdpg.SegmentHeader.v4")]
 #[repr(C)]
 pub struct SegmentHeader {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -125,8 +127,12 @@ pub struct SegmentHeader {
     pub path_id: u64,
     /// Layer index of the path (0 for a non-planar path or no path).
     pub layer: u32,
-    /// Reserved, must be zero.
-    pub reserved: u32,
+    /// The plan's layer height in nanometres (the planner quantises it to
+    /// whole micrometres, so this is exact); 0 when the plan has no layer
+    /// lattice (a volumetric plan). Every [`OP_PATH_ADDED`] and the
+    /// [`OP_GENERATION_COMPLETE`] of one plan generation carry the same
+    /// value; receivers ignore it on the other operations.
+    pub layer_height_nm: u32,
     /// Identifies the daemon process that sent the message (a random value
     /// chosen at its start, never 0): sequence numbers are only comparable
     /// between messages of one daemon.
@@ -144,7 +150,7 @@ pub struct SegmentHeader {
 /// while the daemon skipped it) and resyncs. A new `daemon_id` means the
 /// daemon was restarted.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.Heartbeat.v3")]
+#[type_name("vdpg.Heartbeat.v4")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -171,7 +177,7 @@ pub const CONTROL_RESYNC: u32 = 2;
 
 /// A request to the daemon (any client → daemon).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("vdpg.ControlMessage.v3")]
+#[type_name("vdpg.ControlMessage.v4")]
 #[repr(C)]
 pub struct ControlMessage {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -203,7 +209,7 @@ pub const STATUS_MESSAGE_BYTES: usize = 240;
 /// The daemon's state after an event (daemon → anyone). Every message holds
 /// the whole state, so a lost status message loses no information.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("vdpg.StatusMessage.v3")]
+#[type_name("vdpg.StatusMessage.v4")]
 #[repr(C)]
 pub struct StatusMessage {
     /// Must equal [`PROTOCOL_VERSION`].
@@ -319,7 +325,7 @@ mod tests {
         assert_eq!(offset_of!(FieldBlockHeader, block_count), 96);
         assert_eq!(offset_of!(FieldBlockHeader, reserved), 100);
         assert_eq!(size_of::<SegmentHeader>(), 64);
-        assert_eq!(offset_of!(SegmentHeader, reserved), 52);
+        assert_eq!(offset_of!(SegmentHeader, layer_height_nm), 52);
         assert_eq!(offset_of!(SegmentHeader, daemon_id), 56);
         assert_eq!((size_of::<Heartbeat>(), align_of::<Heartbeat>()), (40, 8));
         assert_eq!(offset_of!(Heartbeat, daemon_id), 8);

@@ -146,7 +146,7 @@ pub fn messages(data: &[u8]) {
         field_generation: r.u64(32),
         path_id: r.u64(40),
         layer: r.u32(48),
-        reserved: r.u32(52),
+        layer_height_nm: r.u32(52),
         daemon_id: r.u64(56),
     };
     let points: Vec<Point> = data
