@@ -1,4 +1,4 @@
-"""The vdpg wire protocol (version 2) as ctypes structures.
+"""The vdpg wire protocol (version 4) as ctypes structures.
 
 The reference definition for Python peers of the shared-memory pipeline:
 every type of ``ipc/src/wire.rs`` with the same field order, sizes and
@@ -21,7 +21,7 @@ import re
 import sys
 
 #: Must be in every header; a message with another value is refused.
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 
 # FieldBlockHeader.flags
 FLAG_END_OF_GENERATION = 1
@@ -83,7 +83,7 @@ def _named(name):
     return wrap
 
 
-@_named("vdpg.Cell.v3")
+@_named("vdpg.Cell.v4")
 class Cell(ctypes.Structure):
     """One element of a field block (16 bytes, align 4)."""
 
@@ -93,7 +93,7 @@ class Cell(ctypes.Structure):
     ]
 
 
-@_named("vdpg.FieldBlockHeader.v3")
+@_named("vdpg.FieldBlockHeader.v4")
 class FieldBlockHeader(ctypes.Structure):
     """User header of a field block, producer -> daemon (104 bytes, align 8)."""
 
@@ -113,7 +113,7 @@ class FieldBlockHeader(ctypes.Structure):
     ]
 
 
-@_named("vdpg.Point.v3")
+@_named("vdpg.Point.v4")
 class Point(ctypes.Structure):
     """One path point, mm (24 bytes, align 8)."""
 
@@ -124,7 +124,7 @@ class Point(ctypes.Structure):
     ]
 
 
-@_named("vdpg.SegmentHeader.v3")
+@_named("vdpg.SegmentHeader.v4")
 class SegmentHeader(ctypes.Structure):
     """User header of a segment message, daemon -> streamers (64 bytes)."""
 
@@ -137,12 +137,13 @@ class SegmentHeader(ctypes.Structure):
         ("field_generation", ctypes.c_uint64),
         ("path_id", ctypes.c_uint64),
         ("layer", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        # The plan's layer height in nanometres; 0: no layer lattice.
+        ("layer_height_nm", ctypes.c_uint32),
         ("daemon_id", ctypes.c_uint64),
     ]
 
 
-@_named("vdpg.Heartbeat.v3")
+@_named("vdpg.Heartbeat.v4")
 class Heartbeat(ctypes.Structure):
     """The daemon's latest-value heartbeat, daemon -> streamers (40 bytes)."""
 
@@ -156,7 +157,7 @@ class Heartbeat(ctypes.Structure):
     ]
 
 
-@_named("vdpg.ControlMessage.v3")
+@_named("vdpg.ControlMessage.v4")
 class ControlMessage(ctypes.Structure):
     """A request to the daemon, any client -> daemon (16 bytes)."""
 
@@ -167,7 +168,7 @@ class ControlMessage(ctypes.Structure):
     ]
 
 
-@_named("vdpg.StatusMessage.v3")
+@_named("vdpg.StatusMessage.v4")
 class StatusMessage(ctypes.Structure):
     """The daemon's whole state after an event, daemon -> anyone (368 bytes)."""
 

@@ -1,5 +1,5 @@
 /*
- * vdpg_ipc.h - the vdpg shared-memory pipeline protocol, version 2, in C11.
+ * vdpg_ipc.h - the vdpg shared-memory pipeline protocol, version 4, in C11.
  *
  * The reference definition for C and C++ peers: every type of
  * ipc/src/wire.rs with the same field order, sizes and iceoryx2 type names,
@@ -20,7 +20,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define VDPG_PROTOCOL_VERSION 3u
+#define VDPG_PROTOCOL_VERSION 4u
 
 /* vdpg_FieldBlockHeader.flags */
 #define VDPG_FLAG_END_OF_GENERATION 1u
@@ -50,13 +50,13 @@
 
 /* iceoryx2 type names (the Rust #[type_name]); a service opened with
  * another name is refused with IncompatibleTypes. */
-#define VDPG_TYPE_NAME_Cell "vdpg.Cell.v3"
-#define VDPG_TYPE_NAME_FieldBlockHeader "vdpg.FieldBlockHeader.v3"
-#define VDPG_TYPE_NAME_Point "vdpg.Point.v3"
-#define VDPG_TYPE_NAME_SegmentHeader "vdpg.SegmentHeader.v3"
-#define VDPG_TYPE_NAME_Heartbeat "vdpg.Heartbeat.v3"
-#define VDPG_TYPE_NAME_ControlMessage "vdpg.ControlMessage.v3"
-#define VDPG_TYPE_NAME_StatusMessage "vdpg.StatusMessage.v3"
+#define VDPG_TYPE_NAME_Cell "vdpg.Cell.v4"
+#define VDPG_TYPE_NAME_FieldBlockHeader "vdpg.FieldBlockHeader.v4"
+#define VDPG_TYPE_NAME_Point "vdpg.Point.v4"
+#define VDPG_TYPE_NAME_SegmentHeader "vdpg.SegmentHeader.v4"
+#define VDPG_TYPE_NAME_Heartbeat "vdpg.Heartbeat.v4"
+#define VDPG_TYPE_NAME_ControlMessage "vdpg.ControlMessage.v4"
+#define VDPG_TYPE_NAME_StatusMessage "vdpg.StatusMessage.v4"
 
 /* One element of a field block: density in [0, 1] and a bi-directional
  * orientation (any non-zero length; zero for void). */
@@ -99,7 +99,7 @@ typedef struct vdpg_SegmentHeader {
     uint64_t field_generation;
     uint64_t path_id;          /* path count for VDPG_OP_GENERATION_COMPLETE */
     uint32_t layer;
-    uint32_t reserved;         /* 0 */
+    uint32_t layer_height_nm;  /* the plan's layer height (nm); 0: no layer lattice */
     uint64_t daemon_id;        /* never 0 */
 } vdpg_SegmentHeader;
 
@@ -189,7 +189,7 @@ VDPG_ASSERT_FIELD(vdpg_SegmentHeader, field_id, 24, 8);
 VDPG_ASSERT_FIELD(vdpg_SegmentHeader, field_generation, 32, 8);
 VDPG_ASSERT_FIELD(vdpg_SegmentHeader, path_id, 40, 8);
 VDPG_ASSERT_FIELD(vdpg_SegmentHeader, layer, 48, 4);
-VDPG_ASSERT_FIELD(vdpg_SegmentHeader, reserved, 52, 4);
+VDPG_ASSERT_FIELD(vdpg_SegmentHeader, layer_height_nm, 52, 4);
 VDPG_ASSERT_FIELD(vdpg_SegmentHeader, daemon_id, 56, 8);
 
 VDPG_ASSERT_SIZE(vdpg_Heartbeat, 40, 8);

@@ -7,7 +7,10 @@
 //!
 //! The v1 wire types are written here, as an old peer had them: the same
 //! field block layout under `.v1` names, and the 56-byte segment header of
-//! version 1 (no `daemon_id`).
+//! version 1 (no `daemon_id`). Version 3's segment header has the same
+//! size and field offsets as version 4's (4 turned its reserved word into
+//! `layer_height_nm`): only the type name tells them apart, so a v3
+//! streamer is tested against the current segment service too.
 
 // The ZeroCopySend derive expands to `unsafe impl` (the same promise as
 // ipc/src/wire.rs: only primitives and arrays of them, `#[repr(C)]`).
@@ -66,6 +69,58 @@ struct SegmentHeaderV1 {
     path_id: u64,
     layer: u32,
     reserved: u32,
+}
+
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("vdpg.Point.v3")]
+#[repr(C)]
+struct PointV3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// Version 3's segment header: 64 bytes like version 4's, `reserved`
+/// where version 4 has `layer_height_nm`.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("vdpg.SegmentHeader.v3")]
+#[repr(C)]
+struct SegmentHeaderV3 {
+    protocol_version: u32,
+    op: u32,
+    sequence: u64,
+    plan_generation: u64,
+    field_id: u64,
+    field_generation: u64,
+    path_id: u64,
+    layer: u32,
+    reserved: u32,
+    daemon_id: u64,
+}
+
+#[test]
+fn a_version_3_streamer_cannot_open_the_current_segment_service() {
+    assert_eq!(
+        core::mem::size_of::<SegmentHeaderV3>(),
+        core::mem::size_of::<vdpg_ipc::wire::SegmentHeader>()
+    );
+    let prefix = IpcPrefix::for_test(test_name!());
+    let p = prefix.as_str();
+    let daemon = Endpoint::open(p, "current-daemon").unwrap();
+    let _segments = daemon.segment_publisher(&Default::default()).unwrap();
+    let old = Endpoint::open(p, "v3-streamer").unwrap();
+    let name = ServiceName::new(&old.names().segments()).unwrap();
+    let r = old
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<[PointV3]>()
+        .user_header::<SegmentHeaderV3>()
+        .open();
+    assert!(
+        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "v3 segment service opened: {:?}",
+        r.err()
+    );
 }
 
 #[test]

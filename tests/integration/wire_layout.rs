@@ -69,7 +69,7 @@ fn rust_layouts() -> Vec<Layout> {
             field_generation,
             path_id,
             layer,
-            reserved,
+            layer_height_nm,
             daemon_id,
         }),
         layout!(Heartbeat {
