@@ -82,17 +82,39 @@ pub struct EmitOptions<'a> {
 
 impl<'a> EmitOptions<'a> {
     /// The options `vdpg plan -o` and `vdpg stream` write a plan with:
-    /// beads `d_sep` wide and [`PlanParams::layer_height`] high, the
-    /// default order and merge deviation.
+    /// beads `d_sep` wide and [`PlanParams::layer_height`] high (quantised
+    /// to whole nanometres, [`quantise_layer_height`]), the default order
+    /// and merge deviation.
     pub fn for_plan(params: &PlanParams, printer: &'a PrinterProfile) -> Self {
         EmitOptions {
             printer,
             road_width: params.d_sep(),
-            layer_height: params.layer_height(),
+            layer_height: quantise_layer_height(params.layer_height()),
             order: Default::default(),
             max_merge_deviation: DEFAULT_MAX_MERGE_DEVIATION,
         }
     }
+}
+
+/// A layer height (mm) in whole nanometres, as the segment stream carries
+/// it (`SegmentHeader::layer_height_nm`); NaN and negative heights give 0,
+/// heights above 4.29 m saturate.
+pub fn layer_height_nm(h: Real) -> u32 {
+    (h * 1e6).round() as u32
+}
+
+/// The layer height (mm) of a height in nanometres: the inverse of
+/// [`layer_height_nm`] on whole nanometres.
+pub fn layer_height_of_nm(nm: u32) -> Real {
+    Real::from(nm) / 1e6
+}
+
+/// `h` rounded to whole nanometres: the height `vdpg plan` writes G-code
+/// with, and exactly the one `vdpg stream` gets from the segment stream
+/// (`layer_height_of_nm(layer_height_nm(h))`), so both write the same
+/// extrusion to the last digit.
+pub fn quantise_layer_height(h: Real) -> Real {
+    layer_height_of_nm(layer_height_nm(h))
 }
 
 /// Default of [`EmitOptions::max_merge_deviation`]: 0.002 mm, twice the

@@ -213,6 +213,9 @@ pub(crate) struct Planner {
     next_wire: u64,
     /// The published plan, by wire id (ascending = plan order).
     published: BTreeMap<u64, PlannedPath>,
+    /// The published plan's layer height (nm; 0: no plan yet, or no layer
+    /// lattice), sent in every segment message about it.
+    layer_height_nm: u32,
     /// Plans made incrementally / in full so far.
     pub incremental_count: u64,
     pub full_count: u64,
@@ -232,6 +235,7 @@ impl Planner {
             base: 1,
             next_wire: 1,
             published: BTreeMap::new(),
+            layer_height_nm: 0,
             incremental_count: 0,
             full_count: 0,
         }
@@ -250,6 +254,29 @@ impl Planner {
     /// The published path `id`.
     pub(crate) fn path(&self, id: u64) -> Option<&PlannedPath> {
         self.published.get(&id)
+    }
+
+    /// The published plan's layer height in nanometres
+    /// (`SegmentHeader::layer_height_nm`): 0 before the first plan or for
+    /// a plan without a layer lattice.
+    pub(crate) fn layer_height_nm(&self) -> u32 {
+        self.layer_height_nm
+    }
+
+    /// The layer height (nm) of the plan in `self.state`, just planned.
+    fn plan_layer_height_nm(&self) -> u32 {
+        // TODO(lattice): the plan's fitted lattice height
+        vdpg::gcode::emit::layer_height_nm(self.params.layer_height())
+    }
+
+    /// The layer lattice `layer_of` counts on: the local z of the bottom
+    /// layer's band and the layer height (mm), of the plan in `state`.
+    fn layer_lattice(&self, state: &PlanState) -> (f64, f64) {
+        // TODO(lattice): the plan's lattice base and height
+        (
+            state.reference().grid().origin().z,
+            self.params.layer_height(),
+        )
     }
 
     /// Plans `field` (`final_flag`: the producer's last generation) on top
@@ -341,8 +368,8 @@ impl Planner {
             .map(|&id| wire(self.base, id))
             .collect::<Result<_, _>>()?;
         let points = world_paths(state, &delta.added);
-        let layer_height = self.params.layer_height();
-        let z0 = state.reference().grid().origin().z;
+        let (z0, layer_height) = self.layer_lattice(state);
+        self.layer_height_nm = self.plan_layer_height_nm();
         for id in &removed {
             self.published.remove(id);
         }

@@ -240,8 +240,9 @@ impl Outbox<'_> {
 }
 
 impl Daemon<'_> {
-    /// What the segment messages sent now are about: the plan generation
-    /// and the accepted field.
+    /// What the segment messages sent now are about: the plan generation,
+    /// the accepted field and the published plan's layer height (so every
+    /// message of a generation, and of a snapshot, carries the same one).
     fn about(&self) -> PlanRef {
         let (field_id, field_generation) = self
             .assembler
@@ -251,6 +252,7 @@ impl Daemon<'_> {
             plan_generation: self.out.status.plan_generation,
             field_id,
             field_generation,
+            layer_height_nm: self.planner.layer_height_nm(),
         }
     }
 

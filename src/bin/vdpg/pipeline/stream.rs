@@ -98,7 +98,7 @@ fn commit(
         .collect();
     // A plan the emitter refuses (non-planar, off the bed) is logged; the
     // streamer keeps mirroring.
-    let text = match emit::emit(&paths, &EmitOptions::for_plan(params, printer)) {
+    let text = match emit::emit(&paths, &emit_options(params, printer, c)) {
         Ok(e) => e.text,
         Err(e) => {
             log(&format!(
@@ -138,6 +138,25 @@ fn commit(
     } else {
         Progress::Written
     })
+}
+
+/// The emitter's settings for a commit: the plan's layer height from the
+/// segment stream (so the G-code equals `vdpg plan`'s, whose planner chose
+/// the height), the rest from the streamer's configuration. A plan without
+/// a layer lattice (height 0) keeps the configured height.
+fn emit_options<'a>(
+    params: &PlanParams,
+    printer: &'a PrinterProfile,
+    c: &Commit,
+) -> EmitOptions<'a> {
+    let configured = EmitOptions::for_plan(params, printer);
+    if c.layer_height_nm == 0 {
+        return configured;
+    }
+    EmitOptions {
+        layer_height: emit::layer_height_of_nm(c.layer_height_nm),
+        ..configured
+    }
 }
 
 fn stream(

@@ -371,3 +371,22 @@ fn the_output_guard_refuses_values_outside_the_volume_or_not_finite() {
         }
     }
 }
+
+/// `vdpg plan` and `vdpg stream` write with the same height: the plan's
+/// quantised one equals the one rebuilt from the wire's nanometres, bit
+/// for bit, and whole nanometres survive the round trip.
+#[test]
+fn layer_heights_quantise_to_whole_nanometres() {
+    let h = 0.7 * (std::f64::consts::PI / 3.0).sin(); // 0.606217782…
+    assert_eq!(layer_height_nm(h), 606_218);
+    let q = quantise_layer_height(h);
+    assert_eq!(q.to_bits(), layer_height_of_nm(606_218).to_bits());
+    assert!((q - h).abs() <= 0.5e-6);
+    for nm in [1, 500_000, 571_000, 606_218, 1_000_000, u32::MAX] {
+        assert_eq!(layer_height_nm(layer_height_of_nm(nm)), nm);
+        let q = layer_height_of_nm(nm);
+        assert_eq!(quantise_layer_height(q).to_bits(), q.to_bits());
+    }
+    assert_eq!((layer_height_nm(f64::NAN), layer_height_nm(-1.0)), (0, 0));
+    assert_eq!(layer_height_nm(1e9), u32::MAX);
+}
