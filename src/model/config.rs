@@ -250,6 +250,19 @@ impl Config {
     /// or `key=value` when the key is unique across tables). Values are TOML
     /// literals; a bare word is taken as a string (`plan.seed_order=open-list`).
     pub fn from_toml(text: &str, overrides: &[String]) -> Result<Self, ConfigError> {
+        Self::from_toml_on(text, overrides, &PlanConfig::default()).map(|(config, _)| config)
+    }
+
+    /// As [`Config::from_toml`], but every `[plan]` key that neither the
+    /// text nor an override sets comes from `plan` instead of the built-in
+    /// default (e.g. [`PlanConfig::for_nozzle`]: the road derived from a
+    /// printer, explicit settings winning). Also returns the `[plan]` keys
+    /// that were set explicitly, sorted.
+    pub fn from_toml_on(
+        text: &str,
+        overrides: &[String],
+        plan: &PlanConfig,
+    ) -> Result<(Self, Vec<String>), ConfigError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
         // Every key, optional ones included, for resolving `--set` keys.
@@ -273,9 +286,23 @@ impl Config {
                 .ok_or_else(|| ConfigError::Parse(format!("{key}: not a table")))?
                 .insert(name, value);
         }
-        toml::Value::Table(table)
+        let mut explicit = Vec::new();
+        // A `[plan]` that is not a table is left for the schema to refuse.
+        if let Some(toml::Value::Table(set)) = table.get("plan") {
+            explicit = set.keys().cloned().collect();
+            let mut layered =
+                toml::Table::try_from(plan).map_err(|e| ConfigError::Parse(e.to_string()))?;
+            layered.extend(set.clone());
+            table.insert("plan".to_owned(), toml::Value::Table(layered));
+        } else if !table.contains_key("plan") {
+            let base =
+                toml::Table::try_from(plan).map_err(|e| ConfigError::Parse(e.to_string()))?;
+            table.insert("plan".to_owned(), toml::Value::Table(base));
+        }
+        let config = toml::Value::Table(table)
             .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))
+            .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string()))?;
+        Ok((config, explicit))
     }
 }
 
@@ -347,6 +374,25 @@ mod tests {
             c.metrics.resolve(0.7),
             Err(MetricsError::RefineTooDeep { value: 99, .. })
         ));
+    }
+
+    #[test]
+    fn explicit_plan_keys_win_over_the_base() {
+        let base = PlanConfig::for_nozzle(0.4);
+        let (c, explicit) =
+            Config::from_toml_on("[plan]\nd_lin = 0.15\n", &["d_sep=0.5".into()], &base).unwrap();
+        assert_eq!(explicit, ["d_lin", "d_sep"]);
+        assert_eq!((c.plan.d_sep, c.plan.d_lin), (0.5, 0.15));
+        assert_eq!((c.plan.d_term, c.plan.seed_clearance), (0.2, 0.2));
+        let (c, explicit) = Config::from_toml_on("", &[], &base).unwrap();
+        assert!(explicit.is_empty());
+        assert_eq!(c.plan, base);
+        // Other tables' keys are not plan keys.
+        let (_, explicit) =
+            Config::from_toml_on("", &["metrics.road_width=0.5".into()], &base).unwrap();
+        assert!(explicit.is_empty());
+        let e = Config::from_toml_on("[plan]\nd_sepp = 1\n", &[], &base).unwrap_err();
+        assert!(e.to_string().contains("d_sepp"), "{e}");
     }
 
     #[test]

@@ -89,6 +89,67 @@ impl Default for PlanConfig {
     }
 }
 
+/// Nozzle bore (mm) Table 1's road suits: the default printer's
+/// (`crate::printer::DEFAULT_PRINTER`), 0.7 mm roads on 0.606 mm layers.
+pub const TABLE_1_NOZZLE_MM: Real = 0.8;
+
+/// The `[plan]` keys [`PlanConfig::for_nozzle`] scales with the nozzle, in
+/// the order it reports them.
+pub const NOZZLE_SCALED_KEYS: [&str; 4] = ["d_sep", "d_term", "seed_clearance", "d_lin"];
+
+impl PlanConfig {
+    /// Table 1's road scaled to a nozzle of `nozzle_mm`: `d_sep`, `d_term`,
+    /// `seed_clearance` and `d_lin` are multiplied by
+    /// `nozzle_mm / `[`TABLE_1_NOZZLE_MM`] (rounded to 10⁻⁶ mm, so that
+    /// 1.2 mm gives 1.05, not 1.0499999999999998); every other key keeps
+    /// its default.
+    ///
+    /// Why these ratios: Table 1's 0.7 mm road on its 0.8 mm nozzle is a
+    /// road `0.875·nozzle` wide on layers `d_sep·sin 60° = 0.758·nozzle`
+    /// high, inside the 75–80 % of the bore slicers allow; the spacing
+    /// distances keep their ratio to the road. `d_step` (the integration
+    /// step follows the field, not the road) and `l_min` keep their
+    /// defaults. [`NOZZLE_SCALED_KEYS`] names the scaled keys.
+    ///
+    /// `for_nozzle(TABLE_1_NOZZLE_MM)` is exactly [`PlanConfig::default`].
+    /// A nozzle that is not a positive finite number gives settings
+    /// [`PlanParams::new`] refuses.
+    ///
+    /// ```
+    /// use vdpg::params::PlanConfig;
+    /// let c = PlanConfig::for_nozzle(0.4);
+    /// assert_eq!((c.d_sep, c.d_term, c.seed_clearance, c.d_lin), (0.35, 0.2, 0.2, 0.1));
+    /// assert_eq!(PlanConfig::for_nozzle(0.8), PlanConfig::default());
+    /// ```
+    pub fn for_nozzle(nozzle_mm: Real) -> PlanConfig {
+        let ratio = nozzle_mm / TABLE_1_NOZZLE_MM;
+        // Rounding to 1e-6 mm keeps printed and serialised values clean;
+        // Table 1's values have fewer decimals, so ratio 1 returns them
+        // unchanged.
+        let scale = |d: Real| (d * ratio * 1e6).round() / 1e6;
+        let d = PlanConfig::default();
+        PlanConfig {
+            d_sep: scale(d.d_sep),
+            d_term: scale(d.d_term),
+            seed_clearance: scale(d.seed_clearance),
+            d_lin: scale(d.d_lin),
+            ..d
+        }
+    }
+
+    /// The value of a key of [`NOZZLE_SCALED_KEYS`] (`None` for any other
+    /// name).
+    pub fn scaled_value(&self, key: &str) -> Option<Real> {
+        match key {
+            "d_sep" => Some(self.d_sep),
+            "d_term" => Some(self.d_term),
+            "seed_clearance" => Some(self.seed_clearance),
+            "d_lin" => Some(self.d_lin),
+            _ => None,
+        }
+    }
+}
+
 /// Why a parameter set was refused.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ParamError {
@@ -299,6 +360,41 @@ mod tests {
             (p.d_sep(), p.d_term(), p.d_step(), p.d_lin(), p.l_min()),
             (0.7, 0.4, 1.0, 0.2, 1.0)
         );
+    }
+
+    #[test]
+    fn for_nozzle_scales_the_road_and_keeps_the_rest() {
+        assert_eq!(
+            PlanConfig::for_nozzle(TABLE_1_NOZZLE_MM),
+            PlanConfig::default()
+        );
+        let d = PlanConfig::default();
+        for (nozzle, road) in [(0.4, [0.35, 0.2, 0.2, 0.1]), (1.2, [1.05, 0.6, 0.6, 0.3])] {
+            let c = PlanConfig::for_nozzle(nozzle);
+            assert_eq!(
+                [c.d_sep, c.d_term, c.seed_clearance, c.d_lin],
+                road,
+                "{nozzle}"
+            );
+            for (key, value) in NOZZLE_SCALED_KEYS.iter().zip(road) {
+                assert_eq!(c.scaled_value(key), Some(value));
+            }
+            // Everything else is Table 1's.
+            let rest = PlanConfig {
+                d_sep: d.d_sep,
+                d_term: d.d_term,
+                seed_clearance: d.seed_clearance,
+                d_lin: d.d_lin,
+                ..c.clone()
+            };
+            assert_eq!(rest, d);
+            let p = PlanParams::new(c).unwrap();
+            // Layers 0.758 of the bore, as on Table 1's printer.
+            assert!((p.layer_height() / nozzle - 0.7578).abs() < 1e-4);
+        }
+        assert_eq!(d.scaled_value("d_step"), None);
+        assert!(PlanParams::new(PlanConfig::for_nozzle(0.0)).is_err());
+        assert!(PlanParams::new(PlanConfig::for_nozzle(Real::NAN)).is_err());
     }
 
     #[test]

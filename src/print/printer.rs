@@ -184,7 +184,119 @@ pub enum ProfileError {
     },
 }
 
+/// Why a road (bead width and height) does not suit a printer's nozzle
+/// ([`PrinterProfile::check_road`]). Every variant names the road, the
+/// nozzle and the profile, and says what to change.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RoadError {
+    /// The width or the height is not a positive finite number.
+    #[error(
+        "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
+         printer {printer:?}: width and height must be positive finite numbers"
+    )]
+    NotPositive {
+        /// Road width (mm).
+        width: Real,
+        /// Road height (mm).
+        height: Real,
+        /// Nozzle bore (mm).
+        nozzle: Real,
+        /// Profile name.
+        printer: String,
+    },
+    /// The layer is taller than the road is wide.
+    #[error(
+        "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
+         printer {printer:?}: the layer is taller than the road is wide"
+    )]
+    TallerThanWide {
+        /// Road width (mm).
+        width: Real,
+        /// Road height (mm).
+        height: Real,
+        /// Nozzle bore (mm).
+        nozzle: Real,
+        /// Profile name.
+        printer: String,
+    },
+    /// The layer is taller than the nozzle bore: the nozzle cannot press
+    /// the bead down.
+    #[error(
+        "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
+         printer {printer:?}: the layer is taller than the nozzle bore; use a profile with a \
+         larger nozzle (the default generic-175-08 fits d_sep 0.7) or a smaller plan.d_sep"
+    )]
+    TallerThanBore {
+        /// Road width (mm).
+        width: Real,
+        /// Road height (mm).
+        height: Real,
+        /// Nozzle bore (mm).
+        nozzle: Real,
+        /// Profile name.
+        printer: String,
+    },
+    /// The road is more than twice the nozzle bore wide.
+    #[error(
+        "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
+         printer {printer:?}: the road is more than twice the nozzle bore; use a larger \
+         nozzle or a smaller plan.d_sep"
+    )]
+    WiderThanTwiceBore {
+        /// Road width (mm).
+        width: Real,
+        /// Road height (mm).
+        height: Real,
+        /// Nozzle bore (mm).
+        nozzle: Real,
+        /// Profile name.
+        printer: String,
+    },
+}
+
 impl PrinterProfile {
+    /// Checks that a road `width` wide and `height` high (mm) suits this
+    /// printer's nozzle: both positive and finite, `height <= width`,
+    /// `height` at most the bore, `width` at most twice the bore. The
+    /// emitter refuses what this refuses; `vdpg plan` asks before planning.
+    pub fn check_road(&self, width: Real, height: Real) -> Result<(), RoadError> {
+        let nozzle = self.machine.nozzle_diameter;
+        let printer = self.name.clone();
+        if !(width.is_finite() && height.is_finite() && width > 0.0 && height > 0.0) {
+            return Err(RoadError::NotPositive {
+                width,
+                height,
+                nozzle,
+                printer,
+            });
+        }
+        if height > width {
+            return Err(RoadError::TallerThanWide {
+                width,
+                height,
+                nozzle,
+                printer,
+            });
+        }
+        if height > nozzle {
+            return Err(RoadError::TallerThanBore {
+                width,
+                height,
+                nozzle,
+                printer,
+            });
+        }
+        if width > 2.0 * nozzle {
+            return Err(RoadError::WiderThanTwiceBore {
+                width,
+                height,
+                nozzle,
+                printer,
+            });
+        }
+        Ok(())
+    }
+
     /// Parses and validates a profile.
     pub fn from_toml(text: &str) -> Result<Self, ProfileError> {
         let p: Self = toml::from_str(text).map_err(|e| ProfileError::Parse(e.to_string()))?;
@@ -350,6 +462,51 @@ mod tests {
         assert!(
             matches!(&e, ProfileError::Placeholder { name, .. } if name == "homing"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn check_road_names_what_does_not_suit_the_nozzle() {
+        let p = PrinterProfile::builtin("generic-175-04").unwrap();
+        let sin60 = (std::f64::consts::PI / 3.0).sin();
+        assert_eq!(p.check_road(0.35, 0.35 * sin60), Ok(()));
+        assert_eq!(p.check_road(0.8, 0.4), Ok(()), "bounds are inclusive");
+        let e = p.check_road(0.7, 0.7 * sin60).unwrap_err();
+        assert!(matches!(e, RoadError::TallerThanBore { nozzle, .. } if nozzle == 0.4));
+        let msg = e.to_string();
+        for part in [
+            "0.7 mm wide",
+            "0.606",
+            "0.4 mm nozzle",
+            "printer \"Generic 1.75 mm filament, 0.4 mm nozzle\"",
+            "bore",
+        ] {
+            assert!(msg.contains(part), "{part}: {msg}");
+        }
+        assert!(matches!(
+            p.check_road(0.81, 0.3),
+            Err(RoadError::WiderThanTwiceBore { .. })
+        ));
+        assert!(matches!(
+            p.check_road(0.2, 0.3),
+            Err(RoadError::TallerThanWide { .. })
+        ));
+        for (w, h) in [
+            (Real::NAN, 0.2),
+            (0.3, 0.0),
+            (-1.0, 0.2),
+            (0.3, Real::INFINITY),
+        ] {
+            assert!(matches!(
+                p.check_road(w, h),
+                Err(RoadError::NotPositive { .. })
+            ));
+        }
+        let d = PrinterProfile::builtin(DEFAULT_PRINTER).unwrap();
+        assert_eq!(
+            d.check_road(0.7, 0.7 * sin60),
+            Ok(()),
+            "Table 1 suits the default"
         );
     }
 

@@ -14,7 +14,8 @@
 //!    `d_sep`), height `h` ([`EmitOptions::layer_height`], the plan's layer
 //!    pitch `d_sep·sin 60°`); bead area `A = h·(w − h·(1 − π/4))`; E per mm
 //!    of road `A / (π d²/4) · multiplier`. Refused when `h` exceeds the
-//!    nozzle bore, `w` exceeds twice the bore or `h > w`.
+//!    nozzle bore, `w` exceeds twice the bore or `h > w`
+//!    ([`PrinterProfile::check_road`], which `vdpg plan` asks before planning).
 //! 3. **Placement** — the plan is translated, never scaled or rotated: the
 //!    XY centre of its bounding box goes to the bed centre, and the lowest
 //!    layer's road centres go to `h/2` above the bed. G-code `Z` is the
@@ -57,7 +58,7 @@
 
 use crate::order::{order, OrderError, OrderOptions, Travel};
 use crate::params::PlanParams;
-use crate::printer::PrinterProfile;
+use crate::printer::{PrinterProfile, RoadError};
 use crate::{DepositionPath, Real, Vec3};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -175,23 +176,10 @@ pub enum EmitError {
     /// The plan is not a stack of flat layers (or a path is not finite).
     #[error("cannot write G-code for this plan: {0}; vdpg writes G-code for planar plans only")]
     NonPlanar(OrderError),
-    /// The road does not suit the nozzle (or is not a positive size).
-    #[error(
-        "road {width} mm wide, {height} mm high does not suit the {nozzle} mm nozzle of \
-         printer {printer:?}: {why}"
-    )]
-    Road {
-        /// Road width (mm).
-        width: Real,
-        /// Road height (mm).
-        height: Real,
-        /// Nozzle bore (mm).
-        nozzle: Real,
-        /// Profile name.
-        printer: String,
-        /// What is wrong, with a hint.
-        why: &'static str,
-    },
+    /// The road does not suit the nozzle (or is not a positive size):
+    /// [`PrinterProfile::check_road`]'s refusal.
+    #[error(transparent)]
+    Road(#[from] RoadError),
     /// The plan does not fit the build volume.
     #[error(
         "the plan does not fit printer {printer:?}: it needs {needed:.2} mm along {axis}, \
@@ -269,13 +257,6 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
     let p = opts.printer;
     let m = &p.machine;
     let (w, h) = (opts.road_width, opts.layer_height);
-    let road = |why| EmitError::Road {
-        width: w,
-        height: h,
-        nozzle: m.nozzle_diameter,
-        printer: p.name.clone(),
-        why,
-    };
     let tol = opts.max_merge_deviation;
     if !(tol.is_finite() && tol >= 0.0) {
         return Err(EmitError::BadOption {
@@ -283,23 +264,7 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
             value: tol,
         });
     }
-    if !(w.is_finite() && h.is_finite() && w > 0.0 && h > 0.0) {
-        return Err(road("width and height must be positive finite numbers"));
-    }
-    if h > w {
-        return Err(road("the layer is taller than the road is wide"));
-    }
-    if h > m.nozzle_diameter {
-        return Err(road(
-            "the layer is taller than the nozzle bore; use a profile with a larger nozzle \
-             (the default generic-175-08 fits d_sep 0.7) or a smaller plan.d_sep",
-        ));
-    }
-    if w > 2.0 * m.nozzle_diameter {
-        return Err(road(
-            "the road is more than twice the nozzle bore; use a larger nozzle or a smaller plan.d_sep",
-        ));
-    }
+    p.check_road(w, h)?;
     for (i, path) in paths.iter().enumerate() {
         if let Some((j, q)) = path
             .iter()
