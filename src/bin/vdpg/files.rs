@@ -9,8 +9,9 @@ use std::time::Duration;
 use vdpg::config::Config;
 use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::metrics::MetricsConfig;
+use vdpg::params::NOZZLE_SCALED_KEYS;
 use vdpg::printer::PrinterProfile;
-use vdpg::{cases, io, OrientationField, PlanParams};
+use vdpg::{cases, io, OrientationField, PlanConfig, PlanParams};
 use vdpg_ipc::producer::{cell_f64, ProducerConfig, WireField};
 use vdpg_ipc::publish::ProducerOptions;
 
@@ -21,26 +22,215 @@ pub(crate) struct Loaded {
     pub metrics: MetricsConfig,
     pub field: OrientationField,
     pub source: String,
+    pub road: RoadSource,
 }
 
 /// Reads the configuration (file and `--set` overrides) and validates the
 /// planner parameters.
 pub(crate) fn load_config(path: Option<&Path>, set: &[String]) -> Result<(Config, PlanParams)> {
+    let (config, params, _) = load_config_for(path, set, &Printer::default_profile()?)?;
+    Ok((config, params))
+}
+
+/// The printer of a command's `--printer`, and whether the user gave the
+/// flag: only a chosen printer sets the road.
+pub(crate) struct Printer {
+    /// The profile.
+    pub profile: PrinterProfile,
+    /// `--printer` as given (a built-in name or a file), or `None` for
+    /// [`vdpg::printer::DEFAULT_PRINTER`] by default.
+    pub chosen: Option<String>,
+}
+
+impl Printer {
+    /// The printer of an optional `--printer` flag.
+    pub(crate) fn of(flag: Option<&str>) -> Result<Self> {
+        match flag {
+            Some(spec) => Ok(Self {
+                profile: load_printer(spec)?,
+                chosen: Some(spec.to_owned()),
+            }),
+            None => Self::default_profile(),
+        }
+    }
+
+    /// The default printer, not chosen.
+    fn default_profile() -> Result<Self> {
+        Ok(Self {
+            profile: load_printer(vdpg::printer::DEFAULT_PRINTER)?,
+            chosen: None,
+        })
+    }
+}
+
+/// Where the road (`d_sep`, `d_term`, `seed_clearance`, `d_lin`) came from.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum RoadSource {
+    /// The config file, `--set` and Table 1's defaults (no `--printer`).
+    Config,
+    /// [`vdpg::PlanConfig::for_nozzle`] of the chosen printer's nozzle;
+    /// the `[plan]` keys in `explicit` were set and won.
+    Printer {
+        /// `--printer` as given.
+        printer: String,
+        /// Its nozzle bore (mm).
+        nozzle: f64,
+        /// `[plan]` keys set in the config file or by `--set`, sorted.
+        explicit: Vec<String>,
+    },
+}
+
+impl RoadSource {
+    /// The line `vdpg plan` and the pipeline print before planning, or
+    /// `None` when no printer set the road.
+    pub(crate) fn describe(&self, params: &PlanParams) -> Option<String> {
+        let RoadSource::Printer {
+            printer,
+            nozzle,
+            explicit,
+        } = self
+        else {
+            return None;
+        };
+        let list = |set: bool| {
+            NOZZLE_SCALED_KEYS
+                .iter()
+                .filter(|k| explicit.iter().any(|e| e == *k) == set)
+                .map(|k| {
+                    format!(
+                        "{k} {}",
+                        params.config().scaled_value(k).unwrap_or(f64::NAN)
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let (derived, set) = (list(false), list(true));
+        let mut line = format!("road from printer {printer} (nozzle {nozzle} mm): ");
+        line.push_str(if derived.is_empty() {
+            "nothing derived"
+        } else {
+            &derived
+        });
+        if !derived.is_empty() {
+            line.push_str(" mm");
+        }
+        if set.is_empty() {
+            line.push_str(" (--set wins)");
+        } else {
+            line.push_str(&format!("; set explicitly: {set} mm"));
+        }
+        Some(line)
+    }
+
+    /// The summary's `road` object.
+    pub(crate) fn summary_json(&self, params: &PlanParams) -> serde_json::Value {
+        match self {
+            RoadSource::Config => serde_json::json!({ "from": "config" }),
+            RoadSource::Printer {
+                printer,
+                nozzle,
+                explicit,
+            } => {
+                let derived: Vec<&str> = NOZZLE_SCALED_KEYS
+                    .iter()
+                    .copied()
+                    .filter(|k| !explicit.iter().any(|e| e == k))
+                    .collect();
+                serde_json::json!({
+                    "from": "printer",
+                    "printer": printer,
+                    "nozzle_diameter": nozzle,
+                    "derived": derived,
+                    "explicit": explicit,
+                    "d_sep": params.d_sep(),
+                    "layer_height": params.layer_height(),
+                })
+            }
+        }
+    }
+}
+
+/// Reads the configuration as [`load_config`], but with a chosen printer
+/// every scaled `[plan]` key that the file and `--set` leave unset comes
+/// from [`vdpg::PlanConfig::for_nozzle`] of its nozzle.
+pub(crate) fn load_config_for(
+    path: Option<&Path>,
+    set: &[String],
+    printer: &Printer,
+) -> Result<(Config, PlanParams, RoadSource)> {
     let text = match path {
         Some(p) => std::fs::read_to_string(p)
             .with_context(|| format!("cannot read config file {}", p.display()))?,
         None => String::new(),
     };
-    let config = Config::from_toml(&text, set).with_context(|| match path {
-        Some(p) => format!("in config file {}", p.display()),
-        None => "in --set".to_owned(),
+    let nozzle = printer.profile.machine.nozzle_diameter;
+    let base = match printer.chosen {
+        Some(_) => PlanConfig::for_nozzle(nozzle),
+        None => PlanConfig::default(),
+    };
+    let (config, explicit) =
+        Config::from_toml_on(&text, set, &base).with_context(|| match path {
+            Some(p) => format!("in config file {}", p.display()),
+            None => "in --set".to_owned(),
+        })?;
+    let road = match &printer.chosen {
+        Some(spec) => RoadSource::Printer {
+            printer: spec.clone(),
+            nozzle,
+            explicit,
+        },
+        None => RoadSource::Config,
+    };
+    let params = PlanParams::new(config.plan.clone()).with_context(|| match &road {
+        RoadSource::Printer {
+            printer, explicit, ..
+        } => {
+            let (set, derived): (Vec<&str>, Vec<&str>) = NOZZLE_SCALED_KEYS
+                .iter()
+                .partition(|k| explicit.iter().any(|e| e == *k));
+            format!(
+                "invalid [plan] parameters ({} derived from printer {printer}'s {nozzle} mm \
+                 nozzle, {} set explicitly: set the others too, or drop the explicit ones)",
+                or_none(&derived),
+                or_none(&set)
+            )
+        }
+        RoadSource::Config => "invalid [plan] parameters".to_owned(),
     })?;
-    let params = PlanParams::new(config.plan.clone()).context("invalid [plan] parameters")?;
-    Ok((config, params))
+    Ok((config, params, road))
 }
 
+/// `a, b` or `none`.
+fn or_none(keys: &[&str]) -> String {
+    if keys.is_empty() {
+        "none".to_owned()
+    } else {
+        keys.join(", ")
+    }
+}
+
+/// Refuses, before planning, a road the printer cannot lay: the plan's
+/// road width and layer height through [`PrinterProfile::check_road`], the
+/// emitter's own check.
+// TODO(lattice): pass the fitted layer height of the plan's layer lattice
+// instead of `params.layer_height()` once `Plan` carries it.
+pub(crate) fn check_road(params: &PlanParams, printer: &PrinterProfile) -> Result<()> {
+    printer
+        .check_road(params.d_sep(), params.layer_height())
+        .context("the plan's road does not suit the printer; not planning")
+}
+
+/// The configuration and the field of `args`, with the road of Table 1
+/// (commands without `--printer`).
 pub(crate) fn load(args: &FieldArgs) -> Result<Loaded> {
-    let (config, params) = load_config(args.config.as_deref(), &args.set)?;
+    load_for(args, &Printer::default_profile()?)
+}
+
+/// The configuration and the field of `args`, the road derived from a
+/// chosen printer ([`load_config_for`]).
+pub(crate) fn load_for(args: &FieldArgs, printer: &Printer) -> Result<Loaded> {
+    let (config, params, road) = load_config_for(args.config.as_deref(), &args.set, printer)?;
     let metrics = config
         .metrics
         .resolve(params.d_sep())
@@ -73,6 +263,7 @@ pub(crate) fn load(args: &FieldArgs) -> Result<Loaded> {
         metrics,
         field,
         source,
+        road,
     })
 }
 

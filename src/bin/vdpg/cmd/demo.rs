@@ -14,14 +14,14 @@
 //! `--once` (it publishes several).
 
 use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
-use crate::files::{load_config, load_printer, write_atomic};
+use crate::files::{check_road, load_config, load_config_for, write_atomic, Printer};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use vdpg::gcode::emit;
-use vdpg::{cases, io, preview};
+use vdpg::{cases, io, preview, PlanParams};
 
 /// Flags of `vdpg demo`.
 #[derive(Args)]
@@ -34,9 +34,12 @@ pub(crate) struct DemoArgs {
     /// process's id, so demos never meet each other or a running daemon).
     #[arg(long)]
     prefix: Option<String>,
-    /// Printer profile of the G-code (see `vdpg printers`).
-    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
-    printer: String,
+    /// Printer profile of the G-code (see `vdpg printers`). Given, its
+    /// nozzle also sets the road, as for `vdpg plan --printer`; the demo
+    /// passes it to both the daemon and the streamer. Default:
+    /// generic-175-08 with Table 1's road.
+    #[arg(long, value_name = "PROFILE")]
+    printer: Option<String>,
     /// Seconds to wait for each stage before giving up.
     #[arg(long, default_value_t = 120.0)]
     timeout: f64,
@@ -44,7 +47,12 @@ pub(crate) struct DemoArgs {
 
 pub(crate) fn run(args: DemoArgs) -> std::result::Result<(), Failure> {
     // Inputs are checked before any process starts.
-    load_printer(&args.printer).code(EXIT_INPUT)?;
+    let printer = Printer::of(args.printer.as_deref()).code(EXIT_INPUT)?;
+    let (_, params, road) = load_config_for(None, &[], &printer).code(EXIT_INPUT)?;
+    if let Some(line) = road.describe(&params) {
+        eprintln!("{line}");
+    }
+    check_road(&params, &printer.profile).code(EXIT_INPUT)?;
     let prefix = args
         .prefix
         .clone()
@@ -55,7 +63,7 @@ pub(crate) fn run(args: DemoArgs) -> std::result::Result<(), Failure> {
     std::fs::create_dir_all(args.out.join("logs"))
         .with_context(|| format!("cannot create {}", args.out.display()))
         .code(EXIT_OUTPUT)?;
-    demo(&args, &prefix).code(EXIT_FAILURE)
+    demo(&args, &prefix, &params).code(EXIT_FAILURE)
 }
 
 /// The producer: writes its input under `out` and returns the command that
@@ -208,7 +216,7 @@ impl Drop for Children {
     }
 }
 
-fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
+fn demo(args: &DemoArgs, prefix: &str, params: &PlanParams) -> Result<()> {
     // From here on SIGINT/SIGTERM no longer end the demo at once: it
     // stops its processes cleanly first (see `Children`).
     let _ = vdpg_ipc::transport::termination_requested();
@@ -236,24 +244,29 @@ fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
         running: Vec::new(),
     };
 
-    let pid = kids.spawn("serve", &["serve".into(), "-q".into()])?;
+    // The daemon and the streamer get the same printer, so plan and
+    // G-code use the same road.
+    let printer: Vec<String> = match &args.printer {
+        Some(spec) => vec!["--printer".into(), spec.clone()],
+        None => Vec::new(),
+    };
+    let mut serve = vec!["serve".to_owned(), "-q".to_owned()];
+    serve.extend(printer.iter().cloned());
+    let pid = kids.spawn("serve", &serve)?;
     step(
         1,
         &format!("daemon started (vdpg serve, pid {pid}, prefix {prefix:?})"),
     );
-    let pid = kids.spawn(
-        "stream",
-        &[
-            "stream".into(),
-            "-o".into(),
-            gcode.display().to_string(),
-            "--once".into(),
-            "--timeout".into(),
-            timeout.clone(),
-            "--printer".into(),
-            args.printer.clone(),
-        ],
-    )?;
+    let mut stream = vec![
+        "stream".to_owned(),
+        "-o".to_owned(),
+        gcode.display().to_string(),
+        "--once".to_owned(),
+        "--timeout".to_owned(),
+        timeout.clone(),
+    ];
+    stream.extend(printer);
+    let pid = kids.spawn("stream", &stream)?;
     step(2, &format!("streamer started (vdpg stream, pid {pid})"));
     let (mut publish, field) = producer(out)?;
     publish.extend(["--timeout".into(), timeout]);
@@ -286,7 +299,6 @@ fn demo(args: &DemoArgs, prefix: &str) -> Result<()> {
     );
 
     // The preview from the streamed G-code (the planner's own SVG code).
-    let (_, params) = load_config(None, &[])?;
     let field_text = std::fs::read_to_string(&field)?;
     let f = io::field_from_json(&field_text, params.solid_threshold())
         .context("reading back the demo field")?;

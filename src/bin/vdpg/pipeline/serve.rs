@@ -27,7 +27,7 @@
 
 use crate::args::PipelineArgs;
 use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
-use crate::files::load_config;
+use crate::files::{check_road, load_config_for, Printer};
 use crate::pipeline::replanning::{Planner, Policy, ReplanArgs, Update};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -75,6 +75,13 @@ pub(crate) struct ServeArgs {
     assembly_timeout: Option<f64>,
     #[command(flatten)]
     replan: ReplanArgs,
+    /// Printer profile whose nozzle sets the road, as `vdpg plan
+    /// --printer` does (d_sep, d_term, seed_clearance, d_lin unless the
+    /// config file or --set names them); the daemon writes no G-code, so
+    /// this is all it is used for. Give `vdpg stream` the same printer.
+    /// Default: Table 1's road.
+    #[arg(long, value_name = "PROFILE")]
+    printer: Option<String>,
 }
 
 /// Most blocks taken in one pass of the loop before the newest complete
@@ -509,7 +516,15 @@ fn receive_requests(control: &ControlSubscriber) -> Vec<ControlMessage> {
 pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     p.init_log();
-    let (config, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
+    let printer = Printer::of(args.printer.as_deref()).code(EXIT_INPUT)?;
+    let (config, params, road) =
+        load_config_for(p.config.as_deref(), &p.set, &printer).code(EXIT_INPUT)?;
+    if let Some(line) = road.describe(&params) {
+        tracing::info!(target: "vdpg serve", "{line}");
+        // The streamer will write this plan for this printer: a road it
+        // cannot lay is refused before anything is planned.
+        check_road(&params, &printer.profile).code(EXIT_INPUT)?;
+    }
     let table = &config.serve;
     let limits = Limits::new(
         args.max_block_elements.unwrap_or(table.max_block_elements),

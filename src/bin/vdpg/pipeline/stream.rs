@@ -16,7 +16,7 @@
 use crate::args::PipelineArgs;
 use crate::exit::{Code, Failure};
 use crate::exit::{EXIT_FAILURE, EXIT_INPUT};
-use crate::files::{load_config, load_printer};
+use crate::files::{check_road, load_config_for, Printer};
 use crate::sink::{deliver, Sink, SinkArgs};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
@@ -48,9 +48,12 @@ pub(crate) struct StreamArgs {
     #[command(flatten)]
     sink: SinkArgs,
     /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
-    /// file (docs/gcode.md), as for `vdpg plan`.
-    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
-    printer: String,
+    /// file (docs/gcode.md), as for `vdpg plan`. Given, it also sets the
+    /// road the G-code is written with, as for `vdpg plan`: give
+    /// `vdpg serve` the same `--printer`, so both use the same road.
+    /// Default: generic-175-08 with Table 1's road.
+    #[arg(long, value_name = "PROFILE")]
+    printer: Option<String>,
     /// Exit after writing the first committed generation.
     #[arg(long)]
     once: bool,
@@ -62,8 +65,15 @@ pub(crate) struct StreamArgs {
 pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
     let p = &args.pipeline;
     p.init_log();
-    let (_, params) = load_config(p.config.as_deref(), &p.set).code(EXIT_INPUT)?;
-    let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
+    let printer = Printer::of(args.printer.as_deref()).code(EXIT_INPUT)?;
+    let (_, params, road) =
+        load_config_for(p.config.as_deref(), &p.set, &printer).code(EXIT_INPUT)?;
+    if let Some(line) = road.describe(&params) {
+        tracing::info!(target: "vdpg stream", "{line}");
+    }
+    // Every generation would be refused with this road: refuse it now.
+    check_road(&params, &printer.profile).code(EXIT_INPUT)?;
+    let printer = printer.profile;
     let sink = match (&args.to, &args.output) {
         (Some(t), _) => Sink::parse(t).code(EXIT_INPUT)?,
         (None, Some(o)) => Sink::File(o.clone()),

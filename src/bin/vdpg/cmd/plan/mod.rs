@@ -10,7 +10,7 @@ mod png;
 
 use crate::args::FieldArgs;
 use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
-use crate::files::{load, load_printer, write_atomic, Loaded};
+use crate::files::{check_road, load_for, write_atomic, Loaded, Printer};
 use crate::report::{print_gcode_report, print_metrics};
 use anyhow::{anyhow, Context};
 use clap::Args;
@@ -51,9 +51,12 @@ pub(crate) struct PlanArgs {
     #[arg(long, short = 'o', visible_alias = "gcode", value_name = "FILE")]
     output: Option<PathBuf>,
     /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
-    /// file (docs/gcode.md).
-    #[arg(long, value_name = "PROFILE", default_value = vdpg::printer::DEFAULT_PRINTER)]
-    printer: String,
+    /// file (docs/gcode.md). Given, it also sets the road: d_sep, d_term,
+    /// seed_clearance and d_lin are Table 1's scaled by nozzle / 0.8,
+    /// unless the config file or --set names them. Default:
+    /// generic-175-08 with Table 1's road.
+    #[arg(long, value_name = "PROFILE")]
+    printer: Option<String>,
     /// Write the paths as VTK PolyData (legacy ASCII `.vtk`, for ParaView)
     /// with per-point `layer` and `path_id`.
     #[arg(long, value_name = "FILE")]
@@ -149,8 +152,17 @@ pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
 /// Loads the field, plans it (with a progress bar), measures, emits the
 /// G-code and, when asked, the baseline.
 fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
-    let loaded = load(&args.input).code(EXIT_INPUT)?;
+    let printer = Printer::of(args.printer.as_deref()).code(EXIT_INPUT)?;
+    let loaded = load_for(&args.input, &printer).code(EXIT_INPUT)?;
     let Loaded { params, field, .. } = &loaded;
+    if let (Some(line), false) = (loaded.road.describe(params), args.quiet) {
+        eprintln!("{line}");
+    }
+    // A G-code the emitter would refuse is refused before planning.
+    if args.output.is_some() || args.baseline_gcode.is_some() {
+        check_road(params, &printer.profile).code(EXIT_INPUT)?;
+    }
+    let printer = printer.profile;
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
@@ -189,7 +201,6 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         })
     };
 
-    let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
     let emitted = emit::emit(&result.paths, &EmitOptions::for_plan(params, &printer));
     let compared = (args.compare || args.baseline_gcode.is_some()).then(|| {
         baseline::build(
@@ -295,6 +306,7 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
         })),
         "metrics_seconds": figures.map(|f| f.seconds),
         "printer": p.printer.name,
+        "road": p.loaded.road.summary_json(&p.loaded.params),
         "gcode": match &p.emitted {
             Ok(e) => serde_json::to_value(&e.report)
                 .context("serialising the G-code report")
