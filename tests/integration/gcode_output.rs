@@ -334,7 +334,8 @@ fn printer_profiles_by_name_and_refusals() {
     ] {
         assert!(list.contains(name), "{list}");
     }
-    // Table 1's 0.61 mm layers are too tall for a 0.4 mm nozzle.
+    // Table 1's 0.61 mm layers are too tall for a 0.4 mm nozzle (set
+    // explicitly: a chosen printer otherwise derives a road that suits it).
     let out = vdpg(
         &dir,
         &[
@@ -343,6 +344,8 @@ fn printer_profiles_by_name_and_refusals() {
             "mbb",
             "--printer",
             "generic-175-04",
+            "--set",
+            "plan.d_sep=0.7",
             "-o",
             "x.gcode",
             "--no-metrics",

@@ -18,6 +18,7 @@ mod invariance;
 mod ipc_version;
 mod overload;
 mod pipeline;
+mod printer_road;
 mod properties;
 mod python_producer;
 mod replan_parity;

@@ -1,0 +1,235 @@
+//! Issue 14, item 3: the road follows the printer. A chosen `--printer`
+//! derives d_sep, d_term, seed_clearance and d_lin from its nozzle
+//! (`PlanConfig::for_nozzle`); explicit settings win; a road the nozzle
+//! cannot lay is refused before planning. Without `--printer` nothing
+//! changes (the golden tests pin that).
+
+use crate::harness::proc::{assert_bad_input, text, vdpg};
+use std::path::Path;
+
+/// generic-175-04 with a 300 × 300 mm bed, written into `dir`: the 240 mm
+/// MBB does not fit the built-in profile's 220 mm bed.
+fn big_bed_04(dir: &Path) -> String {
+    let text = vdpg::printer::BUILTIN_PRINTERS
+        .iter()
+        .find(|(n, _)| *n == "generic-175-04")
+        .unwrap()
+        .1;
+    let changed = text
+        .replace("bed_x = 220.0", "bed_x = 300.0")
+        .replace("bed_y = 220.0", "bed_y = 300.0");
+    assert_ne!(changed, text);
+    std::fs::write(dir.join("big04.toml"), changed).unwrap();
+    "big04.toml".to_owned()
+}
+
+/// The values of `;WIDTH:` and `;HEIGHT:` comments, each distinct once.
+fn widths_and_heights(gcode: &str) -> (Vec<String>, Vec<String>) {
+    let distinct = |tag: &str| {
+        let mut v: Vec<String> = gcode
+            .lines()
+            .filter_map(|l| l.strip_prefix(tag))
+            .map(str::to_owned)
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    (distinct(";WIDTH:"), distinct(";HEIGHT:"))
+}
+
+#[test]
+fn a_04_nozzle_prints_the_mbb_with_a_035_road() {
+    let dir = scratch!();
+    let profile = big_bed_04(&dir);
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb",
+            "--printer",
+            &profile,
+            "-o",
+            "f.gcode",
+            "--summary",
+            "s.json",
+            "--no-metrics",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(
+            "road from printer big04.toml (nozzle 0.4 mm): d_sep 0.35, d_term 0.2, \
+             seed_clearance 0.2, d_lin 0.1 mm"
+        ),
+        "{err}"
+    );
+    let gcode = std::fs::read_to_string(dir.join("f.gcode")).unwrap();
+    let (w, h) = widths_and_heights(&gcode);
+    assert_eq!(w, ["0.350"]);
+    // 0.35·sin 60° = 0.3031: 0.758 of the bore.
+    assert_eq!(h, ["0.303"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    assert_eq!(s["road"]["from"], "printer");
+    assert_eq!(s["road"]["nozzle_diameter"], 0.4);
+    assert_eq!(s["road"]["explicit"], serde_json::json!([]));
+    assert_eq!(s["plan"]["d_sep"], 0.35);
+    assert_eq!(s["plan"]["d_step"], 1.0, "d_step keeps its default");
+}
+
+#[test]
+fn a_12_nozzle_prints_the_mbb_with_a_105_road() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb",
+            "--printer",
+            "generic-175-12",
+            "-o",
+            "f.gcode",
+            "--no-metrics",
+            "--quiet",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(out.stderr.is_empty(), "--quiet: {}", text(&out));
+    let gcode = std::fs::read_to_string(dir.join("f.gcode")).unwrap();
+    assert_eq!(widths_and_heights(&gcode).0, ["1.050"]);
+}
+
+/// The default printer chosen by name derives Table 1's road: the same
+/// bytes as no `--printer` at all.
+#[test]
+fn choosing_the_default_printer_changes_no_byte() {
+    let dir = scratch!();
+    let run = |extra: &[&str], out: &str| {
+        let mut args = vec![
+            "plan",
+            "--case",
+            "mbb",
+            "-o",
+            out,
+            "--no-metrics",
+            "--quiet",
+        ];
+        args.extend(extra);
+        let o = vdpg(&dir, &args);
+        assert!(o.status.success(), "{}", text(&o));
+        std::fs::read(dir.join(out)).unwrap()
+    };
+    let chosen = run(&["--printer", "generic-175-08"], "chosen.gcode");
+    assert!(chosen == run(&[], "default.gcode"));
+}
+
+#[test]
+fn explicit_settings_win_over_the_printer() {
+    let dir = scratch!();
+    std::fs::write(dir.join("c.toml"), "[plan]\nd_lin = 0.15\n").unwrap();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--printer",
+            "generic-175-04",
+            "--config",
+            "c.toml",
+            "--set",
+            "d_sep=0.4",
+            "-o",
+            "f.gcode",
+            "--summary",
+            "s.json",
+            "--no-metrics",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(
+            "road from printer generic-175-04 (nozzle 0.4 mm): d_term 0.2, seed_clearance 0.2 \
+             mm; set explicitly: d_sep 0.4, d_lin 0.15 mm"
+        ),
+        "{err}"
+    );
+    let gcode = std::fs::read_to_string(dir.join("f.gcode")).unwrap();
+    assert_eq!(widths_and_heights(&gcode).0, ["0.400"]);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    assert_eq!(s["road"]["explicit"], serde_json::json!(["d_lin", "d_sep"]));
+    assert_eq!(
+        s["road"]["derived"],
+        serde_json::json!(["d_term", "seed_clearance"])
+    );
+    assert_eq!(
+        (&s["plan"]["d_term"], &s["plan"]["d_lin"]),
+        (&serde_json::json!(0.2), &serde_json::json!(0.15))
+    );
+}
+
+/// Table 1's 0.7 mm road set explicitly on a 0.4 mm nozzle: refused before
+/// planning (nothing planned, nothing written), naming the layer height
+/// and the bore.
+#[test]
+fn an_explicit_road_the_nozzle_cannot_lay_is_refused_before_planning() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb",
+            "--printer",
+            "generic-175-04",
+            "--set",
+            "plan.d_sep=0.7",
+            "-o",
+            "f.gcode",
+            "--svg",
+            "f.svg",
+        ],
+    );
+    assert_bad_input(&out, "d_sep 0.7 on a 0.4 mm nozzle", "not planning");
+    let err = String::from_utf8_lossy(&out.stderr);
+    for part in ["0.6062", "0.4 mm nozzle", "taller than the nozzle bore"] {
+        assert!(err.contains(part), "{part}: {err}");
+    }
+    assert!(
+        !String::from_utf8_lossy(&out.stdout).contains("planned"),
+        "{}",
+        text(&out)
+    );
+    assert!(!dir.join("f.gcode").exists() && !dir.join("f.svg").exists());
+}
+
+/// Derived keys that clash with an explicit one name both.
+#[test]
+fn a_clash_with_the_derived_road_names_what_was_derived() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "block",
+            "--printer",
+            "generic-175-12",
+            "--set",
+            "d_sep=0.5",
+            "--no-metrics",
+        ],
+    );
+    assert_bad_input(
+        &out,
+        "d_sep 0.5 on a 1.2 mm nozzle",
+        "derived from printer generic-175-12",
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("d_term (0.6)"));
+}
