@@ -233,3 +233,55 @@ fn a_clash_with_the_derived_road_names_what_was_derived() {
     );
     assert!(String::from_utf8_lossy(&out.stderr).contains("d_term (0.6)"));
 }
+
+/// `vdpg demo --printer`: the daemon and the streamer get the printer, so
+/// the pipeline's G-code equals `vdpg plan --printer` of the same field.
+#[test]
+fn the_demo_passes_the_printer_to_daemon_and_streamer() {
+    let p = crate::harness::rig::Pipeline::new(test_name!());
+    let out = crate::harness::proc::vdpg_command()
+        .args(["demo", "--out", "demo-out", "--prefix", p.prefix()])
+        .args(["--timeout", "50", "--printer", "generic-175-12"])
+        .current_dir(&p.dir)
+        .output()
+        .expect("spawn vdpg demo");
+    assert!(out.status.success(), "{}", text(&out));
+    let d = p.dir.join("demo-out");
+    let out = vdpg(
+        &d,
+        &[
+            "plan",
+            "--field",
+            "field.json",
+            "--printer",
+            "generic-175-12",
+            "-o",
+            "ref.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let want = std::fs::read_to_string(d.join("ref.gcode")).unwrap();
+    let got = std::fs::read_to_string(d.join("mbb.gcode")).unwrap();
+    assert_eq!(widths_and_heights(&got).0, ["1.050"]);
+    assert!(got == want, "the demo's G-code differs from vdpg plan's");
+    assert!(p.ipc_files().is_empty(), "{:?}", p.ipc_files());
+}
+
+/// The pipeline refuses the same road at start, before it opens anything.
+#[test]
+fn serve_and_stream_refuse_a_road_the_nozzle_cannot_lay_at_start() {
+    let dir = scratch!();
+    let prefix = format!("road{}", std::process::id());
+    for cmd in [
+        vec!["serve", "--prefix", &prefix],
+        vec!["stream", "--prefix", &prefix, "-o", "x.gcode", "--once"],
+    ] {
+        let mut args = cmd.clone();
+        args.extend(["--printer", "generic-175-04", "--set", "d_sep=0.7"]);
+        let out = vdpg(&dir, &args);
+        assert_bad_input(&out, cmd[0], "taller than the nozzle bore");
+    }
+    assert!(vdpg_ipc::transport::files_of_prefix(&prefix).is_empty());
+}
