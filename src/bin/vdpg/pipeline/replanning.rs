@@ -263,20 +263,22 @@ impl Planner {
         self.layer_height_nm
     }
 
-    /// The layer height (nm) of the plan in `self.state`, just planned.
+    /// The layer height (nm) of the plan in `self.state`, just planned:
+    /// its lattice's, or the hexagon pitch of a volumetric plan (as
+    /// `vdpg plan` writes it).
     fn plan_layer_height_nm(&self) -> u32 {
-        // TODO(lattice): the plan's fitted lattice height
-        vdpg::gcode::emit::layer_height_nm(self.params.layer_height())
+        let h = self.state.as_ref().and_then(|s| s.layout().lattice().map(|l| l.height));
+        vdpg::gcode::emit::layer_height_nm(h.unwrap_or(self.params.layer_height()))
     }
 
     /// The layer lattice `layer_of` counts on: the local z of the bottom
     /// layer's band and the layer height (mm), of the plan in `state`.
     fn layer_lattice(&self, state: &PlanState) -> (f64, f64) {
-        // TODO(lattice): the plan's lattice base and height
-        (
-            state.reference().grid().origin().z,
-            self.params.layer_height(),
-        )
+        let z0 = state.reference().grid().origin().z;
+        match state.layout().lattice() {
+            Some(l) => (z0 + l.base, l.height),
+            None => (z0, self.params.layer_height()),
+        }
     }
 
     /// Plans `field` (`final_flag`: the producer's last generation) on top
