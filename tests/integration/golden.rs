@@ -1,5 +1,7 @@
 //! Golden figures of the built-in MBB cases — the optimiser's beam (`mbb`,
-//! the default case) and the beam-theory one (`mbb-beam`) — with the
+//! the default case), the beam-theory one (`mbb-beam`), the optimiser's
+//! design four elements thick (`mbb-thick`) and as a 1 mm plate
+//! (`mbb-plate`) — with the
 //! paper's Table 1 parameters and the shipped defaults (docs/results.md). A change in the
 //! planner that moves these is a change in behaviour: update the figures
 //! (and docs/results.md) deliberately, in the same commit, saying why.
@@ -8,9 +10,11 @@ use vdpg::field::OrientationField;
 use vdpg::metrics::{self, MetricsConfig};
 use vdpg::{cases, plan, PlanParams};
 
-/// What a golden test pins: path count, integration steps, total length,
-/// coverage, overlap, over-deposition and alignment error (degrees).
+/// What a golden test pins: the layer lattice (count, height), path count,
+/// integration steps, total length, coverage, overlap, over-deposition and
+/// alignment error (degrees).
 struct Golden {
+    layers: (usize, f64),
     paths: usize,
     steps: usize,
     length: f64,
@@ -25,6 +29,17 @@ fn check(field: &OrientationField, want: Golden) {
     let result = plan::plan(field, &params);
     let m = metrics::compute(field, &result.paths, &MetricsConfig::default()).unwrap();
     let raw = metrics::spacing(&result.streamlines, 0.7).unwrap();
+
+    // One layer lattice: every road on one of its levels.
+    let lattice = result.layout.lattice().expect("a layered plan");
+    assert_eq!((lattice.count, lattice.height), want.layers, "layers");
+    let z0 = field.grid().origin().z;
+    for p in result.paths.iter().chain(&result.streamlines) {
+        for q in p {
+            let k = lattice.index(q.z - z0);
+            assert_eq!(q.z, lattice.level(k) + z0, "{q} is off the lattice");
+        }
+    }
 
     // The guarantee, exactly.
     assert!(
@@ -74,13 +89,14 @@ fn mbb_table_1_figures() {
     check(
         &cases::mbb(0.5).unwrap(),
         Golden {
-            paths: 2697,
-            steps: 45019,
-            length: 37394.0,
-            coverage: 0.8568,
-            overlap: 0.0949,
-            over_deposition: 0.0315,
-            alignment_deg: 5.44,
+            layers: (7, 0.571),
+            paths: 2690,
+            steps: 44677,
+            length: 37470.0,
+            coverage: 0.8767,
+            overlap: 0.1130,
+            over_deposition: 0.0336,
+            alignment_deg: 5.42,
         },
     );
 }
@@ -91,13 +107,53 @@ fn mbb_beam_table_1_figures() {
     check(
         &cases::mbb_beam(0.5).unwrap(),
         Golden {
-            paths: 1536,
-            steps: 36157,
-            length: 32753.8,
-            coverage: 0.8270,
-            overlap: 0.0542,
-            over_deposition: -0.0531,
-            alignment_deg: 1.72,
+            layers: (7, 0.571),
+            paths: 1580,
+            steps: 36556,
+            length: 33034.7,
+            coverage: 0.8483,
+            overlap: 0.0774,
+            over_deposition: -0.0450,
+            alignment_deg: 1.71,
+        },
+    );
+}
+
+/// The optimiser's MBB design on 1 mm elements, four through its 4 mm
+/// thickness: the same seven layers as `mbb` (the lattice follows the
+/// part, not the mesh).
+#[test]
+fn mbb_thick_table_1_figures() {
+    check(
+        &cases::mbb_thick(0.5).unwrap(),
+        Golden {
+            layers: (7, 0.571),
+            paths: 3029,
+            steps: 49171,
+            length: 39024.6,
+            coverage: 0.8969,
+            overlap: 0.1311,
+            over_deposition: 0.0764,
+            alignment_deg: 2.10,
+        },
+    );
+}
+
+/// The optimiser's MBB outline as a 1 mm plate: two layers of 0.5 mm, as
+/// a slicer lays them.
+#[test]
+fn mbb_plate_table_1_figures() {
+    check(
+        &cases::mbb_plate(0.5).unwrap(),
+        Golden {
+            layers: (2, 0.5),
+            paths: 849,
+            steps: 13780,
+            length: 11132.7,
+            coverage: 0.9121,
+            overlap: 0.1489,
+            over_deposition: 0.2283,
+            alignment_deg: 2.09,
         },
     );
 }

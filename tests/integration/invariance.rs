@@ -84,7 +84,12 @@ fn the_order_seeds_are_given_in_does_not_matter() {
     let field = mbb();
     let params = PlanParams::default();
     let grid = *field.grid();
-    let mut seeds: Vec<Vec3> = vdpg::seed::element_centres(&field)
+    // The seeds the planner takes itself: the layer lattice's.
+    let (layout, _) = vdpg::layers::layout(&field, &params);
+    let mut seeds: Vec<Vec3> = layout
+        .lattice()
+        .expect("the MBB is planned in layers")
+        .seeds(&field)
         .into_iter()
         .map(|p| grid.to_world(p))
         .collect();

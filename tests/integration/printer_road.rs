@@ -69,8 +69,9 @@ fn a_04_nozzle_prints_the_mbb_with_a_035_road() {
     let gcode = std::fs::read_to_string(dir.join("f.gcode")).unwrap();
     let (w, h) = widths_and_heights(&gcode);
     assert_eq!(w, ["0.350"]);
-    // 0.35·sin 60° = 0.3031: 0.758 of the bore.
-    assert_eq!(h, ["0.303"]);
+    // Target 0.35·sin 60° = 0.3031 (0.758 of the bore), fitted to the
+    // 4 mm part: 13 layers of 0.308.
+    assert_eq!(h, ["0.308"]);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
     assert_eq!(s["road"]["from"], "printer");
@@ -198,7 +199,8 @@ fn an_explicit_road_the_nozzle_cannot_lay_is_refused_before_planning() {
     );
     assert_bad_input(&out, "d_sep 0.7 on a 0.4 mm nozzle", "not planning");
     let err = String::from_utf8_lossy(&out.stderr);
-    for part in ["0.6062", "0.4 mm nozzle", "taller than the nozzle bore"] {
+    // 0.7·sin 60° = 0.606, fitted to the 4 mm part: 7 layers of 0.571.
+    for part in ["0.571", "0.4 mm nozzle", "taller than the nozzle bore"] {
         assert!(err.contains(part), "{part}: {err}");
     }
     assert!(

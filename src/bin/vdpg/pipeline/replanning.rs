@@ -267,7 +267,10 @@ impl Planner {
     /// its lattice's, or the hexagon pitch of a volumetric plan (as
     /// `vdpg plan` writes it).
     fn plan_layer_height_nm(&self) -> u32 {
-        let h = self.state.as_ref().and_then(|s| s.layout().lattice().map(|l| l.height));
+        let h = self
+            .state
+            .as_ref()
+            .and_then(|s| s.layout().lattice().map(|l| l.height));
         vdpg::gcode::emit::layer_height_nm(h.unwrap_or(self.params.layer_height()))
     }
 

@@ -204,8 +204,8 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         })
     };
 
-    let emit_options = EmitOptions::for_plan(params, &printer)
-        .with_layer_height(result.layer_height(params));
+    let emit_options =
+        EmitOptions::for_plan(params, &printer).with_layer_height(result.layer_height(params));
     let emitted = emit::emit(&result.paths, &emit_options);
     let compared = (args.compare || args.baseline_gcode.is_some()).then(|| {
         baseline::build(
