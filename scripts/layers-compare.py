@@ -14,6 +14,7 @@ import argparse, json, math, os, random, subprocess, sys
 CASES = {
     # name: (how to make the field, plan input flags)
     "mbb": (None, ["--case", "mbb"]),
+    "mbb-beam": (None, ["--case", "mbb-beam"]),
     "mbb-thick": (None, ["--case", "mbb-thick"]),
     "mbb-plate": (None, ["--case", "mbb-plate"]),
     "mbb-nelz2": (["optimize", "--case", "mbb", "--nelz", "2"], None),

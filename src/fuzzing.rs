@@ -12,7 +12,9 @@
 
 use crate::config::Config;
 use crate::fieldio::{read_field, Format, ReadOptions};
-use crate::gcode::emit::{emit, read_offset, EmitOptions, DEFAULT_MAX_MERGE_DEVIATION};
+use crate::gcode::emit::{
+    emit, read_offset, read_placement, EmitOptions, DEFAULT_MAX_MERGE_DEVIATION,
+};
 use crate::order::OrderOptions;
 use crate::params::PlanParams;
 use crate::printer::PrinterProfile;
@@ -66,6 +68,7 @@ pub fn gcode_read(data: &[u8]) {
     };
     let _ = crate::gcode::read_toolpath(text);
     let _ = read_offset(text);
+    let _ = read_placement(text);
 }
 
 /// The config loader as `load_config` in the binary runs it: TOML, then

@@ -13,11 +13,12 @@
 //!    as the paper does (3-D printing is another matter).
 //! 2. **Fits one lattice** to the solid's height: from the bottom of the
 //!    lowest solid element row to the top of the highest, `n` layers of
-//!    height `h = T / n`, with `n` the whole number of layers nearest to
-//!    `T / h₀` (the target [`PlanParams::layer_height`], by default the
-//!    hexagon's `d_sep·sin 60°`), as slicers round theirs; one layer more
-//!    when that layer would be over 1.25·h₀, one fewer when stacked roads
-//!    would come closer than `d_term`. `h` is rounded to whole micrometres,
+//!    height `h = T / n`, with `n = ⌈T / h₀⌉` the fewest whole layers no
+//!    taller than the target `h₀` ([`PlanParams::layer_height`], by default
+//!    the hexagon's `d_sep·sin 60°`, which a road derived from a nozzle puts
+//!    at 0.76 of the bore, the top of what slicers allow) — one fewer when
+//!    roads stacked in adjacent layers would come closer than `d_term`.
+//!    `h` is rounded to whole micrometres,
 //!    so every layer's Z is exact at the G-code's 0.001 mm. Road centres
 //!    lie at `base + (k + ½)·h`, half a layer inside the bottom and top faces.
 //!    A part whose thickness varies keeps the one lattice.
@@ -176,10 +177,8 @@ impl LayerLattice {
     pub fn fit_thickness(base: Real, thickness: Real, params: &PlanParams) -> Self {
         let target = params.layer_height();
         let min = params.d_term_planned();
-        let mut n = ((thickness / target).round() as usize).max(1);
-        if thickness / n as Real > 1.25 * target {
-            n += 1;
-        }
+        // A hair of slack so a thickness of exactly k targets is k layers.
+        let mut n = ((thickness / target - 1e-9).ceil() as usize).max(1);
         while n > 1 && thickness / (n as Real) < min {
             n -= 1;
         }
@@ -293,6 +292,20 @@ mod tests {
         PlanParams::default()
     }
 
+    trait WithLayer {
+        fn clone_with_layer(&self, h: Real) -> PlanParams;
+    }
+
+    impl WithLayer for PlanParams {
+        fn clone_with_layer(&self, h: Real) -> PlanParams {
+            PlanParams::new(PlanConfig {
+                layer_height: h,
+                ..self.config().clone()
+            })
+            .unwrap()
+        }
+    }
+
     #[test]
     fn whole_layers_fill_the_thickness() {
         let p = params();
@@ -302,10 +315,13 @@ mod tests {
         // 4 mm: 7 layers of 0.571 (target 0.606).
         let l = LayerLattice::fit_thickness(0.0, 4.0, &p);
         assert_eq!((l.count, l.height), (7, 0.571));
-        // 0.85 mm would be one 0.85 layer (> 1.25 · 0.606): two of 0.425.
+        // 0.85 mm: never a layer over the target, so two of 0.425.
         let l = LayerLattice::fit_thickness(0.0, 0.85, &p);
         assert_eq!((l.count, l.height), (2, 0.425));
-        // A thin sheet keeps one layer as thick as it is.
+        // Exactly two targets: two layers. A thin sheet keeps one layer as
+        // thick as it is.
+        let l = LayerLattice::fit_thickness(0.0, 1.2, &p.clone_with_layer(0.6));
+        assert_eq!((l.count, l.height), (2, 0.6));
         let l = LayerLattice::fit_thickness(2.0, 0.25, &p);
         assert_eq!((l.count, l.height, l.level(0)), (1, 0.25, 2.125));
     }
@@ -348,6 +364,97 @@ mod tests {
         l.hexagon(x, Vec3::new(-0.6, -0.8, 0.0), 0.7, &mut b);
         for p in &a {
             assert!(b.iter().any(|q| (*q - *p).length() < 1e-12));
+        }
+    }
+}
+
+#[cfg(test)]
+mod properties {
+    use super::*;
+    use crate::geometry::segment_segment_distance_sq;
+    use crate::grid::Grid;
+    use proptest::prelude::*;
+
+    /// A smooth planar field on `nx × ny × nz` unit elements, solid where
+    /// a smooth density is high: the direction turns with x, y and z.
+    fn field(
+        nx: usize,
+        ny: usize,
+        nz: usize,
+        a: Real,
+        b: Real,
+        c: Real,
+        origin: Vec3,
+    ) -> OrientationField {
+        let g = Grid::new(nx, ny, nz, 1.0, origin).unwrap();
+        let n = g.element_count();
+        let (mut d, mut o) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for i in 0..n {
+            let p = g.element_center_local(g.element_coords(i));
+            let t = a * p.x + b * p.y + c * p.z;
+            o.push(Vec3::new(t.cos(), t.sin(), 0.0));
+            d.push(if (p.x * 0.7 + p.y * 1.3).sin() > -0.6 {
+                1.0
+            } else {
+                0.0
+            });
+        }
+        OrientationField::new(g, d, o, 0.5).unwrap()
+    }
+
+    fn min_spacing(paths: &[Vec<Vec3>]) -> Real {
+        let mut best = Real::INFINITY;
+        for (i, p) in paths.iter().enumerate() {
+            for q in &paths[i + 1..] {
+                for s in p.windows(2) {
+                    for t in q.windows(2) {
+                        best = best.min(segment_segment_distance_sq(s[0], s[1], t[0], t[1]));
+                    }
+                }
+            }
+        }
+        best.sqrt()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+        /// Random planar fields several elements thick: every road lies on
+        /// a level of the one lattice, distinct roads keep d_term, and the
+        /// plan ignores stored signs and where the grid sits.
+        #[test]
+        fn planar_fields_print_on_one_lattice(
+            nx in 6usize..12, ny in 4usize..8, nz in 2usize..5,
+            a in -0.4..0.4f64, b in -0.4..0.4f64, c in -0.5..0.5f64,
+            shift in -5.0..5.0f64,
+        ) {
+            let f = field(nx, ny, nz, a, b, c, Vec3::new(1.0, -2.0, 0.5));
+            let params = PlanParams::default();
+            let plan = crate::plan::plan(&f, &params);
+            let lattice = *plan.layout.lattice().expect("a planar field is layered");
+            // The solid spans the grid's height: whole layers fill it.
+            let want = LayerLattice::fit_thickness(0.0, nz as Real, &params);
+            prop_assert_eq!(lattice, want);
+            let z0 = f.grid().origin().z;
+            for p in plan.paths.iter().chain(&plan.streamlines) {
+                for q in p {
+                    let k = lattice.index(q.z - z0);
+                    prop_assert_eq!(q.z, lattice.level(k) + z0);
+                }
+            }
+            let s = min_spacing(&plan.paths);
+            prop_assert!(s >= params.d_term_planned() - 1e-9, "spacing {s}");
+            prop_assert_eq!(&crate::plan::plan(&f.flipped(), &params).paths, &plan.paths);
+            let moved = f.translated_to(f.grid().origin() + Vec3::new(shift, -shift, 2.0 * shift)).unwrap();
+            let offset = moved.grid().origin() - f.grid().origin();
+            let m = crate::plan::plan(&moved, &params);
+            prop_assert_eq!(m.paths.len(), plan.paths.len());
+            for (p, q) in plan.paths.iter().zip(&m.paths) {
+                prop_assert_eq!(p.len(), q.len());
+                for (x, y) in p.iter().zip(q) {
+                    prop_assert!((*x + offset - *y).length() < 1e-9);
+                }
+            }
         }
     }
 }

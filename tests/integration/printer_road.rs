@@ -5,23 +5,6 @@
 //! changes (the golden tests pin that).
 
 use crate::harness::proc::{assert_bad_input, text, vdpg};
-use std::path::Path;
-
-/// generic-175-04 with a 300 × 300 mm bed, written into `dir`: the 240 mm
-/// MBB does not fit the built-in profile's 220 mm bed.
-fn big_bed_04(dir: &Path) -> String {
-    let text = vdpg::printer::BUILTIN_PRINTERS
-        .iter()
-        .find(|(n, _)| *n == "generic-175-04")
-        .unwrap()
-        .1;
-    let changed = text
-        .replace("bed_x = 220.0", "bed_x = 300.0")
-        .replace("bed_y = 220.0", "bed_y = 300.0");
-    assert_ne!(changed, text);
-    std::fs::write(dir.join("big04.toml"), changed).unwrap();
-    "big04.toml".to_owned()
-}
 
 /// The values of `;WIDTH:` and `;HEIGHT:` comments, each distinct once.
 fn widths_and_heights(gcode: &str) -> (Vec<String>, Vec<String>) {
@@ -41,7 +24,8 @@ fn widths_and_heights(gcode: &str) -> (Vec<String>, Vec<String>) {
 #[test]
 fn a_04_nozzle_prints_the_mbb_with_a_035_road() {
     let dir = scratch!();
-    let profile = big_bed_04(&dir);
+    // The stock 220 × 220 bed: the 240 mm beam goes on turned.
+    let profile = "generic-175-04".to_owned();
     let out = vdpg(
         &dir,
         &[
@@ -61,17 +45,22 @@ fn a_04_nozzle_prints_the_mbb_with_a_035_road() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains(
-            "road from printer big04.toml (nozzle 0.4 mm): d_sep 0.35, d_term 0.2, \
+            "road from printer generic-175-04 (nozzle 0.4 mm): d_sep 0.35, d_term 0.2, \
              seed_clearance 0.2, d_lin 0.1 mm"
         ),
         "{err}"
     );
     let gcode = std::fs::read_to_string(dir.join("f.gcode")).unwrap();
+    let placement = vdpg::gcode::emit::read_placement(&gcode).unwrap();
+    assert_eq!(
+        placement.rotation_deg, 45.0,
+        "turned diagonally onto the bed"
+    );
     let (w, h) = widths_and_heights(&gcode);
     assert_eq!(w, ["0.350"]);
     // Target 0.35·sin 60° = 0.3031 (0.758 of the bore), fitted to the
-    // 4 mm part: 13 layers of 0.308.
-    assert_eq!(h, ["0.308"]);
+    // 4 mm part: 14 layers of 0.286, none taller than the target.
+    assert_eq!(h, ["0.286"]);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
     assert_eq!(s["road"]["from"], "printer");

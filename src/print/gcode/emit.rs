@@ -16,15 +16,21 @@
 //!    of road `A / (π d²/4) · multiplier`. Refused when `h` exceeds the
 //!    nozzle bore, `w` exceeds twice the bore or `h > w`
 //!    ([`PrinterProfile::check_road`], which `vdpg plan` asks before planning).
-//! 3. **Placement** — the plan is translated, never scaled or rotated: the
-//!    XY centre of its bounding box goes to the bed centre, and the lowest
-//!    layer's road centres go to `h/2` above the bed. G-code `Z` is the
-//!    nozzle tip, which sits on the road's top, so layer `k` is written at
-//!    `Z = (z_k − z_0) + h`. The translation is reported
-//!    ([`EmitReport::offset`], machine = plan + offset) and written into
-//!    the file as `;vdpg:offset X.. Y.. Z..` so readers can undo it
-//!    ([`read_offset`]). Every road (± `w/2`) and every lifted travel must
-//!    lie inside `0..bed_x`, `0..bed_y`, `0..max_z`, or the emitter refuses
+//! 3. **Placement** — the plan is translated, never scaled: the XY centre
+//!    of its bounding box goes to the bed centre, and the lowest layer's
+//!    road centres go to `h/2` above the bed. G-code `Z` is the nozzle tip,
+//!    which sits on the road's top, so layer `k` is written at
+//!    `Z = (z_k − z_0) + h`. A part that does not fit the bed as it lies is
+//!    turned about Z first, by the angle (half-degree steps, the smallest
+//!    on a tie) that leaves the widest margin — a 240 mm beam goes
+//!    diagonally onto a 220 mm bed; turning a whole planar part changes
+//!    nothing about its roads. The placement is reported
+//!    ([`EmitReport::offset`], [`EmitReport::rotation_deg`]; machine =
+//!    R·plan + offset) and written into the file as
+//!    `;vdpg:offset X.. Y.. Z..` (plus ` A<degrees>` when turned) so
+//!    readers can undo it ([`read_placement`], [`read_offset`]). Every
+//!    road (± `w/2`) and every lifted travel must lie inside `0..bed_x`,
+//!    `0..bed_y`, `0..max_z`, or the emitter refuses
 //!    ([`EmitError::OutsideBuildVolume`]).
 //! 4. **Feeds** — print feed `min(speed.print, max_volumetric_flow / A)`,
 //!    the first layer at `min(speed.first_layer, …)`.
@@ -162,8 +168,11 @@ pub struct EmitReport {
     pub layers: usize,
     /// Paths written (paths with fewer than two points are skipped).
     pub paths: usize,
-    /// Machine = plan + offset (mm).
+    /// Machine = R(rotation)·plan + offset (mm).
     pub offset: Vec3,
+    /// Turn about Z (degrees, counter-clockwise) the part was placed with:
+    /// 0 unless it fits the bed only turned.
+    pub rotation_deg: Real,
     /// Travel of the print order (plan coordinates; translation does not
     /// change it).
     pub travel: Travel,
@@ -321,12 +330,39 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
     let print_feed = p.speed.print.min(flow_feed);
     let first_feed = p.speed.first_layer.min(flow_feed);
 
-    // Placement.
-    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
-    for o in ordering.sequence() {
-        for q in &paths[o.index] {
-            lo = lo.min(*q);
-            hi = hi.max(*q);
+    // Placement: turned about Z only if the part does not fit as it is.
+    let bounds = |turn: Turn| {
+        let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+        for o in ordering.sequence() {
+            for &q in &paths[o.index] {
+                let q = turn.apply(q);
+                lo = lo.min(q);
+                hi = hi.max(q);
+            }
+        }
+        (lo, hi)
+    };
+    let fits = |(lo, hi): (Vec3, Vec3)| {
+        let margin_x = m.bed_x - (hi.x - lo.x + w);
+        let margin_y = m.bed_y - (hi.y - lo.y + w);
+        (margin_x >= 0.0 && margin_y >= 0.0).then_some(margin_x.min(margin_y))
+    };
+    let mut turn = Turn::NONE;
+    let (mut lo, mut hi) = bounds(turn);
+    if fits((lo, hi)).is_none() {
+        // Half-degree steps over a half turn (a turn by 180° more is the
+        // same footprint): the angle with the widest margin.
+        let best = (1..360)
+            .map(|k| Turn::degrees(k as Real * 0.5))
+            .filter_map(|t| fits(bounds(t)).map(|margin| (t, margin)))
+            // The smallest such angle on a tie.
+            .fold(None, |best: Option<(Turn, Real)>, c| match best {
+                Some(b) if b.1 >= c.1 - 1e-6 => Some(b),
+                _ => Some(c),
+            });
+        if let Some((t, _)) = best {
+            turn = t;
+            (lo, hi) = bounds(t);
         }
     }
     let z0 = ordering.layers[0].z;
@@ -365,7 +401,10 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
             .paths
             .iter()
             .map(|o| {
-                let mut pts: Vec<Vec3> = paths[o.index].iter().map(|&q| q + offset).collect();
+                let mut pts: Vec<Vec3> = paths[o.index]
+                    .iter()
+                    .map(|&q| turn.apply(q) + offset)
+                    .collect();
                 if o.reversed {
                     pts.reverse();
                 }
@@ -388,6 +427,7 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
         print_feed,
         first_feed,
         offset,
+        turn,
     };
     let (_, dry) = ctx.render(None);
     let (text, run) = ctx.render(Some(dry.time));
@@ -395,6 +435,7 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
         layers: layers.len(),
         paths: layers.iter().map(|l| l.1.len()).sum(),
         offset,
+        rotation_deg: turn.deg,
         travel: ordering.travel,
         input_travel: ordering.input_travel,
         greedy_travel: ordering.greedy_travel,
@@ -465,13 +506,58 @@ fn guard_output(
     Ok(())
 }
 
+/// How [`emit`] placed a plan on the bed, as its file says: machine =
+/// R(`rotation_deg` about Z)·plan + `offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    /// Translation (mm).
+    pub offset: Vec3,
+    /// Turn about Z (degrees, counter-clockwise); 0 for most parts.
+    pub rotation_deg: Real,
+}
+
+impl Placement {
+    /// The plan point of machine point `q`.
+    pub fn undo(&self, q: Vec3) -> Vec3 {
+        let p = q - self.offset;
+        if self.rotation_deg == 0.0 {
+            return p;
+        }
+        Turn::degrees(-self.rotation_deg).apply(p)
+    }
+}
+
+/// The placement written by [`emit`] (`;vdpg:offset X.. Y.. Z.. [A..]`), if
+/// `text` has one.
+pub fn read_placement(text: &str) -> Option<Placement> {
+    let offset = read_offset(text)?;
+    let line = text
+        .lines()
+        .take(200)
+        .find_map(|l| l.trim().strip_prefix(OFFSET_TAG))?;
+    let line = line.split(';').next().unwrap_or("");
+    let mut rotation_deg = 0.0;
+    for word in line.split_whitespace() {
+        if let Some(num) = word.strip_prefix('A') {
+            rotation_deg = num.parse::<Real>().ok().filter(|x| x.is_finite())?;
+        }
+    }
+    Some(Placement {
+        offset,
+        rotation_deg,
+    })
+}
+
 /// The placement offset written by [`emit`] (`;vdpg:offset X.. Y.. Z..`),
-/// if `text` has one: machine = plan + offset.
+/// if `text` has one: machine = plan + offset (for a part placed turned,
+/// [`read_placement`] has the turn too).
 pub fn read_offset(text: &str) -> Option<Vec3> {
     let line = text
         .lines()
         .take(200)
         .find_map(|l| l.trim().strip_prefix(OFFSET_TAG))?;
+    // Words up to the line's own comment.
+    let line = line.split(';').next().unwrap_or("");
     let mut v = [None; 3];
     for word in line.split_whitespace() {
         let (axis, num) = word.split_at_checked(1)?;
@@ -566,6 +652,41 @@ struct Ctx<'a> {
     print_feed: Real,
     first_feed: Real,
     offset: Vec3,
+    turn: Turn,
+}
+
+/// A turn about the Z axis (counter-clockwise seen from above).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Turn {
+    deg: Real,
+    cos: Real,
+    sin: Real,
+}
+
+impl Turn {
+    /// No turn: points stay bit for bit.
+    const NONE: Turn = Turn {
+        deg: 0.0,
+        cos: 1.0,
+        sin: 0.0,
+    };
+
+    fn degrees(deg: Real) -> Self {
+        let (sin, cos) = deg.to_radians().sin_cos();
+        Turn { deg, cos, sin }
+    }
+
+    #[inline]
+    fn apply(&self, q: Vec3) -> Vec3 {
+        if self.deg == 0.0 {
+            return q;
+        }
+        Vec3::new(
+            self.cos * q.x - self.sin * q.y,
+            self.sin * q.x + self.cos * q.y,
+            q.z,
+        )
+    }
 }
 
 /// Counters of one rendering.
@@ -600,11 +721,20 @@ impl Ctx<'_> {
         // Writing into a String cannot fail.
         let _ = writeln!(out, "; generated by vdpg {}", env!("CARGO_PKG_VERSION"));
         let _ = writeln!(out, "; printer profile: {}", p.name);
-        let _ = writeln!(
-            out,
-            "{OFFSET_TAG} X{:.6} Y{:.6} Z{:.6} ; machine = plan + offset (mm)",
-            self.offset.x, self.offset.y, self.offset.z
-        );
+        if self.turn.deg == 0.0 {
+            let _ = writeln!(
+                out,
+                "{OFFSET_TAG} X{:.6} Y{:.6} Z{:.6} ; machine = plan + offset (mm)",
+                self.offset.x, self.offset.y, self.offset.z
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "{OFFSET_TAG} X{:.6} Y{:.6} Z{:.6} A{} ; machine = plan turned by A degrees \
+                 (counter-clockwise from above) + offset (mm): the part fits the bed only turned",
+                self.offset.x, self.offset.y, self.offset.z, self.turn.deg
+            );
+        }
         let _ = writeln!(
             out,
             "; road width {:.4} mm, layer height {:.4} mm, {:.5} mm E per mm, {} layers",

@@ -305,10 +305,10 @@ fn demo(args: &DemoArgs, prefix: &str, params: &PlanParams) -> Result<()> {
     let mut paths = vdpg::gcode::read_toolpath(&text)
         .context("reading back the streamed G-code")?
         .paths;
-    if let Some(off) = emit::read_offset(&text) {
+    if let Some(pl) = emit::read_placement(&text) {
         for p in &mut paths {
             for q in p.iter_mut() {
-                *q -= off;
+                *q = pl.undo(*q);
             }
         }
     }

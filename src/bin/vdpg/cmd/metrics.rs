@@ -57,26 +57,36 @@ pub(crate) fn run(args: MetricsArgs) -> Result<(), Failure> {
         toolpath = Some(tp);
         // Files vdpg wrote say where they placed the plan: undo it, so the
         // paths meet the field again.
-        let offset = match args.offset.as_deref() {
-            None => emit::read_offset(&text),
-            Some("fit") => Some(
+        let shift = |offset| emit::Placement {
+            offset,
+            rotation_deg: 0.0,
+        };
+        let placement = match args.offset.as_deref() {
+            None => emit::read_placement(&text),
+            Some("fit") => Some(shift(
                 vdpg::gcode::fit_offset(&loaded.field, &paths)
                     .ok_or_else(|| anyhow!("--offset fit: the G-code extrudes nothing"))
                     .code(EXIT_INPUT)?,
-            ),
-            Some(xyz) => Some(parse_offset(xyz).code(EXIT_INPUT)?),
+            )),
+            Some(xyz) => Some(shift(parse_offset(xyz).code(EXIT_INPUT)?)),
         };
-        match offset {
-            Some(off) => {
+        match placement {
+            Some(pl) => {
                 if !args.json {
+                    let off = pl.offset;
+                    let turn = if pl.rotation_deg == 0.0 {
+                        String::new()
+                    } else {
+                        format!(", turned {}° about Z", pl.rotation_deg)
+                    };
                     println!(
-                        "(undoing the bed placement: offset {:.3} {:.3} {:.3} mm)",
+                        "(undoing the bed placement: offset {:.3} {:.3} {:.3} mm{turn})",
                         off.x, off.y, off.z
                     );
                 }
                 paths
                     .into_iter()
-                    .map(|p| p.into_iter().map(|q| q - off).collect())
+                    .map(|p| p.into_iter().map(|q| pl.undo(q)).collect())
                     .collect()
             }
             None => paths,

@@ -251,7 +251,8 @@ fn refusals_say_why() {
         "{msg}"
     );
 
-    let long = vec![vec![v(0.0, 0.0, 0.0), v(400.0, 0.0, 0.0)]];
+    // 450 mm: longer than the 300 mm bed's diagonal, so no turn fits it.
+    let long = vec![vec![v(0.0, 0.0, 0.0), v(450.0, 0.0, 0.0)]];
     let e = emit(&long, &opts(&p)).unwrap_err();
     assert!(
         matches!(e, EmitError::OutsideBuildVolume { axis: 'X', .. }),
@@ -389,4 +390,59 @@ fn layer_heights_quantise_to_whole_nanometres() {
     }
     assert_eq!((layer_height_nm(f64::NAN), layer_height_nm(-1.0)), (0, 0));
     assert_eq!(layer_height_nm(1e9), u32::MAX);
+}
+
+#[test]
+fn a_part_longer_than_the_bed_is_turned_to_fit_and_read_back() {
+    let p = profile();
+    let (bx, by) = (p.machine.bed_x, p.machine.bed_y);
+    // Roads 1.1 × the bed long, 1 mm apart over 5 mm: only a turn fits.
+    let len = 1.1 * bx;
+    let paths: Vec<Vec<Vec3>> = (0..6)
+        .map(|k| {
+            vec![
+                v(0.0, k as Real, 0.3),
+                v(len / 2.0, k as Real, 0.3),
+                v(len, k as Real, 0.3),
+            ]
+        })
+        .collect();
+    let out = emit(&paths, &opts(&p)).unwrap();
+    let r = &out.report;
+    assert!(
+        r.rotation_deg > 0.0 && r.rotation_deg < 180.0,
+        "{}",
+        r.rotation_deg
+    );
+    let pl = read_placement(&out.text).unwrap();
+    assert_eq!(pl.rotation_deg, r.rotation_deg);
+    // The file writes the offset to 1e-6 mm.
+    assert!((pl.offset - r.offset).abs().max_element() < 1e-6);
+    // The placed roads lie on the bed, and undo back onto the input.
+    let back = read_toolpath(&out.text).unwrap();
+    assert_eq!(back.paths.len(), 6);
+    for got in &back.paths {
+        for &q in got {
+            assert!(q.x >= 0.0 && q.x <= bx && q.y >= 0.0 && q.y <= by, "{q}");
+        }
+        let plan: Vec<Vec3> = got.iter().map(|&q| pl.undo(q)).collect();
+        let hit = paths.iter().any(|want| {
+            let near = |a: &[Vec3], b: &[Vec3]| {
+                a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (*x - *y).length() < 2e-3)
+            };
+            let rev: Vec<Vec3> = want.iter().rev().copied().collect();
+            near(want, &plan) || near(&rev, &plan)
+        });
+        assert!(hit, "{plan:?}");
+    }
+    // A part that fits as it is keeps the old placement line, no turn.
+    let plain = emit(&sample(), &opts(&p)).unwrap();
+    assert_eq!(plain.report.rotation_deg, 0.0);
+    assert_eq!(read_placement(&plain.text).unwrap().rotation_deg, 0.0);
+    // One that fits no way is refused as before.
+    let huge: Vec<Vec<Vec3>> = vec![vec![v(0.0, 0.0, 0.3), v(2.0 * bx, 0.0, 0.3)]];
+    assert!(matches!(
+        emit(&huge, &opts(&p)),
+        Err(EmitError::OutsideBuildVolume { .. })
+    ));
 }
