@@ -86,10 +86,10 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
     assert!((base_err - 45.0).abs() < 0.5, "{base_err}");
     let plan_err = summary["metrics"]["alignment_error_deg"].as_f64().unwrap();
     assert!(plan_err < 1.0, "{plan_err}");
-    // Roads in a layer are one road width (0.7) apart, layers 0.667 (the
-    // 2 mm block's lattice: three layers).
+    // Roads in a layer are one road width (0.7) apart, layers 0.5 (the
+    // 2 mm block's lattice: four layers, none taller than 0.606).
     let spacing = m["min_spacing"].as_f64().unwrap();
-    assert!((spacing - 0.667).abs() < 1e-3, "{spacing}");
+    assert!((spacing - 0.5).abs() < 1e-3, "{spacing}");
 
     // The baseline G-code reads back into its roads, one path each.
     let back = vdpg::gcode::read_toolpath(&base).unwrap();
