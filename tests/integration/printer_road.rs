@@ -68,6 +68,31 @@ fn a_04_nozzle_prints_the_mbb_with_a_035_road() {
     assert_eq!(s["road"]["explicit"], serde_json::json!([]));
     assert_eq!(s["plan"]["d_sep"], 0.35);
     assert_eq!(s["plan"]["d_step"], 1.0, "d_step keeps its default");
+
+    // `vdpg metrics --printer` judges the file with the same road: the
+    // turn undone, spacing at or above the 0.2 mm d_term in the G-code.
+    let out = vdpg(
+        &dir,
+        &[
+            "metrics",
+            "--case",
+            "mbb",
+            "--gcode",
+            "f.gcode",
+            "--printer",
+            &profile,
+            "--json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let m: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let spacing = m["min_spacing"].as_f64().unwrap();
+    assert!((0.2..0.25).contains(&spacing), "{spacing}");
+    let align = m["alignment_error_deg"].as_f64().unwrap();
+    assert!(
+        align < 6.0,
+        "the field and the turned-back roads agree: {align}"
+    );
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use crate::args::FieldArgs;
 use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT};
-use crate::files::load;
+use crate::files::{load_for, Printer};
 use crate::report::print_metrics;
 use anyhow::{anyhow, Context};
 use clap::Args;
@@ -33,11 +33,17 @@ pub(crate) struct MetricsArgs {
     /// Print the figures as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// The printer the plan or G-code was made for: its nozzle sets the
+    /// road the figures are measured with (d_sep, d_term, seed_clearance,
+    /// d_lin, as `vdpg plan --printer` derives them; `--set` keys win).
+    #[arg(long, value_name = "PROFILE")]
+    printer: Option<String>,
 }
 
 /// `vdpg metrics`.
 pub(crate) fn run(args: MetricsArgs) -> Result<(), Failure> {
-    let loaded = load(&args.input).code(EXIT_INPUT)?;
+    let printer = Printer::of(args.printer.as_deref()).code(EXIT_INPUT)?;
+    let loaded = load_for(&args.input, &printer).code(EXIT_INPUT)?;
     let mut toolpath = None;
     let paths = if let Some(p) = &args.paths {
         let text = std::fs::read_to_string(p)
