@@ -137,7 +137,7 @@ class SegmentHeader(ctypes.Structure):
         ("field_generation", ctypes.c_uint64),
         ("path_id", ctypes.c_uint64),
         ("layer", ctypes.c_uint32),
-        # The plan's layer height in nanometres; 0: no layer lattice.
+        # The plan's layer height in nanometres; 0: no plan yet.
         ("layer_height_nm", ctypes.c_uint32),
         ("daemon_id", ctypes.c_uint64),
     ]

@@ -99,7 +99,7 @@ typedef struct vdpg_SegmentHeader {
     uint64_t field_generation;
     uint64_t path_id;          /* path count for VDPG_OP_GENERATION_COMPLETE */
     uint32_t layer;
-    uint32_t layer_height_nm;  /* the plan's layer height (nm); 0: no layer lattice */
+    uint32_t layer_height_nm;  /* the plan's layer height (nm); 0: no plan yet */
     uint64_t daemon_id;        /* never 0 */
 } vdpg_SegmentHeader;
 

@@ -48,8 +48,8 @@ pub struct Commit {
     pub field_id: u64,
     /// The field generation it was planned from.
     pub field_generation: u64,
-    /// The plan's layer height (nm) from its `generation complete`; 0 for
-    /// a plan without a layer lattice. The streamer's emitter uses it, so
+    /// The plan's layer height (nm) from its `generation complete` (0 from
+    /// a daemon that has not planned). The streamer's emitter uses it, so
     /// its G-code equals the planner's.
     pub layer_height_nm: u32,
     /// The paths in plan order.

@@ -36,7 +36,7 @@ pub struct PlanRef {
     /// [`SegmentHeader::field_generation`].
     pub field_generation: u64,
     /// [`SegmentHeader::layer_height_nm`]: the plan's layer height (nm),
-    /// 0 for a plan without a layer lattice.
+    /// 0 before any plan.
     pub layer_height_nm: u32,
 }
 
@@ -255,7 +255,7 @@ mod tests {
             let payload: &[Point] = if h.op == OP_PATH_ADDED { &points } else { &[] };
             validate_segment(&h, payload).expect("a valid header");
         }
-        // A volumetric plan: no lattice, height 0.
+        // Height 0 (no plan yet) is carried as any other.
         let h = s.next_segment(
             OP_PATH_ADDED,
             4,

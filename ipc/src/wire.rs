@@ -127,9 +127,10 @@ pub struct SegmentHeader {
     pub path_id: u64,
     /// Layer index of the path (0 for a non-planar path or no path).
     pub layer: u32,
-    /// The plan's layer height in nanometres (the planner quantises it to
-    /// whole micrometres, so this is exact); 0 when the plan has no layer
-    /// lattice (a volumetric plan). Every [`OP_PATH_ADDED`] and the
+    /// The layer height the plan is printed with, in nanometres: its layer
+    /// lattice's (whole micrometres, so exact) or, for a volumetric plan,
+    /// `d_sep·sin 60°` rounded; 0 only before the daemon's first plan.
+    /// Every [`OP_PATH_ADDED`] and the
     /// [`OP_GENERATION_COMPLETE`] of one plan generation carry the same
     /// value; receivers ignore it on the other operations.
     pub layer_height_nm: u32,

@@ -257,8 +257,7 @@ impl Planner {
     }
 
     /// The published plan's layer height in nanometres
-    /// (`SegmentHeader::layer_height_nm`): 0 before the first plan or for
-    /// a plan without a layer lattice.
+    /// (`SegmentHeader::layer_height_nm`): 0 before the first plan.
     pub(crate) fn layer_height_nm(&self) -> u32 {
         self.layer_height_nm
     }
