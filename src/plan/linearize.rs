@@ -25,6 +25,7 @@
 //! pieces (two distinct paths) they would be closer than `d_term`.
 
 use crate::geometry::point_segment_distance_sq;
+use crate::place::arc_gap;
 use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
 use crate::{DepositionPath, Real, Vec3};
 
@@ -356,14 +357,6 @@ fn chord_arcs(line: &[Vec3], arc: &[Real], f: &Frozen) -> Option<Vec<Real>> {
         out.push(arc[i]);
     }
     Some(out)
-}
-
-/// Smallest gap between arc intervals `[a0, a1]` and `[b0, b1]`.
-#[inline]
-fn arc_gap(a0: Real, a1: Real, b0: Real, b1: Real) -> Real {
-    let (alo, ahi) = (a0.min(a1), a0.max(a1));
-    let (blo, bhi) = (b0.min(b1), b0.max(b1));
-    (blo - ahi).max(alo - bhi).max(0.0)
 }
 
 fn record_arc(a: Vec3, b: Vec3, path: usize, arc_a: Real, arc_b: Real) -> SegmentRecord {

@@ -258,7 +258,7 @@ impl PlacementStats {
 /// Smallest gap between arc-length intervals `[a0, a1]` and `[b0, b1]`
 /// (either may be reversed).
 #[inline]
-fn arc_gap(a0: Real, a1: Real, b0: Real, b1: Real) -> Real {
+pub(crate) fn arc_gap(a0: Real, a1: Real, b0: Real, b1: Real) -> Real {
     let (alo, ahi) = (a0.min(a1), a0.max(a1));
     let (blo, bhi) = (b0.min(b1), b0.max(b1));
     (blo - ahi).max(alo - bhi).max(0.0)
