@@ -115,15 +115,29 @@ pub fn tilt(field: &OrientationField) -> Tilt {
     }
 }
 
+/// The lattice `field` is planned on, or `None` when it is planned
+/// volumetrically: [`layout`]'s decision without projecting the field.
+pub fn lattice(field: &OrientationField, params: &PlanParams) -> Option<LayerLattice> {
+    lattice_for_tilt(field, params, tilt(field))
+}
+
+fn lattice_for_tilt(
+    field: &OrientationField,
+    params: &PlanParams,
+    t: Tilt,
+) -> Option<LayerLattice> {
+    (params.layered() && t.max_deg <= params.max_layer_tilt())
+        .then(|| LayerLattice::fit(field, params))
+}
+
 /// Decides how `field` is planned and returns the field the planner
 /// follows: `field` itself when it is planned volumetrically or is exactly
 /// planar, else its orientations projected onto the layer plane.
 pub fn layout(field: &OrientationField, params: &PlanParams) -> (Layout, Option<OrientationField>) {
     let t = tilt(field);
-    if !params.layered() || t.max_deg > params.max_layer_tilt() {
+    let Some(lattice) = lattice_for_tilt(field, params, t) else {
         return (Layout::Volumetric { tilt: t }, None);
-    }
-    let lattice = LayerLattice::fit(field, params);
+    };
     let projected = (t.max_deg > 0.0).then(|| project(field));
     (Layout::Layered { lattice, tilt: t }, projected)
 }
@@ -256,30 +270,13 @@ impl LayerLattice {
             .map(move |k| Vec3::new(c.x, c.y, self.level(k)))
     }
 
-    /// Element-centre seeds of the lattice: for every solid element, its
-    /// centre in X and Y on every layer whose road centres cross it, in
-    /// canonical order (z, then y, then x).
+    /// Element-centre seeds of the lattice: [`Self::element_seeds`] of
+    /// every element (the placement sorts seeds canonically, so their order
+    /// here does not matter).
     pub fn seeds(&self, field: &OrientationField) -> Vec<Vec3> {
-        let grid = field.grid();
-        let e = grid.element_size();
-        let [nx, ny, nz] = grid.dims();
-        let mut out = Vec::new();
-        for iz in 0..nz {
-            let layers: Vec<usize> = self
-                .levels_in(iz as Real * e, (iz + 1) as Real * e)
-                .collect();
-            for &k in &layers {
-                for iy in 0..ny {
-                    for ix in 0..nx {
-                        if field.is_solid(grid.element_index(ix, iy, iz)) {
-                            let c = grid.element_center_local([ix, iy, iz]);
-                            out.push(Vec3::new(c.x, c.y, self.level(k)));
-                        }
-                    }
-                }
-            }
-        }
-        out
+        (0..field.grid().element_count())
+            .flat_map(|e| self.element_seeds(field, e))
+            .collect()
     }
 }
 

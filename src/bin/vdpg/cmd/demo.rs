@@ -318,10 +318,7 @@ fn demo(args: &DemoArgs, prefix: &str, params: &PlanParams) -> Result<()> {
             paths.len()
         )),
         road_width: params.d_sep(),
-        layer_height: vdpg::layers::layout(&f, params)
-            .0
-            .lattice()
-            .map_or(params.layer_height(), |l| l.height),
+        layer_height: vdpg::layers::lattice(&f, params).map_or(params.layer_height(), |l| l.height),
         ..Default::default()
     };
     write_atomic(&svg, preview::svg(&f, &paths, &opts).as_bytes())?;

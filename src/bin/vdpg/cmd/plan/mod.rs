@@ -161,8 +161,7 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     // A G-code the emitter would refuse is refused before planning.
     if args.output.is_some() || args.baseline_gcode.is_some() {
         // The height the plan will have: its layer lattice's.
-        let (layout, _) = vdpg::layers::layout(field, params);
-        let h = layout.lattice().map_or(params.layer_height(), |l| l.height);
+        let h = vdpg::layers::lattice(field, params).map_or(params.layer_height(), |l| l.height);
         check_road(params, h, &printer.profile).code(EXIT_INPUT)?;
     }
     let printer = printer.profile;
