@@ -98,6 +98,27 @@ struct SegmentHeaderV3 {
     daemon_id: u64,
 }
 
+/// Opening `service` from `old` with payload `[P]` and user header `H`
+/// (another version's types) is refused as `IncompatibleTypes`.
+fn assert_open_refused<P, H>(old: &Endpoint, service: &str, what: &str)
+where
+    P: std::fmt::Debug + Copy + ZeroCopySend + 'static,
+    H: std::fmt::Debug + Copy + ZeroCopySend + 'static,
+{
+    let name = ServiceName::new(service).unwrap();
+    let r = old
+        .node()
+        .service_builder(&name)
+        .publish_subscribe::<[P]>()
+        .user_header::<H>()
+        .open();
+    assert!(
+        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
+        "{what} opened: {:?}",
+        r.err()
+    );
+}
+
 #[test]
 fn a_version_3_streamer_cannot_open_the_current_segment_service() {
     assert_eq!(
@@ -109,17 +130,10 @@ fn a_version_3_streamer_cannot_open_the_current_segment_service() {
     let daemon = Endpoint::open(p, "current-daemon").unwrap();
     let _segments = daemon.segment_publisher(&Default::default()).unwrap();
     let old = Endpoint::open(p, "v3-streamer").unwrap();
-    let name = ServiceName::new(&old.names().segments()).unwrap();
-    let r = old
-        .node()
-        .service_builder(&name)
-        .publish_subscribe::<[PointV3]>()
-        .user_header::<SegmentHeaderV3>()
-        .open();
-    assert!(
-        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
-        "v3 segment service opened: {:?}",
-        r.err()
+    assert_open_refused::<PointV3, SegmentHeaderV3>(
+        &old,
+        &old.names().segments(),
+        "v3 segment service",
     );
 }
 
@@ -132,31 +146,18 @@ fn a_version_1_producer_cannot_open_the_current_block_or_segment_service() {
     let _segments = daemon.segment_publisher(&Default::default()).unwrap();
 
     let old = Endpoint::open(p, "v1-peer").unwrap();
-    let name = ServiceName::new(&old.names().field()).unwrap();
-    let r = old
-        .node()
-        .service_builder(&name)
-        .publish_subscribe::<[CellV1]>()
-        .user_header::<FieldBlockHeaderV1>()
-        .open();
-    assert!(
-        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
-        "v1 field service opened: {:?}",
-        r.err()
+    assert_open_refused::<CellV1, FieldBlockHeaderV1>(
+        &old,
+        &old.names().field(),
+        "v1 field service",
     );
-    let name = ServiceName::new(&old.names().segments()).unwrap();
-    let r = old
-        .node()
-        .service_builder(&name)
-        .publish_subscribe::<[PointV1]>()
-        .user_header::<SegmentHeaderV1>()
-        .open();
-    assert!(
-        matches!(r, Err(PublishSubscribeOpenError::IncompatibleTypes)),
-        "v1 segment service opened: {:?}",
-        r.err()
+    assert_open_refused::<PointV1, SegmentHeaderV1>(
+        &old,
+        &old.names().segments(),
+        "v1 segment service",
     );
     // open_or_create is refused too (the service exists with other types).
+    let name = ServiceName::new(&old.names().segments()).unwrap();
     let r = old
         .node()
         .service_builder(&name)
