@@ -23,8 +23,10 @@
 //!
 //! For every segment, the exact segment-to-segment distance
 //! ([`crate::geometry::segment_segment_distance_sq`]) to the nearest segment
-//! of **another** path, considering only neighbours at most
-//! `spacing_radius` away. Segments with no such neighbour are excluded (they
+//! of **another** path — or of its own path more than `π·spacing_radius`
+//! away along it (a linked road's zig-zag legs, a slicer's connected
+//! infill: parts of one road that lie side by side) — considering only
+//! neighbours at most `spacing_radius` away. Segments with no such neighbour are excluded (they
 //! are not "infinitely well spaced", they are simply not measured).
 //! `min_spacing` is the minimum over the measured segments, `p1_spacing` the
 //! 1st percentile by the nearest-rank rule: sort the `n` measured values
@@ -671,6 +673,8 @@ struct Seg {
     len: Real,
     inv_len_sq: Real,
     path: u32,
+    /// Arc length along its path at `a` (and `a` + `len` at `b`).
+    arc: Real,
     /// First segment of its path: `a` is a path end.
     start: bool,
     /// Direction of the path's next segment, if any: there is a joint at
@@ -699,10 +703,13 @@ impl Prepared {
             }
             if let Some(&start) = pts.first() {
                 let mut last = start;
+                let mut kept = 0.0;
                 for &q in &pts[1..] {
                     let ab = q - last;
                     let len = ab.length();
                     if len >= MIN_SEGMENT_LENGTH {
+                        let run = kept;
+                        kept += len;
                         segs.push(Seg {
                             a: last,
                             b: q,
@@ -713,6 +720,7 @@ impl Prepared {
                             // Path indices beyond u32 cannot occur: the
                             // kd-tree limit refuses that many segments first.
                             path: pi as u32,
+                            arc: run,
                             start: false,
                             next: None,
                         });

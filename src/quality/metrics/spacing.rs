@@ -1,13 +1,54 @@
 //! Spacing: per segment, the exact distance to the nearest segment of
-//! another path within the radius (module docs of [`super`], "Spacing").
+//! another path, or of its own path far enough along it, within the radius
+//! (module docs of [`super`], "Spacing").
 
 use super::{CandidateIndex, Seg, Spacing, SpacingSummary};
 use crate::geometry::segment_segment_distance_sq;
 use crate::Real;
 use rayon::prelude::*;
 
+/// A segment is cut into pieces of `spacing_radius / SELF_PIECES` when it
+/// is measured against its own path (see [`far_self_distance_sq`]).
+pub(super) const SELF_PIECES: Real = 16.0;
+
+/// Squared distance between segments `s` and `o` of one path over the
+/// pairs of their points more than `gap` apart along the path (∞ if none).
+/// `s` is cut into pieces no longer than `piece`, and against each the
+/// part of `o` far enough from every point of the piece is measured: a
+/// pair is never counted nearer than `gap`, and pairs between `gap` and
+/// `gap + piece` apart may be missed.
+pub(super) fn far_self_distance_sq(s: &Seg, o: &Seg, gap: Real, piece: Real) -> Real {
+    let after = o.arc >= s.arc + s.len;
+    if !after && o.arc + o.len > s.arc {
+        return Real::INFINITY; // the same segment
+    }
+    let n = (s.len / piece).ceil().max(1.0);
+    let mut best = Real::INFINITY;
+    for k in 0..n as usize {
+        let (t0, t1) = (s.len * k as Real / n, s.len * (k + 1) as Real / n);
+        // Where along `o` (from `o.a`) the far part starts or ends.
+        let (r0, r1) = if after {
+            ((s.arc + t1 + gap - o.arc).max(0.0), o.len)
+        } else {
+            (0.0, (s.arc + t0 - gap - o.arc).min(o.len))
+        };
+        if r1 <= r0 {
+            continue;
+        }
+        let d = segment_segment_distance_sq(
+            s.a + s.u * t0,
+            s.a + s.u * t1,
+            o.a + o.u * r0,
+            o.a + o.u * r1,
+        );
+        best = best.min(d);
+    }
+    best
+}
+
 pub(super) fn spacing_of(segs: &[Seg], index: &CandidateIndex, radius: Real) -> Spacing {
     let radius_sq = radius * radius;
+    let self_gap = std::f64::consts::PI * radius;
     let per_segment: Vec<Option<Real>> = segs
         .par_iter()
         .map(|s| {
@@ -15,11 +56,13 @@ pub(super) fn spacing_of(segs: &[Seg], index: &CandidateIndex, radius: Real) -> 
             let mut best = Real::INFINITY;
             index.candidates(mid, radius + s.len * 0.5, |j| {
                 let o = &segs[j];
-                if o.path != s.path {
-                    let d = segment_segment_distance_sq(s.a, s.b, o.a, o.b);
-                    if d <= radius_sq && d < best {
-                        best = d;
-                    }
+                let d = if o.path != s.path {
+                    segment_segment_distance_sq(s.a, s.b, o.a, o.b)
+                } else {
+                    far_self_distance_sq(s, o, self_gap, radius / SELF_PIECES)
+                };
+                if d <= radius_sq && d < best {
+                    best = d;
                 }
             });
             best.is_finite().then(|| best.sqrt())

@@ -163,7 +163,8 @@ fn parallel_paths_have_exact_spacing() {
 
 #[test]
 fn spacing_of_one_path_is_none() {
-    // A path folding back on itself has no *other* path to be close to.
+    // A path folding back on itself within π·radius of arc has no other
+    // path, nor a far part of its own, to be close to.
     let p = vec![Vec3::ZERO, Vec3::X, Vec3::new(0.0, 0.1, 0.0)];
     let s = spacing(&[p], 1.0).unwrap();
     assert_eq!(
@@ -194,14 +195,64 @@ fn p1_is_the_nearest_rank_percentile() {
     );
 }
 
-/// Every segment against every segment of other paths.
+#[test]
+fn the_legs_of_one_zig_zag_road_count_as_neighbours() {
+    // One road: 5 mm along +x, a 0.5 mm connector, 5 mm back. Its legs are
+    // 0.5 apart; facing points more than π·0.7 = 2.2 mm apart along the road
+    // count, so the legs are measured at 0.5 — the connector is not: its
+    // points are within 2.2 of every leg point closer than 0.7.
+    let u = vec![
+        Vec3::ZERO,
+        Vec3::new(5.0, 0.0, 0.0),
+        Vec3::new(5.0, 0.5, 0.0),
+        Vec3::new(0.0, 0.5, 0.0),
+    ];
+    let s = spacing(std::slice::from_ref(&u), 0.7).unwrap();
+    assert!(
+        (s.summary.min.unwrap() - 0.5).abs() < 1e-12,
+        "{:?}",
+        s.summary
+    );
+    assert_eq!(s.per_segment, vec![Some(0.5), None, Some(0.5)]);
+    // The same in 1 mm segments: every leg segment has a far facing point.
+    let fine: Vec<Vec3> = (0..=5)
+        .map(|k| Vec3::new(k as Real, 0.0, 0.0))
+        .chain((0..=5).rev().map(|k| Vec3::new(k as Real, 0.5, 0.0)))
+        .collect();
+    let s = spacing(&[fine], 0.7).unwrap();
+    assert_eq!(s.summary.measured, 10, "{:?}", s.per_segment);
+    assert_eq!(s.per_segment[5], None);
+    // A tight turn of the same shape, 0.8 mm legs (2.1 mm of road in all),
+    // has no far part at all.
+    let tight = vec![
+        Vec3::ZERO,
+        Vec3::new(0.8, 0.0, 0.0),
+        Vec3::new(0.8, 0.5, 0.0),
+        Vec3::new(0.0, 0.5, 0.0),
+    ];
+    assert_eq!(spacing(&[tight], 0.7).unwrap().summary.measured, 0);
+    assert!((s.summary.min.unwrap() - 0.5).abs() < 1e-12);
+}
+
+/// Every segment against every segment of other paths, and of its own path
+/// more than π·radius along it.
 fn brute_spacing(paths: &[Vec<Vec3>], radius: Real) -> Vec<Option<Real>> {
     let segs = Prepared::new(paths).segs;
     segs.iter()
         .map(|s| {
             segs.iter()
-                .filter(|o| o.path != s.path)
-                .map(|o| segment_segment_distance_sq(s.a, s.b, o.a, o.b))
+                .map(|o| {
+                    if o.path != s.path {
+                        segment_segment_distance_sq(s.a, s.b, o.a, o.b)
+                    } else {
+                        spacing::far_self_distance_sq(
+                            s,
+                            o,
+                            PI * radius,
+                            radius / spacing::SELF_PIECES,
+                        )
+                    }
+                })
                 .filter(|&d| d <= radius * radius)
                 .min_by(Real::total_cmp)
                 .map(Real::sqrt)
