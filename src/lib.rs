@@ -77,7 +77,9 @@ pub mod topopt;
 // the binary, tests, benches and users name.
 pub use format::{fieldio, json as io, snapshot, stl, svg as preview, vtk};
 pub use model::{config, field, geometry, grid, params};
-pub use plan::{integrate, interpolate, layers, linearize, nodes, place, proximity, replan, seed};
+pub use plan::{
+    integrate, interpolate, layers, linearize, link, nodes, place, proximity, replan, seed,
+};
 pub use print::{gcode, host, order, printer};
 pub use quality::{baseline, metrics};
 

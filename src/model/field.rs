@@ -260,14 +260,27 @@ impl OrientationField {
     /// Returns `None` when `p` is not inside the solid at all, and a value
     /// `>= max` when nothing non-solid is within `max`.
     pub fn depth_local(&self, p: Vec3, max: Real) -> Option<Real> {
+        self.depth_within(p, max, false)
+    }
+
+    /// Like [`Self::depth_local`], but in the XY plane only: the distance
+    /// to the nearest non-solid element of `p`'s own element row (the
+    /// depth a road of a layered plan has; its layer lattice keeps it
+    /// from the top and bottom faces).
+    pub fn depth_in_plane_local(&self, p: Vec3, max: Real) -> Option<Real> {
+        self.depth_within(p, max, true)
+    }
+
+    fn depth_within(&self, p: Vec3, max: Real, in_plane: bool) -> Option<Real> {
         let ([cx, cy, cz], _) = self.grid.locate_local(p)?;
         if !self.solid[self.grid.element_index(cx, cy, cz)] {
             return None;
         }
         let e = self.grid.element_size();
         let reach = (max / e).ceil().max(1.0) as isize;
+        let reach_z = if in_plane { 0 } else { reach };
         let mut best_sq = max * max;
-        for dz in -reach..=reach {
+        for dz in -reach_z..=reach_z {
             for dy in -reach..=reach {
                 for dx in -reach..=reach {
                     let (ix, iy, iz) = (cx as isize + dx, cy as isize + dy, cz as isize + dz);
@@ -276,7 +289,10 @@ impl OrientationField {
                     }
                     let lo = Vec3::new(ix as Real, iy as Real, iz as Real) * e;
                     let hi = lo + e;
-                    let d = (lo - p).max(p - hi).max(Vec3::ZERO);
+                    let mut d = (lo - p).max(p - hi).max(Vec3::ZERO);
+                    if in_plane {
+                        d.z = 0.0;
+                    }
                     best_sq = best_sq.min(d.length_squared());
                 }
             }

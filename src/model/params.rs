@@ -87,6 +87,10 @@ pub struct PlanConfig {
     /// Target layer height (mm) the lattice is fitted around; 0 means the
     /// hexagon's row pitch `d_sep·sin 60°`.
     pub layer_height: Real,
+    /// Longest connector that joins two path ends of one layer into one
+    /// road, in road widths (`d_sep`); 0 turns linking off (see
+    /// [`crate::plan::link`]).
+    pub link_reach: Real,
 }
 
 impl Default for PlanConfig {
@@ -98,7 +102,7 @@ impl Default for PlanConfig {
             d_lin: 0.2,
             l_min: 1.0,
             solid_threshold: 0.5,
-            boundary_inset: 0.0,
+            boundary_inset: DEFAULT_BOUNDARY_INSET,
             seed_clearance: 0.4,
             seed_order: SeedOrder::NewestFirst,
             end_refinements: 3,
@@ -108,9 +112,20 @@ impl Default for PlanConfig {
             layered: true,
             max_layer_tilt: 15.0,
             layer_height: 0.0,
+            link_reach: DEFAULT_LINK_REACH,
         }
     }
 }
+
+/// Default of [`PlanConfig::boundary_inset`] (mm): with linking, 0.1 mm
+/// brings the road outside the solid from 5.6 % to 3.5 % and the
+/// over-deposition from +6.7 % to +2.8 % on the MBB case for 1.5 points of
+/// coverage (docs/continuity.md).
+pub const DEFAULT_BOUNDARY_INSET: Real = 0.1;
+
+/// Default of [`PlanConfig::link_reach`] (road widths), chosen from the
+/// measurements in docs/continuity.md.
+pub const DEFAULT_LINK_REACH: Real = 2.0;
 
 /// Nozzle bore (mm) Table 1's road suits: the default printer's
 /// (`crate::printer::DEFAULT_PRINTER`), 0.7 mm roads on 0.606 mm layers.
@@ -286,6 +301,7 @@ impl PlanParams {
             )));
         }
         non_negative("layer_height", cfg.layer_height)?;
+        non_negative("link_reach", cfg.link_reach)?;
         if cfg.layer_height > 0.0 && cfg.layer_height < cfg.d_term + GCODE_SPACING_MARGIN {
             return Err(ParamError::Inconsistent(format!(
                 "layer_height ({}) must be at least d_term ({}) plus the G-code margin \
@@ -403,6 +419,10 @@ impl PlanParams {
     /// Proximity index of the placement loop.
     pub fn proximity(&self) -> ProximityKind {
         self.cfg.proximity
+    }
+    /// Longest connector of linking, in road widths (0: no linking).
+    pub fn link_reach(&self) -> Real {
+        self.cfg.link_reach
     }
     /// Arc length along its own path beyond which a path's earlier part
     /// counts as an obstacle (closed loops): `π·d_term`, half the

@@ -9,6 +9,7 @@ pub mod integrate;
 pub mod interpolate;
 pub mod layers;
 pub mod linearize;
+pub mod link;
 pub mod nodes;
 pub mod place;
 pub mod proximity;
@@ -27,8 +28,15 @@ use crate::{DepositionPath, Vec3};
 pub struct Plan {
     /// Traced streamlines before linearisation (world coordinates).
     pub streamlines: Vec<Vec<Vec3>>,
-    /// Linearised deposition paths, one per streamline, in the same order.
+    /// Linearised streamlines, one per streamline, in the same order.
+    pub pieces: Vec<DepositionPath>,
+    /// The roads printed: the pieces joined end to end by [`link`]'s
+    /// connectors (a piece no connector joins is a road of its own).
     pub paths: Vec<DepositionPath>,
+    /// Per road, the pieces it is made of, in road order.
+    pub parts: Vec<Vec<link::Part>>,
+    /// What linking did.
+    pub link: link::LinkStats,
     /// Counters of the placement run.
     pub stats: PlacementStats,
     /// Layered (with its lattice, local z) or volumetric, and the field's
@@ -86,14 +94,19 @@ pub fn plan_with(
     let (lines, stats) = place(&df, params, lattice, initial, progress);
     let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
     let linear = crate::linearize::linearize(&local, params.d_lin(), params.d_term_planned());
+    let (roads, link) = link::link(&linear, field, lattice, params);
     let world = |v: Vec<Vec<Vec3>>| -> Vec<Vec<Vec3>> {
         v.into_iter()
             .map(|l| l.into_iter().map(|p| grid.to_world(p)).collect())
             .collect()
     };
+    let (parts, road_points) = roads.into_iter().map(|r| (r.parts, r.points)).unzip();
     Plan {
         streamlines: world(local),
-        paths: world(linear),
+        pieces: world(linear),
+        paths: world(road_points),
+        parts,
+        link,
         stats,
         layout,
     }

@@ -97,6 +97,8 @@ pub struct Progress {
 struct Domain<'a> {
     field: &'a OrientationField,
     inset: Real,
+    /// A layered plan: the inset is kept in the layer plane only.
+    planar: bool,
 }
 
 impl Domain<'_> {
@@ -114,12 +116,20 @@ impl Domain<'_> {
         }
         // Fast path: far enough from all faces of its own (solid) element.
         let m = self.inset / grid.element_size();
-        if f.min_element() >= m && f.max_element() <= 1.0 - m {
+        let (lo, hi) = if self.planar {
+            (f.x.min(f.y), f.x.max(f.y))
+        } else {
+            (f.min_element(), f.max_element())
+        };
+        if lo >= m && hi <= 1.0 - m {
             return true;
         }
-        self.field
-            .depth_local(p, self.inset)
-            .is_some_and(|d| d >= self.inset)
+        let depth = if self.planar {
+            self.field.depth_in_plane_local(p, self.inset)
+        } else {
+            self.field.depth_local(p, self.inset)
+        };
+        depth.is_some_and(|d| d >= self.inset)
     }
 }
 
@@ -814,6 +824,7 @@ fn place_with_index<'a, P: SegmentIndex, I: SegmentIndex>(
             domain: Domain {
                 field: df.field(),
                 inset: params.boundary_inset(),
+                planar: layers.is_some(),
             },
             placed,
             exclude: None,

@@ -98,6 +98,7 @@ use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
 use crate::seed::hexagon;
 use crate::{Grid, Real, Vec3};
 use std::cell::RefCell;
+use std::collections::HashMap;
 use thiserror::Error;
 
 /// Default of [`ChangeTolerances::density`]: a solid element's density
@@ -281,6 +282,13 @@ pub enum ReplanError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct PathId(pub u64);
 
+/// Stable id of a linked road ([`crate::link`]) across replans: a road
+/// keeps its id while it is made of the same paths, in the same order and
+/// directions (and so has the same points); any other road gets a new id,
+/// larger than every earlier one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct RoadId(pub u64);
+
 /// Elements of `new` that differ from `old` beyond `tol` (see the
 /// [module docs](self)), ascending. Both fields must be on the same grid.
 pub fn detect_changes(
@@ -385,12 +393,19 @@ pub struct Delta {
     /// Whether the plan was made afresh ([`PlanState::replace`], or the
     /// [`ReplanOptions::full_above`] fallback): every earlier id removed.
     pub full: bool,
+    /// Ids of the removed roads, ascending.
+    pub roads_removed: Vec<RoadId>,
+    /// Ids of the added roads, ascending (all larger than any earlier id).
+    pub roads_added: Vec<RoadId>,
 }
 
 impl Delta {
     /// Whether the plan is unchanged.
     pub fn is_empty(&self) -> bool {
-        self.removed.is_empty() && self.added.is_empty()
+        self.removed.is_empty()
+            && self.added.is_empty()
+            && self.roads_removed.is_empty()
+            && self.roads_added.is_empty()
     }
 }
 
@@ -402,6 +417,15 @@ struct Stored {
     linear: Vec<Vec3>,
     /// Elements within the registration margin of the path.
     elements: Vec<u32>,
+}
+
+/// One linked road (local coordinates).
+#[derive(Debug, Clone)]
+struct LinkedRoad {
+    id: RoadId,
+    /// Its paths in road order, each reversed or not.
+    parts: Vec<(PathId, bool)>,
+    points: Vec<Vec3>,
 }
 
 /// A planned field and its paths, ready for the next generation.
@@ -421,6 +445,10 @@ pub struct PlanState {
     /// Per element, the slots of the paths registered there.
     element_paths: Vec<Vec<u32>>,
     next_id: u64,
+    /// The paths linked into roads, ascending id.
+    roads: Vec<LinkedRoad>,
+    next_road: u64,
+    link: crate::link::LinkStats,
     margin: Real,
     stats: PlacementStats,
     /// Scratch of [`PlanState::elements_near`]: a stamp per element.
@@ -431,11 +459,12 @@ impl PlanState {
     /// Plans `field` in full (the same plan as [`crate::plan::plan`]) and
     /// keeps it for replanning; ids are given in placement order from 0.
     pub fn new(field: OrientationField, params: PlanParams) -> Self {
-        Self::fresh(field, params, 0)
+        Self::fresh(field, params, 0, 0)
     }
 
-    /// Plans `field` in full with ids from `first_id`.
-    fn fresh(field: OrientationField, params: PlanParams, first_id: u64) -> Self {
+    /// Plans `field` in full with path ids from `first_id`, road ids from
+    /// `first_road`.
+    fn fresh(field: OrientationField, params: PlanParams, first_id: u64, first_road: u64) -> Self {
         let (layout, projected) = crate::layers::layout(&field, &params);
         let field = projected.unwrap_or(field);
         let nodes = map_to_nodes(&field);
@@ -450,6 +479,9 @@ impl PlanState {
             free: Vec::new(),
             element_paths: vec![Vec::new(); n],
             next_id: first_id,
+            roads: Vec::new(),
+            next_road: first_road,
+            link: Default::default(),
             margin,
             stats: PlacementStats::default(),
             scratch: RefCell::new((Vec::new(), 0)),
@@ -472,7 +504,60 @@ impl PlanState {
             // Ids run out only after 2^64 paths; such a path is dropped.
             let _ = state.store(s, l);
         }
+        // Road ids run out only after 2^64 roads: the plan keeps its paths
+        // unlinked then.
+        let _ = state.relink();
         state
+    }
+
+    /// Links the paths into roads again (after they changed): a road made
+    /// of the same parts keeps its id, every other gets a new one. Returns
+    /// the removed and the added road ids, ascending.
+    fn relink(&mut self) -> Result<(Vec<RoadId>, Vec<RoadId>), ReplanError> {
+        let mut stored: Vec<&Stored> = self.slots.iter().flatten().collect();
+        stored.sort_unstable_by_key(|s| s.id);
+        let linear: Vec<Vec<Vec3>> = stored.iter().map(|s| s.linear.clone()).collect();
+        let (roads, link) = crate::link::link(
+            &linear,
+            &self.reference,
+            self.layout.lattice(),
+            &self.params,
+        );
+        let mut old: HashMap<Vec<(PathId, bool)>, RoadId> =
+            self.roads.drain(..).map(|r| (r.parts, r.id)).collect();
+        let mut added = Vec::new();
+        let mut next = Vec::with_capacity(roads.len());
+        for r in roads {
+            let parts: Vec<(PathId, bool)> = r
+                .parts
+                .iter()
+                .map(|p| (stored[p.path].id, p.reversed))
+                .collect();
+            let id = match old.remove(&parts) {
+                Some(id) => id,
+                None => {
+                    let id = RoadId(self.next_road);
+                    self.next_road = self
+                        .next_road
+                        .checked_add(1)
+                        .ok_or(ReplanError::IdsExhausted)?;
+                    added.push(id);
+                    id
+                }
+            };
+            next.push(LinkedRoad {
+                id,
+                parts,
+                points: r.points,
+            });
+        }
+        next.sort_unstable_by_key(|r| r.id);
+        self.roads = next;
+        self.link = link;
+        let mut removed: Vec<RoadId> = old.into_values().collect();
+        removed.sort_unstable();
+        added.sort_unstable();
+        Ok((removed, added))
     }
 
     /// Replaces the plan by a full plan of `field`, on any grid (the way to
@@ -481,9 +566,11 @@ impl PlanState {
     /// consumer's ids stay unique.
     pub fn replace(&mut self, field: OrientationField) -> Delta {
         let removed = self.ids();
-        let fresh = Self::fresh(field, self.params.clone(), self.next_id);
+        let roads_removed = self.road_ids();
+        let fresh = Self::fresh(field, self.params.clone(), self.next_id, self.next_road);
         *self = fresh;
         let added = self.ids();
+        let roads_added = self.road_ids();
         let n = self.reference.grid().element_count();
         Delta {
             stats: ReplanStats {
@@ -498,6 +585,8 @@ impl PlanState {
             added,
             placement: self.stats,
             full: true,
+            roads_removed,
+            roads_added,
         }
     }
 
@@ -534,6 +623,25 @@ impl PlanState {
         ids
     }
 
+    /// Ids of all roads, ascending (the order of [`PlanState::plan`]'s
+    /// paths).
+    pub fn road_ids(&self) -> Vec<RoadId> {
+        self.roads.iter().map(|r| r.id).collect()
+    }
+
+    /// The points of road `id` (world coordinates), if it is in the plan.
+    pub fn road(&self, id: RoadId) -> Option<Vec<Vec3>> {
+        let grid = self.reference.grid();
+        let k = self.roads.binary_search_by_key(&id, |r| r.id).ok()?;
+        Some(
+            self.roads[k]
+                .points
+                .iter()
+                .map(|&p| grid.to_world(p))
+                .collect(),
+        )
+    }
+
     /// The streamline and linearised path of `id` (world coordinates), if
     /// it is in the plan.
     pub fn path(&self, id: PathId) -> Option<(Vec<Vec3>, Vec<Vec3>)> {
@@ -551,9 +659,26 @@ impl PlanState {
         let mut stored: Vec<&Stored> = self.slots.iter().flatten().collect();
         stored.sort_unstable_by_key(|s| s.id);
         let w = |v: &[Vec3]| -> Vec<Vec3> { v.iter().map(|&p| grid.to_world(p)).collect() };
+        let index: HashMap<PathId, usize> =
+            stored.iter().enumerate().map(|(k, s)| (s.id, k)).collect();
         Plan {
             streamlines: stored.iter().map(|s| w(&s.streamline)).collect(),
-            paths: stored.iter().map(|s| w(&s.linear)).collect(),
+            pieces: stored.iter().map(|s| w(&s.linear)).collect(),
+            paths: self.roads.iter().map(|r| w(&r.points)).collect(),
+            parts: self
+                .roads
+                .iter()
+                .map(|r| {
+                    r.parts
+                        .iter()
+                        .map(|&(id, reversed)| crate::link::Part {
+                            path: index[&id],
+                            reversed,
+                        })
+                        .collect()
+                })
+                .collect(),
+            link: self.link,
             stats: self.stats,
             layout: self.layout.clone(),
         }
@@ -590,6 +715,8 @@ impl PlanState {
                 stats,
                 placement: PlacementStats::default(),
                 full: false,
+                roads_removed: Vec::new(),
+                roads_added: Vec::new(),
             });
         }
         let solid = self.reference.solid_count().max(field.solid_count()).max(1);
@@ -886,12 +1013,15 @@ impl PlanState {
         }
         stats.added = added.len();
         self.stats = placement;
+        let (roads_removed, roads_added) = self.relink()?;
         Ok(Delta {
             removed: removed_ids,
             added,
             stats,
             placement,
             full: false,
+            roads_removed,
+            roads_added,
         })
     }
 

@@ -84,8 +84,16 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
     let m = &b["metrics"];
     let base_err = m["alignment_error_deg"].as_f64().unwrap();
     assert!((base_err - 45.0).abs() < 0.5, "{base_err}");
+    // The roads follow it; the linking connectors (at most 90° off) add
+    // their share of the length.
     let plan_err = summary["metrics"]["alignment_error_deg"].as_f64().unwrap();
-    assert!(plan_err < 1.0, "{plan_err}");
+    let connectors = summary["link"]["stats"]["connector_length"]
+        .as_f64()
+        .unwrap();
+    let total = summary["metrics"]["total_length"].as_f64().unwrap();
+    assert!(connectors > 0.0, "nothing linked");
+    let bound = 1.0 + 90.0 * connectors / total;
+    assert!(plan_err < bound, "{plan_err} vs {bound}");
     // Roads in a layer are one road width (0.7) apart, layers 0.5 (the
     // 2 mm block's lattice: four layers, none taller than 0.606).
     let spacing = m["min_spacing"].as_f64().unwrap();
@@ -233,7 +241,11 @@ fn metrics_offset_flag_explicit_fit_and_bad() {
         fit["coverage"].as_f64().unwrap(),
     );
     assert!((a - b).abs() < 0.05, "{a} vs {b}");
-    assert!(fit["alignment_error_deg"].as_f64().unwrap() < 1.0);
+    let (a, b) = (
+        recorded["alignment_error_deg"].as_f64().unwrap(),
+        fit["alignment_error_deg"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 0.5, "{a} vs {b}");
     let out = vdpg(
         &dir,
         &[

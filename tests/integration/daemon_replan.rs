@@ -108,13 +108,13 @@ fn the_daemon_publishes_the_incremental_delta_and_the_final_plan_in_full() {
         let (removed, added) = match oracle.as_mut() {
             None => {
                 let s = PlanState::new(fields[k].clone(), params.clone());
-                let n = s.len();
+                let n = s.road_ids().len();
                 oracle = Some(s);
                 (0, n)
             }
             Some(s) if final_generation => {
                 let d = s.replace(fields[k].clone());
-                (d.removed.len(), d.added.len())
+                (d.roads_removed.len(), d.roads_added.len())
             }
             Some(s) => {
                 let d = s
@@ -125,7 +125,7 @@ fn the_daemon_publishes_the_incremental_delta_and_the_final_plan_in_full() {
                     )
                     .expect("replan");
                 assert!(!d.full, "generation {}: fell back to a full plan", k + 1);
-                (d.removed.len(), d.added.len())
+                (d.roads_removed.len(), d.roads_added.len())
             }
         };
         let s = oracle.as_ref().expect("state");

@@ -10,12 +10,16 @@ use vdpg::field::OrientationField;
 use vdpg::metrics::{self, MetricsConfig};
 use vdpg::{cases, plan, PlanParams};
 
-/// What a golden test pins: the layer lattice (count, height), path count,
-/// integration steps, total length, coverage, overlap, over-deposition and
-/// alignment error (degrees).
+/// What a golden test pins: the layer lattice (count, height), the pieces
+/// placed and the roads linking makes of them (their count, and the
+/// connectors' total length), integration steps, total length, coverage,
+/// overlap, over-deposition and alignment error (degrees). Starts per metre
+/// are roads per metre of road.
 struct Golden {
     layers: (usize, f64),
+    pieces: usize,
     paths: usize,
+    connectors: f64,
     steps: usize,
     length: f64,
     coverage: f64,
@@ -55,7 +59,9 @@ fn check(field: &OrientationField, want: Golden) {
 
     // The golden figures (deterministic planner; the estimator's own error
     // is far below these tolerances, see docs/metrics.md).
-    assert_eq!(m.path_count, want.paths, "path count");
+    assert_eq!(result.pieces.len(), want.pieces, "pieces");
+    assert_eq!(m.path_count, want.paths, "road count");
+    assert_eq!(result.link.joins, want.pieces - want.paths, "joins");
     assert_eq!(
         result.stats.integration_steps, want.steps,
         "integration steps"
@@ -67,6 +73,18 @@ fn check(field: &OrientationField, want: Golden) {
         );
     };
     close("total length", m.total_length, want.length, 0.5);
+    close(
+        "connector length",
+        result.link.connector_length,
+        want.connectors,
+        0.5,
+    );
+    close(
+        "starts per metre",
+        m.path_count as f64 / m.total_length * 1000.0,
+        want.paths as f64 / want.length * 1000.0,
+        0.01,
+    );
     close("coverage", m.ratios.coverage, want.coverage, 0.0005);
     close("overlap", m.ratios.overlap, want.overlap, 0.0005);
     close(
@@ -90,13 +108,15 @@ fn mbb_table_1_figures() {
         &cases::mbb(0.5).unwrap(),
         Golden {
             layers: (7, 0.571),
-            paths: 2690,
-            steps: 44677,
-            length: 37470.0,
-            coverage: 0.8767,
-            overlap: 0.1130,
-            over_deposition: 0.0336,
-            alignment_deg: 5.42,
+            pieces: 2687,
+            paths: 1112,
+            connectors: 1206.9,
+            steps: 43662,
+            length: 37261.3,
+            coverage: 0.8709,
+            overlap: 0.1186,
+            over_deposition: 0.0278,
+            alignment_deg: 6.77,
         },
     );
 }
@@ -108,13 +128,15 @@ fn mbb_beam_table_1_figures() {
         &cases::mbb_beam(0.5).unwrap(),
         Golden {
             layers: (7, 0.571),
-            paths: 1580,
-            steps: 36556,
-            length: 33034.7,
-            coverage: 0.8483,
-            overlap: 0.0774,
-            over_deposition: -0.0450,
-            alignment_deg: 1.71,
+            pieces: 1525,
+            paths: 929,
+            connectors: 390.0,
+            steps: 35141,
+            length: 32025.5,
+            coverage: 0.8368,
+            overlap: 0.0701,
+            over_deposition: -0.0742,
+            alignment_deg: 2.51,
         },
     );
 }
@@ -128,13 +150,15 @@ fn mbb_thick_table_1_figures() {
         &cases::mbb_thick(0.5).unwrap(),
         Golden {
             layers: (7, 0.571),
-            paths: 3029,
-            steps: 49171,
-            length: 39024.6,
-            coverage: 0.8969,
-            overlap: 0.1311,
-            over_deposition: 0.0764,
-            alignment_deg: 2.10,
+            pieces: 3022,
+            paths: 1292,
+            connectors: 1350.0,
+            steps: 47308,
+            length: 38474.4,
+            coverage: 0.8897,
+            overlap: 0.1291,
+            over_deposition: 0.0613,
+            alignment_deg: 3.73,
         },
     );
 }
@@ -147,13 +171,15 @@ fn mbb_plate_table_1_figures() {
         &cases::mbb_plate(0.5).unwrap(),
         Golden {
             layers: (2, 0.5),
-            paths: 849,
-            steps: 13780,
-            length: 11132.7,
-            coverage: 0.9121,
-            overlap: 0.1489,
-            over_deposition: 0.2283,
-            alignment_deg: 2.09,
+            pieces: 842,
+            paths: 356,
+            connectors: 387.7,
+            steps: 12890,
+            length: 10777.2,
+            coverage: 0.9003,
+            overlap: 0.1371,
+            over_deposition: 0.1891,
+            alignment_deg: 3.86,
         },
     );
 }

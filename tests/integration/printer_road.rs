@@ -90,7 +90,7 @@ fn a_04_nozzle_prints_the_mbb_with_a_035_road() {
     assert!((0.2..0.25).contains(&spacing), "{spacing}");
     let align = m["alignment_error_deg"].as_f64().unwrap();
     assert!(
-        align < 6.0,
+        align < 10.0,
         "the field and the turned-back roads agree: {align}"
     );
 }

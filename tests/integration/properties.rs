@@ -50,14 +50,48 @@ fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseEr
     }
     let grid = field.grid();
     let inset = params.boundary_inset();
+    // A layered plan keeps the inset in the layer plane (its lattice keeps
+    // roads half a layer from the top and bottom faces).
+    let layered = result.layout.lattice().is_some();
+    let depth = |local: Vec3| {
+        if layered {
+            field.depth_in_plane_local(local, inset.max(1e-9))
+        } else {
+            field.depth_local(local, inset.max(1e-9))
+        }
+    };
     for line in &result.streamlines {
         for &p in line {
-            let local = grid.to_local(p);
-            let depth = field.depth_local(local, inset.max(1e-9));
-            prop_assert!(depth.is_some(), "point {p} outside the solid");
-            prop_assert!(depth.unwrap() >= inset - 1e-9, "point {p} within the inset");
+            let d = depth(grid.to_local(p));
+            prop_assert!(d.is_some(), "point {p} outside the solid");
+            prop_assert!(d.unwrap() >= inset - 1e-9, "point {p} within the inset");
         }
         prop_assert!(vdpg::geometry::polyline_length(line) >= params.l_min() - 1e-9);
+    }
+    // Every connector of a linked road, along its length.
+    prop_assert_eq!(result.parts.len(), result.paths.len());
+    for parts in &result.parts {
+        for w in parts.windows(2) {
+            let end = |k: usize, last: bool| {
+                let piece = &result.pieces[w[k].path];
+                if w[k].reversed == last {
+                    piece[0]
+                } else {
+                    piece[piece.len() - 1]
+                }
+            };
+            let (a, b) = (end(0, true), end(1, false));
+            let n = ((b - a).length() / 0.02).ceil().max(1.0) as usize;
+            for j in 0..=n {
+                let q = a.lerp(b, j as Real / n as Real);
+                let d = depth(grid.to_local(q));
+                prop_assert!(d.is_some(), "connector point {q} outside the solid");
+                prop_assert!(
+                    d.unwrap() >= inset - 1e-9,
+                    "connector point {q} within the inset"
+                );
+            }
+        }
     }
     Ok(())
 }

@@ -56,8 +56,12 @@ fn a_fresh_state_is_the_plain_plan() {
     let plain = crate::plan::plan(&f, &p);
     let mine = state.plan();
     assert_eq!(mine.streamlines, plain.streamlines);
+    assert_eq!(mine.pieces, plain.pieces);
     assert_eq!(mine.paths, plain.paths);
-    assert_eq!(state.ids().len(), plain.paths.len());
+    assert_eq!(mine.parts, plain.parts);
+    assert!(plain.paths.len() < plain.pieces.len(), "nothing linked");
+    assert_eq!(state.ids().len(), plain.pieces.len());
+    assert_eq!(state.road_ids().len(), plain.paths.len());
 }
 
 #[test]

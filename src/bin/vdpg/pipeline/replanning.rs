@@ -2,12 +2,13 @@
 //! previous plan (`vdpg::replan::PlanState`) or afresh, and which wire path
 //! ids the result gets (docs/incremental.md, "The daemon").
 //!
-//! Wire ids: a path's wire id is its [`PathId`] plus the offset `base` of
-//! the `PlanState` it belongs to. Every full plan known to be one before
+//! Wire ids: the daemon publishes linked roads (`vdpg::link`); a road's
+//! wire id is its [`RoadId`] plus the offset `base` of the `PlanState` it
+//! belongs to (a road keeps its id while it is made of the same paths). Every full plan known to be one before
 //! planning (first plan, new grid, `--replan full`, final generation) and
 //! every plan after a planner failure starts a new `PlanState` (`PathId`s
 //! from 0) with `base` moved past every wire id given so far (1 for the
-//! first: wire ids start at 1); within one state `PathId`s only increase,
+//! first: wire ids start at 1); within one state `RoadId`s only increase,
 //! also across the `--full-above` fallback (`PlanState::replace` inside
 //! `replan`). So wire ids never repeat in one daemon's life, and ascending
 //! wire ids are the plan's order. A new state rather than
@@ -20,7 +21,7 @@ use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use vdpg::config::{ReplanMode, ReplanSettings};
 use vdpg::replan::{
-    BlockedEnds, ChangeTolerances, Delta, PathId, PlanState, ReplanOptions, ReplanStats,
+    BlockedEnds, ChangeTolerances, Delta, PlanState, ReplanOptions, ReplanStats, RoadId,
 };
 use vdpg::{OrientationField, PlanParams, Vec3};
 use vdpg_ipc::wire::Point;
@@ -221,11 +222,6 @@ pub(crate) struct Planner {
     pub full_count: u64,
 }
 
-/// Above this many added paths the paths are taken from one
-/// `PlanState::plan()` rather than one `PlanState::path` (a scan of every
-/// path) each.
-const PATH_LOOKUPS: usize = 32;
-
 impl Planner {
     pub(crate) fn new(policy: Policy, params: PlanParams) -> Self {
         Self {
@@ -316,6 +312,7 @@ impl Planner {
                 None => {
                     let s = PlanState::new(field, params.clone());
                     let added = s.ids();
+                    let roads_added = s.road_ids();
                     *state = Some(s);
                     Ok(Delta {
                         removed: Vec::new(),
@@ -323,6 +320,8 @@ impl Planner {
                         stats: ReplanStats::default(),
                         placement: Default::default(),
                         full: true,
+                        roads_removed: Vec::new(),
+                        roads_added,
                     })
                 }
             }
@@ -354,24 +353,24 @@ impl Planner {
         let Some(state) = self.state.as_ref() else {
             return Err(PlanFailure::Panicked("no plan state".to_owned()));
         };
-        let wire = |base: u64, id: PathId| base.checked_add(id.0).ok_or(PlanFailure::IdsExhausted);
+        let wire = |base: u64, id: RoadId| base.checked_add(id.0).ok_or(PlanFailure::IdsExhausted);
         // A full plan removes every published path (the state's ids are the
         // published ones unless the state was dropped and made anew).
         let removed: Vec<u64> = if full.is_some() {
             self.published.keys().copied().collect()
         } else {
             delta
-                .removed
+                .roads_removed
                 .iter()
                 .map(|&id| wire(self.base, id))
                 .collect::<Result<_, _>>()?
         };
         let added: Vec<u64> = delta
-            .added
+            .roads_added
             .iter()
             .map(|&id| wire(self.base, id))
             .collect::<Result<_, _>>()?;
-        let points = world_paths(state, &delta.added);
+        let points = delta.roads_added.iter().filter_map(|&id| state.road(id));
         let (z0, layer_height) = self.layer_lattice(state);
         self.layer_height_nm = self.plan_layer_height_nm();
         for id in &removed {
@@ -415,27 +414,6 @@ impl Planner {
         self.state = None;
         self.base = self.next_wire;
     }
-}
-
-/// The linearised paths `ids` (ascending) of `state`, world coordinates.
-fn world_paths(state: &PlanState, ids: &[PathId]) -> Vec<Vec<Vec3>> {
-    if ids.len() <= PATH_LOOKUPS {
-        return ids
-            .iter()
-            .filter_map(|&id| state.path(id).map(|(_, linear)| linear))
-            .collect();
-    }
-    // `plan()` lists the paths in id order, as `ids()` does.
-    let plan = state.plan();
-    let mut want = ids.iter().peekable();
-    let mut out = Vec::with_capacity(ids.len());
-    for (id, path) in state.ids().into_iter().zip(plan.paths) {
-        if want.peek() == Some(&&id) {
-            want.next();
-            out.push(path);
-        }
-    }
-    out
 }
 
 /// The layer of a path: the layer pitch band of its mean height.
@@ -526,8 +504,8 @@ mod tests {
     }
 
     /// The published plan after each update equals the library's
-    /// `PlanState` driven with the same fields (same paths, same order),
-    /// the update names exactly the library delta's paths, and wire ids
+    /// `PlanState` driven with the same fields (same roads, same order),
+    /// the update names exactly the library delta's roads, and wire ids
     /// never repeat — across replans, a forced full plan and a new grid.
     #[test]
     fn the_published_plan_follows_the_library_state() {
@@ -547,7 +525,7 @@ mod tests {
             assert_eq!(u.full, None);
             assert_eq!(
                 (u.removed.len(), u.added.len()),
-                (d.removed.len(), d.added.len())
+                (d.roads_removed.len(), d.roads_added.len())
             );
             assert!(
                 u.removed.len() < oracle.len(),

@@ -305,6 +305,7 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
         "threads": rayon::current_num_threads(),
         "stats": p.result.stats,
         "layout": layout_json(&p.result, &p.loaded.params),
+        "link": link_json(&p.result),
         "metrics": figures.map(|f| &f.after),
         "spacing_before_linearization": figures.map(|f| json!({
             "min_spacing": f.before.summary.min, "p1_spacing": f.before.summary.p1, "measured_segments": f.before.summary.measured,
@@ -351,6 +352,31 @@ fn layout_json(plan: &plan::Plan, params: &vdpg::PlanParams) -> serde_json::Valu
     }
 }
 
+/// The summary's `link`: what linking joined.
+fn link_json(plan: &plan::Plan) -> serde_json::Value {
+    json!({
+        "pieces": plan.pieces.len(),
+        "roads": plan.paths.len(),
+        "stats": plan.link,
+    })
+}
+
+/// One line on what linking joined.
+fn link_line(plan: &plan::Plan) -> String {
+    let l = &plan.link;
+    format!(
+        "  linked: {} pieces into {} roads with {} connectors ({:.0} mm); \
+         {} pairs of ends refused (left the solid {}, too close to a road {})",
+        plan.pieces.len(),
+        plan.paths.len(),
+        l.joins,
+        l.connector_length,
+        l.outside_solid + l.too_close,
+        l.outside_solid,
+        l.too_close
+    )
+}
+
 /// One line on how the plan was laid out.
 fn layout_line(plan: &plan::Plan, params: &vdpg::PlanParams) -> String {
     let tilt = plan.layout.tilt();
@@ -382,6 +408,9 @@ fn print_report(p: &Planned) {
         p.plan_seconds
     );
     println!("{}", layout_line(&p.result, &p.loaded.params));
+    if p.result.layout.lattice().is_some() {
+        println!("{}", link_line(&p.result));
+    }
     let s = &p.result.stats;
     println!(
         "  {} integration steps ({:.0}/s), {} seeds considered, {} short paths dropped",
