@@ -329,7 +329,8 @@ def nearest_other(pts, ids, radius):
 
 
 def trim_close(paths, dterm, step=0.05):
-    """Cut away road closer than dterm to another path: of each close pair the
+    """Cut away road closer than dterm to another path (sample pairs within
+    dterm + step): of each close pair the
     shorter path loses its samples, and each cut is widened by dterm/2 along
     the path on both sides, so the two pieces of a cut path do not end within
     dterm of each other. Returns the new paths of the layer."""
@@ -339,7 +340,9 @@ def trim_close(paths, dterm, step=0.05):
     lens = np.array([plen(p) for p in paths])
     tree = cKDTree(pts)
     bad = np.zeros(len(pts), bool)
-    for a, b in tree.query_pairs(dterm, output_type="ndarray"):
+    # samples step apart stand for segments: pairs within dterm + step, so
+    # the segments left are at least dterm apart
+    for a, b in tree.query_pairs(dterm + step, output_type="ndarray"):
         if ids[a] == ids[b]:
             continue
         la, lb = lens[ids[a]], lens[ids[b]]
