@@ -186,7 +186,9 @@
 //! `[0°, 90°]` (orientations are bi-directional), is weighted by the piece
 //! length; pieces in void elements or outside the grid are skipped and their
 //! length reported as `alignment_outside_length`. `alignment_error_deg` is the
-//! length-weighted mean, `None` when no piece lies in the solid.
+//! length-weighted mean, `None` when no piece lies in the solid;
+//! `alignment_within_10deg` the share of the in-solid length whose angle is
+//! at most [`ALIGNED_WITHIN_DEG`] (10°), `None` likewise.
 //!
 //! # Work limits
 //!
@@ -226,6 +228,10 @@ pub const MAX_INDEX_POINTS: u64 = 1 << 26;
 
 /// Most alignment samples (pieces of at most `element_size / 4`).
 pub const MAX_ALIGNMENT_SAMPLES: u64 = 1 << 30;
+
+/// Largest angle (degrees) at which a piece of road counts as aligned with
+/// the field in [`PlanMetrics::alignment_within_10deg`].
+pub const ALIGNED_WITHIN_DEG: Real = 10.0;
 
 /// Largest accepted distance of a path point from the grid origin, in
 /// lattice cells.
@@ -456,6 +462,10 @@ pub struct PlanMetrics {
     /// and the orientation of the solid element they pass through; `None`
     /// if no path length lies in the solid.
     pub alignment_error_deg: Option<Real>,
+    /// Share (in `[0, 1]`) of `alignment_inside_length` whose angle to the
+    /// orientation is at most [`ALIGNED_WITHIN_DEG`] (10°); `None` if no
+    /// path length lies in the solid.
+    pub alignment_within_10deg: Option<Real>,
     /// Path length inside solid elements (the alignment weight).
     pub alignment_inside_length: Real,
     /// Path length in void elements or outside the grid (not aligned).
@@ -625,6 +635,8 @@ pub fn compute(
         union_total_error_bound: cov.uncertain_total as Real * leaf_volume,
         lattice_cell: cell,
         alignment_error_deg: alignment.mean_deg,
+        alignment_within_10deg: (alignment.inside > 0.0)
+            .then(|| alignment.within / alignment.inside),
         alignment_inside_length: alignment.inside,
         alignment_outside_length: alignment.outside,
     })

@@ -42,6 +42,7 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
         "coverage",
         "overlap",
         "alignment error",
+        "road within 10° of the field",
         "travel",
         "print time",
     ] {

@@ -73,8 +73,11 @@ pub(crate) fn print_metrics(m: &PlanMetrics, before: Option<&metrics::Spacing>, 
         m.solid_volume, m.union_volume_in_solid, m.tube_volume
     );
     println!(
-        "  alignment error {}°  (metrics took {:.2} s)",
+        "  alignment error {}°, {} of the road within {}° of the field  (metrics took {:.2} s)",
         fmt_opt(m.alignment_error_deg),
+        m.alignment_within_10deg
+            .map_or_else(|| "n/a".to_owned(), |v| format!("{:.1} %", v * 100.0)),
+        metrics::ALIGNED_WITHIN_DEG,
         secs
     );
 }

@@ -505,6 +505,28 @@ fn path_leaving_the_solid() {
     assert!((m.alignment_inside_length - 6.0).abs() < 1e-9);
     assert!((m.alignment_outside_length - 2.0).abs() < 1e-9);
     assert_eq!(m.alignment_error_deg, Some(0.0));
+    assert_eq!(m.alignment_within_10deg, Some(1.0));
+}
+
+#[test]
+fn share_within_ten_degrees_is_of_the_solid_length_and_none_without_it() {
+    // Along x in the x-oriented cube: 4 mm at 0°, 4 mm at 20° (not within).
+    let field = cube();
+    let (s, c) = 20f64.to_radians().sin_cos();
+    let a = Vec3::new(1.0, 2.0, 5.0);
+    let b = Vec3::new(1.0, 6.0, 5.0);
+    let paths = [
+        line(a, a + Vec3::X * 4.0, 4),
+        line(b, b + Vec3::new(c, s, 0.0) * 4.0, 4),
+    ];
+    let m = compute(&field, &paths, &cfg(0.1)).unwrap();
+    let got = m.alignment_within_10deg.unwrap();
+    assert!((got - 0.5).abs() < 1e-9, "{got}");
+    // Entirely outside the grid: no solid length, no share.
+    let out = line(Vec3::new(20.0, 5.0, 5.0), Vec3::new(24.0, 5.0, 5.0), 4);
+    let m = compute(&field, &[out], &cfg(0.1)).unwrap();
+    assert_eq!(m.alignment_within_10deg, None);
+    assert_eq!(m.alignment_error_deg, None);
 }
 
 /// Two perpendicular unit directions, oblique to the lattice (an

@@ -153,6 +153,12 @@ pub(crate) fn print_table(
         opt2(plan.alignment_error_deg),
         opt2(base.alignment_error_deg),
     );
+    let share = |v: Option<f64>| v.map_or_else(|| "n/a".to_owned(), pct);
+    row(
+        "road within 10° of the field",
+        share(plan.alignment_within_10deg),
+        share(base.alignment_within_10deg),
+    );
     let g = |r: Option<&EmitReport>, f: &dyn Fn(&EmitReport) -> String| {
         r.map_or_else(|| "no G-code".to_owned(), f)
     };
