@@ -61,7 +61,7 @@ pub mod emit;
 ///
 /// This assumes the slicer only translated the part (no rotation or
 /// scaling) and that every layer has the first layer's height; both hold
-/// for `scripts/slicer-compare.sh`.
+/// for `scripts/slicer-compare.py`.
 pub fn fit_offset(field: &crate::OrientationField, paths: &[DepositionPath]) -> Option<Vec3> {
     let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
     for q in paths.iter().flatten().filter(|q| q.is_finite()) {
