@@ -520,8 +520,16 @@ def do_case(a, prof, lim, builtin, case):
     src, desc = source_args(a.vdpg, a.work, case, builtin)
     p = lambda n: os.path.join(d, n)
     run([a.vdpg, "export-stl", *src, "-o", p("solid.stl"), "-q"])
-    run([a.vdpg, "plan", *src, "--printer", a.printer, "--summary", p("summary.json"),
-         "-o", p("vdpg.gcode"), "--baseline-gcode", p("baseline.gcode"), "--no-metrics", "-q"])
+    plan = [a.vdpg, "plan", *src, "--printer", a.printer, "--summary", p("summary.json"),
+            "--no-metrics", "-q"]
+    try:
+        run(plan + ["-o", p("vdpg.gcode"), "--baseline-gcode", p("baseline.gcode")])
+    except Failure:
+        # vdpg writes G-code only for flat layers: plan again without it to
+        # see whether that is why.
+        run(plan)
+        if json.load(open(p("summary.json")))["layout"].get("kind") == "layered":
+            raise
     summary = json.load(open(p("summary.json")))
     layout = summary["layout"]
     if layout.get("kind") != "layered":
