@@ -188,6 +188,10 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
         );
         assert!((a - b).abs() <= tol, "{key}: plan {a} vs G-code {b}");
     }
+    // The written roads keep d_term (0.4), linked roads against their own
+    // far parts included.
+    let written = from_gcode["min_spacing"].as_f64().unwrap();
+    assert!(written >= 0.4, "G-code spacing {written}");
 
     printrun_agrees(&dir.join("out/mbb.gcode"), report);
 }
