@@ -120,6 +120,19 @@ pub struct Retraction {
     pub z_hop: Real,
     /// Travels longer than this (mm) retract and hop.
     pub min_travel: Real,
+    /// A travel within a layer no longer than this (mm) that stays over the
+    /// layer's own roads (every point within one road width of one) moves
+    /// straight without retracting: what oozes lands on the part. 0 keeps
+    /// `min_travel` the only rule. Default [`DEFAULT_OVER_PART_TRAVEL`].
+    #[serde(default = "default_over_part_travel")]
+    pub over_part_travel: Real,
+}
+
+/// Default of [`Retraction::over_part_travel`] (mm).
+pub const DEFAULT_OVER_PART_TRAVEL: Real = 10.0;
+
+fn default_over_part_travel() -> Real {
+    DEFAULT_OVER_PART_TRAVEL
 }
 
 /// Temperatures and fan.
@@ -351,6 +364,7 @@ impl PrinterProfile {
             ("retraction.length", r.length),
             ("retraction.z_hop", r.z_hop),
             ("retraction.min_travel", r.min_travel),
+            ("retraction.over_part_travel", r.over_part_travel),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(ProfileError::OutOfRange {

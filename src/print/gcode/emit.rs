@@ -47,7 +47,12 @@
 //!    and how many short segments were kept to hold the road in place.
 //! 6. **Travel** — between paths a travel of more than
 //!    `retraction.min_travel` (and every layer change) retracts, lifts by
-//!    `z_hop`, moves, lowers and unretracts; shorter travels move straight.
+//!    `z_hop`, moves, lowers and unretracts; shorter travels move straight,
+//!    and so do travels of at most `retraction.over_part_travel` that stay
+//!    over the layer's own roads (every point, sampled every half road
+//!    width, within one road width of a road of the layer): what oozes
+//!    there lands on the part. The decision needs only the roads, so
+//!    `vdpg stream` makes it as `vdpg plan` does.
 //!    With absolute E, `G92 E0` resets E at every layer change.
 //! 7. **Comments and progress** — `;LAYER_CHANGE`, `;Z:`, `;HEIGHT:`,
 //!    `;TYPE:Solid infill` (a type PrusaSlicer's viewer knows; vdpg's roads
@@ -65,6 +70,7 @@
 use crate::order::{order, OrderError, OrderOptions, Travel};
 use crate::params::PlanParams;
 use crate::printer::{PrinterProfile, RoadError};
+use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
 use crate::{DepositionPath, Real, Vec3};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -186,6 +192,9 @@ pub struct EmitReport {
     pub order_budget_exhausted: bool,
     /// Travels that retracted (layer changes included).
     pub retractions: usize,
+    /// Travels longer than `retraction.min_travel` that stayed over the
+    /// part and so did not retract.
+    pub travels_over_part: usize,
     /// Length printed (mm of road).
     pub print_length: Real,
     /// Printing feed of the layers above the first (mm/s), after the flow
@@ -441,6 +450,7 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
         greedy_travel: ordering.greedy_travel,
         order_budget_exhausted: ordering.budget_exhausted,
         retractions: run.retractions,
+        travels_over_part: run.over_part,
         print_length: run.print_length,
         print_feed,
         first_layer_feed: first_feed,
@@ -694,6 +704,7 @@ impl Turn {
 struct Run {
     time: Real,
     retractions: usize,
+    over_part: usize,
     print_length: Real,
     filament: Real,
 }
@@ -814,8 +825,12 @@ impl Ctx<'_> {
             }
             let _ = writeln!(out, ";TYPE:Solid infill");
             let _ = writeln!(out, ";WIDTH:{:.3}", self.w);
+            let part = layer_index(roads, self.w);
             for road in roads {
-                self.travel_to(&mut out, &mut head, &mut run, road[0], travel_f);
+                let over = head
+                    .pos
+                    .is_some_and(|from| self.over_part(&part, from, road[0]));
+                self.travel_to(&mut out, &mut head, &mut run, road[0], travel_f, over);
                 self.unretract(&mut out, &mut head, &mut run);
                 let mut at = road[0];
                 for &q in &road[1..] {
@@ -890,8 +905,26 @@ impl Ctx<'_> {
         run.time += r.length / r.speed;
     }
 
+    /// Whether the travel from `from` to `to` (one layer) is no longer than
+    /// `retraction.over_part_travel` and stays over the layer's roads
+    /// `part`: every point, every half road width, within a road width of
+    /// one.
+    fn over_part(&self, part: &GridIndex, from: Vec3, to: Vec3) -> bool {
+        let max = self.p.retraction.over_part_travel;
+        let xy = (to - from).truncate().length();
+        if max <= 0.0 || xy > max || (to.z - from.z).abs() >= 1e-9 {
+            return false;
+        }
+        let n = (xy / (0.5 * self.w)).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let q = from.lerp(to, k as Real / n as Real);
+            part.any_within(q, q, self.w, &|_| true)
+        })
+    }
+
     /// Moves to `target` without extruding: straight when short and in
-    /// the same layer, else retract, lift, move, lower.
+    /// the same layer (or `over` the part, [`Self::over_part`]), else
+    /// retract, lift, move, lower.
     fn travel_to(
         &self,
         out: &mut String,
@@ -899,6 +932,7 @@ impl Ctx<'_> {
         run: &mut Run,
         target: Vec3,
         feed: Real,
+        over: bool,
     ) {
         let r = &self.p.retraction;
         let zf = self.p.speed.z;
@@ -916,7 +950,10 @@ impl Ctx<'_> {
         };
         let xy = (target - from).truncate().length();
         let same_layer = (target.z - from.z).abs() < 1e-9;
-        if same_layer && xy <= r.min_travel {
+        if same_layer && (xy <= r.min_travel || over) {
+            if xy > r.min_travel {
+                run.over_part += 1;
+            }
             let _ = writeln!(out, "G0 X{:.3} Y{:.3} F{feed:.0}", target.x, target.y);
             run.time += xy / (feed / 60.0);
         } else {
@@ -935,6 +972,32 @@ impl Ctx<'_> {
         }
         head.pos = Some(target);
     }
+}
+
+/// The roads of one layer as a segment index (cells of one road width).
+fn layer_index(roads: &[Vec<Vec3>], w: Real) -> GridIndex {
+    let mut index = GridIndex::new(w.max(1e-3));
+    for (i, road) in roads.iter().enumerate() {
+        for s in road.windows(2) {
+            index.insert(SegmentRecord {
+                a: s[0],
+                b: s[1],
+                path: i as u32,
+                arc_a: 0.0,
+                arc_b: 0.0,
+            });
+        }
+        if road.len() == 1 {
+            index.insert(SegmentRecord {
+                a: road[0],
+                b: road[0],
+                path: i as u32,
+                arc_a: 0.0,
+                arc_b: 0.0,
+            });
+        }
+    }
+    index
 }
 
 /// E written to 0.00001 mm, without a negative zero.

@@ -173,6 +173,38 @@ fn long_travels_retract_and_hop_short_ones_do_not() {
 }
 
 #[test]
+fn travels_over_the_part_do_not_retract_travels_over_a_void_do() {
+    let z = 0.0;
+    // A long road, and two short ones 0.6 beside it with a 6 mm gap.
+    let a = vec![v(0.0, 0.0, z), v(20.0, 0.0, z)];
+    let b = vec![v(6.0, 0.6, z), v(9.0, 0.6, z)];
+    let c = vec![v(15.0, 0.6, z), v(18.0, 0.6, z)];
+    let mut p = profile();
+    // Tour: A, then C from x = 18 (2.1 mm), then B from x = 9 (6 mm): both
+    // travels longer than min_travel, both over A.
+    let over = emit(&[a.clone(), b.clone(), c.clone()], &opts(&p)).unwrap();
+    assert_eq!(over.report.retractions, 1, "{}", over.text); // the end only
+    assert_eq!(over.report.travels_over_part, 2);
+    // Without A the 6 mm travel crosses a void.
+    let void = emit(&[b.clone(), c.clone()], &opts(&p)).unwrap();
+    assert_eq!(void.report.retractions, 2, "{}", void.text);
+    assert_eq!(void.report.travels_over_part, 0);
+    // Longer than over_part_travel, or with it 0: retracted.
+    p.retraction.over_part_travel = 5.0;
+    let short = emit(&[a.clone(), b.clone(), c.clone()], &opts(&p)).unwrap();
+    assert_eq!(
+        (short.report.retractions, short.report.travels_over_part),
+        (2, 1)
+    );
+    p.retraction.over_part_travel = 0.0;
+    let off = emit(&[a, b, c], &opts(&p)).unwrap();
+    assert_eq!(
+        (off.report.retractions, off.report.travels_over_part),
+        (3, 0)
+    );
+}
+
+#[test]
 fn print_time_follows_the_documented_model() {
     let mut p = profile();
     p.retraction.length = 0.0;
