@@ -83,7 +83,7 @@ struct End {
 /// Links `paths` (local coordinates; each ≥ 2 points) of a plan of `field`
 /// on `lattice` (see the module docs). Without a lattice, or with
 /// `link_reach` 0, every path is a road of its own. Roads come in the order
-/// of their first part's path index.
+/// of the smallest path index among their parts.
 pub fn link(
     paths: &[Vec<Vec3>],
     field: &OrientationField,
