@@ -84,15 +84,17 @@ struct End {
 /// on `lattice` (see the module docs). Without a lattice, or with
 /// `link_reach` 0, every path is a road of its own. Roads come in the order
 /// of the smallest path index among their parts.
-pub fn link(
-    paths: &[Vec<Vec3>],
+pub fn link<P: AsRef<[Vec3]>>(
+    paths: &[P],
     field: &OrientationField,
     lattice: Option<&LayerLattice>,
     params: &PlanParams,
 ) -> (Vec<Road>, LinkStats) {
+    let paths: Vec<&[Vec3]> = paths.iter().map(AsRef::as_ref).collect();
+    let paths = paths.as_slice();
     let reach = params.link_reach() * params.d_sep();
     let mut stats = LinkStats::default();
-    let usable = |p: &Vec<Vec3>| p.len() >= 2;
+    let usable = |p: &[Vec3]| p.len() >= 2;
     if lattice.is_none() || reach <= 0.0 || paths.is_empty() {
         return (singles(paths), stats);
     }
@@ -266,7 +268,7 @@ pub fn link(
         if done[i] {
             continue;
         }
-        if !usable(&paths[i]) {
+        if !usable(paths[i]) {
             done[i] = true;
             roads.push(single(paths, i));
             continue;
@@ -382,8 +384,8 @@ fn near_joint(
 }
 
 /// The first (`last == false`) or last point of part `p` in road order.
-fn end_point(paths: &[Vec<Vec3>], p: Part, last: bool) -> Vec3 {
-    let path = &paths[p.path];
+fn end_point(paths: &[&[Vec3]], p: Part, last: bool) -> Vec3 {
+    let path = paths[p.path];
     if p.reversed != last {
         path[path.len() - 1]
     } else {
@@ -397,17 +399,17 @@ fn cmp3(a: &[Real; 3], b: &[Real; 3]) -> std::cmp::Ordering {
         .then_with(|| a[2].total_cmp(&b[2]))
 }
 
-fn single(paths: &[Vec<Vec3>], i: usize) -> Road {
+fn single(paths: &[&[Vec3]], i: usize) -> Road {
     Road {
         parts: vec![Part {
             path: i,
             reversed: false,
         }],
-        points: paths[i].clone(),
+        points: paths[i].to_vec(),
     }
 }
 
-fn singles(paths: &[Vec<Vec3>]) -> Vec<Road> {
+fn singles(paths: &[&[Vec3]]) -> Vec<Road> {
     (0..paths.len()).map(|i| single(paths, i)).collect()
 }
 

@@ -516,7 +516,7 @@ impl PlanState {
     fn relink(&mut self) -> Result<(Vec<RoadId>, Vec<RoadId>), ReplanError> {
         let mut stored: Vec<&Stored> = self.slots.iter().flatten().collect();
         stored.sort_unstable_by_key(|s| s.id);
-        let linear: Vec<Vec<Vec3>> = stored.iter().map(|s| s.linear.clone()).collect();
+        let linear: Vec<&[Vec3]> = stored.iter().map(|s| s.linear.as_slice()).collect();
         let (roads, link) = crate::link::link(
             &linear,
             &self.reference,

@@ -427,9 +427,15 @@ pub fn emit(paths: &[DepositionPath], opts: &EmitOptions<'_>) -> Result<Emitted,
     }
 
     guard_output(p, &layers, e_per_mm, [print_feed, first_feed], w)?;
+    // Built once: both renders decide the same travels with them.
+    let parts: Vec<GridIndex> = layers
+        .iter()
+        .map(|(_, roads)| layer_index(roads, w))
+        .collect();
     let ctx = Ctx {
         p,
         layers: &layers,
+        parts: &parts,
         w,
         h,
         e_per_mm,
@@ -656,6 +662,8 @@ fn floor_segments(pts: &[Vec3], floor: Real, tol: Real, report: &mut MergeReport
 struct Ctx<'a> {
     p: &'a PrinterProfile,
     layers: &'a [(Real, Vec<Vec<Vec3>>)],
+    /// Per layer, its roads as a segment index ([`Ctx::over_part`]).
+    parts: &'a [GridIndex],
     w: Real,
     h: Real,
     e_per_mm: Real,
@@ -825,11 +833,11 @@ impl Ctx<'_> {
             }
             let _ = writeln!(out, ";TYPE:Solid infill");
             let _ = writeln!(out, ";WIDTH:{:.3}", self.w);
-            let part = layer_index(roads, self.w);
+            let part = &self.parts[k];
             for road in roads {
                 let over = head
                     .pos
-                    .is_some_and(|from| self.over_part(&part, from, road[0]));
+                    .is_some_and(|from| self.over_part(part, from, road[0]));
                 self.travel_to(&mut out, &mut head, &mut run, road[0], travel_f, over);
                 self.unretract(&mut out, &mut head, &mut run);
                 let mut at = road[0];
@@ -910,9 +918,10 @@ impl Ctx<'_> {
     /// `part`: every point, every half road width, within a road width of
     /// one.
     fn over_part(&self, part: &GridIndex, from: Vec3, to: Vec3) -> bool {
-        let max = self.p.retraction.over_part_travel;
+        let r = &self.p.retraction;
         let xy = (to - from).truncate().length();
-        if max <= 0.0 || xy > max || (to.z - from.z).abs() >= 1e-9 {
+        // A short travel moves straight anyway.
+        if xy <= r.min_travel || xy > r.over_part_travel || (to.z - from.z).abs() >= 1e-9 {
             return false;
         }
         let n = (xy / (0.5 * self.w)).ceil().max(1.0) as usize;
