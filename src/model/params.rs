@@ -91,6 +91,16 @@ pub struct PlanConfig {
     /// road, in road widths (`d_sep`); 0 turns linking off (see
     /// [`crate::plan::link`]).
     pub link_reach: Real,
+    /// Contour roads (perimeters) per outline of a layered plan, half a road
+    /// inside the solid's surface and a road apart (see
+    /// [`crate::plan::contour`]); 0 turns them off.
+    pub perimeters: u32,
+    /// Largest angle (degrees, 0..=90) between a contour road and the
+    /// field where it runs: the contour is left out where the outline
+    /// crosses the field more steeply (a voxel staircase along a diagonal
+    /// member), and the field-aligned roads fill there instead; 90 keeps
+    /// the whole outline.
+    pub contour_max_angle: Real,
 }
 
 impl Default for PlanConfig {
@@ -113,6 +123,8 @@ impl Default for PlanConfig {
             max_layer_tilt: 15.0,
             layer_height: 0.0,
             link_reach: DEFAULT_LINK_REACH,
+            perimeters: DEFAULT_PERIMETERS,
+            contour_max_angle: DEFAULT_CONTOUR_MAX_ANGLE,
         }
     }
 }
@@ -126,6 +138,14 @@ pub const DEFAULT_BOUNDARY_INSET: Real = 0.1;
 /// Default of [`PlanConfig::link_reach`] (road widths), chosen from the
 /// measurements in docs/continuity.md.
 pub const DEFAULT_LINK_REACH: Real = 2.0;
+
+/// Default of [`PlanConfig::perimeters`], chosen from the measurements in
+/// docs/continuity.md.
+pub const DEFAULT_PERIMETERS: u32 = 1;
+
+/// Default of [`PlanConfig::contour_max_angle`] (degrees), chosen from the
+/// measurements in docs/continuity.md.
+pub const DEFAULT_CONTOUR_MAX_ANGLE: Real = 20.0;
 
 /// Nozzle bore (mm) Table 1's road suits: the default printer's
 /// (`crate::printer::DEFAULT_PRINTER`), 0.7 mm roads on 0.606 mm layers.
@@ -310,6 +330,12 @@ impl PlanParams {
                 cfg.layer_height, cfg.d_term
             )));
         }
+        if !(0.0..=90.0).contains(&cfg.contour_max_angle) {
+            return Err(ParamError::Inconsistent(format!(
+                "contour_max_angle must be in 0..=90 degrees, got {}",
+                cfg.contour_max_angle
+            )));
+        }
         if !(0.0..=60.0).contains(&cfg.max_layer_tilt) {
             return Err(ParamError::Inconsistent(format!(
                 "max_layer_tilt must be in 0..=60 degrees, got {}",
@@ -319,6 +345,7 @@ impl PlanParams {
         for (name, value, min, max) in [
             ("end_refinements", cfg.end_refinements, 0, 12),
             ("substeps", cfg.substeps, 1, 64),
+            ("perimeters", cfg.perimeters, 0, 20),
         ] {
             if !(min..=max).contains(&value) {
                 return Err(ParamError::OutOfRange {
@@ -395,6 +422,14 @@ impl PlanParams {
     /// Boundary inset (mm).
     pub fn boundary_inset(&self) -> Real {
         self.cfg.boundary_inset
+    }
+    /// Contour roads per outline of a layered plan.
+    pub fn perimeters(&self) -> u32 {
+        self.cfg.perimeters
+    }
+    /// Largest angle (degrees) between a contour road and the field.
+    pub fn contour_max_angle(&self) -> Real {
+        self.cfg.contour_max_angle
     }
     /// Seed clearance (mm).
     pub fn seed_clearance(&self) -> Real {

@@ -5,6 +5,7 @@
 //! a new field generation changed. Coordinates in and out of [`plan()`]
 //! are world coordinates.
 
+pub mod contour;
 pub mod integrate;
 pub mod interpolate;
 pub mod layers;
@@ -20,7 +21,7 @@ use crate::field::OrientationField;
 use crate::interpolate::DirectionField;
 use crate::layers::Layout;
 use crate::params::PlanParams;
-use crate::place::{place, PlacementStats, Progress};
+use crate::place::{place_among, PlacementStats, Progress};
 use crate::{DepositionPath, Vec3};
 
 /// The result of planning one field.
@@ -30,6 +31,10 @@ pub struct Plan {
     pub streamlines: Vec<Vec<Vec3>>,
     /// Linearised streamlines, one per streamline, in the same order.
     pub pieces: Vec<DepositionPath>,
+    /// How many of the first `streamlines` and `pieces` are contour roads
+    /// ([`contour`]) rather than traced streamlines (for which the two are
+    /// the same polyline).
+    pub contour_pieces: usize,
     /// The roads printed: the pieces joined end to end by [`link`]'s
     /// connectors (a piece no connector joins is a road of its own).
     pub paths: Vec<DepositionPath>,
@@ -91,9 +96,18 @@ pub fn plan_with(
         (None, Some(l)) => l.seeds(field),
         (None, None) => crate::seed::element_centres(field),
     };
-    let (lines, stats) = place(&df, params, lattice, initial, progress);
-    let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
-    let linear = crate::linearize::linearize(&local, params.d_lin(), params.d_term_planned());
+    let contours = lattice.map_or_else(Vec::new, |l| contour::contours(&df, l, params));
+    let (lines, stats) = place_among(&df, params, lattice, &contours, initial, progress);
+    let traced: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
+    let fixed: Vec<&[Vec3]> = contours.iter().map(Vec::as_slice).collect();
+    let linear =
+        crate::linearize::linearize_among(&fixed, &traced, params.d_lin(), params.d_term_planned());
+    let contour_pieces = contours.len();
+    let mut local = contours.clone();
+    local.extend(traced);
+    let mut linear_all = contours;
+    linear_all.extend(linear);
+    let linear = linear_all;
     let (roads, link) = link::link(&linear, field, lattice, params);
     let world = |v: Vec<Vec<Vec3>>| -> Vec<Vec<Vec3>> {
         v.into_iter()
@@ -104,6 +118,7 @@ pub fn plan_with(
     Plan {
         streamlines: world(local),
         pieces: world(linear),
+        contour_pieces,
         paths: world(road_points),
         parts,
         link,

@@ -695,10 +695,40 @@ pub fn place(
     initial_seeds: Vec<Vec3>,
     progress: &mut dyn FnMut(Progress),
 ) -> (Vec<Streamline>, PlacementStats) {
+    place_among(df, params, layers, &[], initial_seeds, progress)
+}
+
+/// [`place`] beside `obstacles`, polylines (local coordinates) that every
+/// streamline and seed keeps its clearance from as from an earlier path
+/// (the contour roads, [`crate::plan::contour`]). The obstacles are not
+/// returned and give no seeds.
+pub fn place_among(
+    df: &DirectionField<'_>,
+    params: &PlanParams,
+    layers: Option<&LayerLattice>,
+    obstacles: &[Vec<Vec3>],
+    initial_seeds: Vec<Vec3>,
+    progress: &mut dyn FnMut(Progress),
+) -> (Vec<Streamline>, PlacementStats) {
+    fn load<P: SegmentIndex>(mut index: P, obstacles: &[Vec<Vec3>]) -> P {
+        for line in obstacles {
+            for w in line.windows(2) {
+                index.insert(SegmentRecord {
+                    a: w[0],
+                    b: w[1],
+                    // Never a traced path's id (those count from 0).
+                    path: u32::MAX,
+                    arc_a: 0.0,
+                    arc_b: 0.0,
+                });
+            }
+        }
+        index
+    }
     match params.proximity() {
         ProximityKind::Grid => {
             let cell = grid_cell(params);
-            let placed = GridIndex::new(cell);
+            let placed = load(GridIndex::new(cell), obstacles);
             place_with(df, params, layers, placed, initial_seeds, progress, || {
                 GridIndex::new(cell)
             })
@@ -707,7 +737,7 @@ pub fn place(
             df,
             params,
             layers,
-            KdIndex::new(),
+            load(KdIndex::new(), obstacles),
             initial_seeds,
             progress,
             KdIndex::new,

@@ -415,6 +415,9 @@ struct Stored {
     id: PathId,
     streamline: Vec<Vec3>,
     linear: Vec<Vec3>,
+    /// A contour road ([`crate::plan::contour`]): it follows the solid
+    /// only, so a replan that keeps the solid keeps it.
+    contour: bool,
     /// Elements within the registration margin of the path.
     elements: Vec<u32>,
 }
@@ -492,16 +495,26 @@ impl PlanState {
             Some(l) => l.seeds(&state.reference),
             None => crate::seed::element_centres(&state.reference),
         };
-        let (lines, stats) = crate::place::place(&df, &state.params, lattice, seeds, &mut |_| {});
+        // The same steps as `crate::plan::plan_with`.
+        let contours = lattice.map_or_else(Vec::new, |l| {
+            crate::plan::contour::contours(&df, l, &state.params)
+        });
+        let (lines, stats) =
+            crate::place::place_among(&df, &state.params, lattice, &contours, seeds, &mut |_| {});
         let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
-        let linear = crate::linearize::linearize(
+        let fixed: Vec<&[Vec3]> = contours.iter().map(Vec::as_slice).collect();
+        let linear = crate::linearize::linearize_among(
+            &fixed,
             &local,
             state.params.d_lin(),
             state.params.d_term_planned(),
         );
         state.stats = stats;
+        // Ids run out only after 2^64 paths; such a path is dropped.
+        for c in contours {
+            let _ = state.store_as(c.clone(), c, true);
+        }
         for (s, l) in local.into_iter().zip(linear) {
-            // Ids run out only after 2^64 paths; such a path is dropped.
             let _ = state.store(s, l);
         }
         // Road ids run out only after 2^64 roads: the plan keeps its paths
@@ -664,6 +677,7 @@ impl PlanState {
         Plan {
             streamlines: stored.iter().map(|s| w(&s.streamline)).collect(),
             pieces: stored.iter().map(|s| w(&s.linear)).collect(),
+            contour_pieces: stored.iter().filter(|s| s.contour).count(),
             paths: self.roads.iter().map(|r| w(&r.points)).collect(),
             parts: self
                 .roads
@@ -732,6 +746,13 @@ impl PlanState {
             .copied()
             .filter(|&i| self.reference.is_solid(i) != field.is_solid(i))
             .collect();
+        // The contour roads follow the whole outline of each layer: a new
+        // solid moves them, and with them the roads they bound.
+        if !flips.is_empty() && self.slots.iter().flatten().any(|s| s.contour) {
+            let mut delta = self.replace(field.clone());
+            delta.stats.changed_elements = changed.len();
+            return Ok(delta);
+        }
 
         // The reference takes the new values of the changed elements only.
         let mut dens = self.reference.densities().to_vec();
@@ -793,6 +814,10 @@ impl PlanState {
             let stored = self.slots[s as usize]
                 .as_ref()
                 .expect("registered slot is set");
+            if stored.contour {
+                // The solid is unchanged (above): so is the contour.
+                continue;
+            }
             let line = &stored.streamline;
             let mut taint: Vec<bool> = line
                 .windows(2)
@@ -879,6 +904,7 @@ impl PlanState {
                 .into_iter()
                 .flat_map(|e| self.element_paths[e as usize].iter().copied())
                 .filter(|&c| !is_removed[c as usize])
+                .filter(|&c| !self.slots[c as usize].as_ref().is_some_and(|s| s.contour))
                 .collect();
             candidates.sort_unstable();
             candidates.dedup();
@@ -1026,6 +1052,15 @@ impl PlanState {
     }
 
     fn store(&mut self, streamline: Vec<Vec3>, linear: Vec<Vec3>) -> Result<PathId, ReplanError> {
+        self.store_as(streamline, linear, false)
+    }
+
+    fn store_as(
+        &mut self,
+        streamline: Vec<Vec3>,
+        linear: Vec<Vec3>,
+        contour: bool,
+    ) -> Result<PathId, ReplanError> {
         let id = PathId(self.next_id);
         self.next_id = self
             .next_id
@@ -1046,6 +1081,7 @@ impl PlanState {
             id,
             streamline,
             linear,
+            contour,
             elements,
         });
         Ok(id)

@@ -197,7 +197,7 @@ fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
 }
 
 /// The VTK file: point and cell counts agree, `layer` takes the values
-/// 0..7 (the MBB case's 7 layers), `path_id` 0..1112 (its linked roads).
+/// 0..7 (the MBB case's 7 layers), `path_id` 0..1134 (its linked roads).
 fn vtk_has_layers_and_ids(vtk: &str) {
     let lines: Vec<&str> = vtk.lines().collect();
     let header = |key: &str| -> (usize, Vec<usize>) {
@@ -211,7 +211,7 @@ fn vtk_has_layers_and_ids(vtk: &str) {
     };
     let (_, pts) = header("POINTS ");
     let (li, cells) = header("LINES ");
-    assert_eq!(cells[0], 1112);
+    assert_eq!(cells[0], 1134);
     let mut total = 0;
     for l in &lines[li + 1..li + 1 + cells[0]] {
         let n: usize = l.split_whitespace().next().unwrap().parse().unwrap();
@@ -237,7 +237,7 @@ fn vtk_has_layers_and_ids(vtk: &str) {
     distinct.dedup();
     assert_eq!(distinct, (0..7).collect::<Vec<i64>>());
     let ids = scalars("path_id");
-    assert_eq!((ids[0], ids[total - 1]), (0, 1111));
+    assert_eq!((ids[0], ids[total - 1]), (0, 1133));
 }
 
 /// Printrun's `gcoder` (PyPI `printrun`, `pip install --no-deps printrun`)

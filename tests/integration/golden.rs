@@ -11,7 +11,7 @@ use vdpg::metrics::{self, MetricsConfig};
 use vdpg::{cases, plan, PlanParams};
 
 /// What a golden test pins: the layer lattice (count, height), the pieces
-/// placed and the roads linking makes of them (their count, and the
+/// placed (contour roads and streamlines) and the roads linking makes of them (their count, and the
 /// connectors' total length), integration steps, total length, coverage,
 /// overlap, over-deposition and alignment error (degrees). Starts per metre
 /// are roads per metre of road.
@@ -19,6 +19,8 @@ struct Golden {
     layers: (usize, f64),
     pieces: usize,
     paths: usize,
+    /// Contour roads among the pieces, and their total length (mm).
+    contours: (usize, f64),
     connectors: f64,
     steps: usize,
     length: f64,
@@ -60,6 +62,12 @@ fn check(field: &OrientationField, want: Golden) {
     // The golden figures (deterministic planner; the estimator's own error
     // is far below these tolerances, see docs/metrics.md).
     assert_eq!(result.pieces.len(), want.pieces, "pieces");
+    assert_eq!(result.contour_pieces, want.contours.0, "contour roads");
+    let contour_length: f64 = result.pieces[..result.contour_pieces]
+        .iter()
+        .flat_map(|p| p.windows(2))
+        .map(|w| (w[1] - w[0]).length())
+        .sum();
     assert_eq!(m.path_count, want.paths, "road count");
     assert_eq!(result.link.joins, want.pieces - want.paths, "joins");
     assert_eq!(
@@ -73,6 +81,7 @@ fn check(field: &OrientationField, want: Golden) {
         );
     };
     close("total length", m.total_length, want.length, 0.5);
+    close("contour length", contour_length, want.contours.1, 0.5);
     close(
         "connector length",
         result.link.connector_length,
@@ -108,15 +117,16 @@ fn mbb_table_1_figures() {
         &cases::mbb(0.5).unwrap(),
         Golden {
             layers: (7, 0.571),
-            pieces: 2687,
-            paths: 1112,
-            connectors: 1206.9,
-            steps: 43662,
-            length: 37261.3,
-            coverage: 0.8709,
-            overlap: 0.1186,
-            over_deposition: 0.0278,
-            alignment_deg: 6.77,
+            pieces: 2820,
+            paths: 1134,
+            contours: (154, 5148.2),
+            connectors: 1256.0,
+            steps: 37915,
+            length: 36823.9,
+            coverage: 0.8722,
+            overlap: 0.1187,
+            over_deposition: 0.0157,
+            alignment_deg: 7.04,
         },
     );
 }
@@ -128,15 +138,16 @@ fn mbb_beam_table_1_figures() {
         &cases::mbb_beam(0.5).unwrap(),
         Golden {
             layers: (7, 0.571),
-            pieces: 1525,
-            paths: 929,
-            connectors: 390.0,
-            steps: 35141,
-            length: 32025.5,
-            coverage: 0.8368,
-            overlap: 0.0701,
-            over_deposition: -0.0742,
-            alignment_deg: 2.51,
+            pieces: 1725,
+            paths: 927,
+            contours: (182, 4932.1),
+            connectors: 486.6,
+            steps: 30865,
+            length: 32673.3,
+            coverage: 0.8540,
+            overlap: 0.0788,
+            over_deposition: -0.0554,
+            alignment_deg: 3.16,
         },
     );
 }
@@ -150,15 +161,16 @@ fn mbb_thick_table_1_figures() {
         &cases::mbb_thick(0.5).unwrap(),
         Golden {
             layers: (7, 0.571),
-            pieces: 3022,
-            paths: 1292,
-            connectors: 1350.0,
-            steps: 47308,
-            length: 38474.4,
-            coverage: 0.8897,
-            overlap: 0.1291,
-            over_deposition: 0.0613,
-            alignment_deg: 3.73,
+            pieces: 3154,
+            paths: 1239,
+            contours: (140, 5049.7),
+            connectors: 1446.9,
+            steps: 40671,
+            length: 37749.1,
+            coverage: 0.8893,
+            overlap: 0.1220,
+            over_deposition: 0.0413,
+            alignment_deg: 4.12,
         },
     );
 }
@@ -171,15 +183,16 @@ fn mbb_plate_table_1_figures() {
         &cases::mbb_plate(0.5).unwrap(),
         Golden {
             layers: (2, 0.5),
-            pieces: 842,
-            paths: 356,
-            connectors: 387.7,
-            steps: 12890,
-            length: 10777.2,
-            coverage: 0.9003,
-            overlap: 0.1371,
-            over_deposition: 0.1891,
-            alignment_deg: 3.86,
+            pieces: 880,
+            paths: 352,
+            contours: (40, 1442.8),
+            connectors: 401.0,
+            steps: 11205,
+            length: 10670.4,
+            coverage: 0.9010,
+            overlap: 0.1368,
+            over_deposition: 0.1773,
+            alignment_deg: 4.15,
         },
     );
 }

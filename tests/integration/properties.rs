@@ -105,9 +105,18 @@ proptest! {
         holes in any::<u64>(),
         inset in prop_oneof![Just(0.0), 0.1..0.4f64],
         d_term in 0.3..0.5f64,
+        perimeters in 0u32..3,
+        contour_max_angle in prop_oneof![Just(20.0), Just(90.0)],
     ) {
         let f = field(8, 5, 1, 1.5, k, holes, 0.0);
-        let cfg = PlanConfig { boundary_inset: inset, d_term, seed_clearance: d_term, ..PlanConfig::default() };
+        let cfg = PlanConfig {
+            boundary_inset: inset,
+            d_term,
+            seed_clearance: d_term,
+            perimeters,
+            contour_max_angle,
+            ..PlanConfig::default()
+        };
         check(&f, &PlanParams::new(cfg).unwrap())?;
     }
 

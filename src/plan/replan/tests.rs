@@ -320,3 +320,65 @@ fn a_change_above_full_above_falls_back_to_a_full_plan() {
         }
     }
 }
+
+/// The vortex block with contour roads along its whole outline.
+fn contoured() -> (OrientationField, PlanParams) {
+    let p = PlanParams::new(crate::params::PlanConfig {
+        perimeters: 1,
+        contour_max_angle: 90.0,
+        ..crate::params::PlanConfig::default()
+    })
+    .unwrap();
+    (vortex(), p)
+}
+
+#[test]
+fn contour_roads_stay_through_an_orientation_change() {
+    let (f, p) = contoured();
+    let mut state = PlanState::new(f.clone(), p.clone());
+    let before = state.plan();
+    assert!(before.contour_pieces > 0);
+    let contour_ids: Vec<PathId> = state.ids()[..before.contour_pieces].to_vec();
+    let g = rotated(&f, 20.0, |[x, y, _]| {
+        (4..8).contains(&x) && (4..8).contains(&y)
+    });
+    let delta = state
+        .replan(
+            &g,
+            &ChangeTolerances::exact(),
+            &ReplanOptions::always_incremental(),
+        )
+        .unwrap();
+    assert!(!delta.full, "an orientation change is replanned in place");
+    assert!(
+        contour_ids.iter().all(|id| !delta.removed.contains(id)),
+        "the contour roads are kept"
+    );
+    let after = state.plan();
+    assert_eq!(after.contour_pieces, before.contour_pieces);
+    assert_eq!(
+        after.pieces[..after.contour_pieces],
+        before.pieces[..before.contour_pieces]
+    );
+    assert!(min_spacing(&after.pieces) >= p.d_term() - 1e-9);
+}
+
+#[test]
+fn a_new_solid_replans_the_contours_in_full() {
+    let (f, p) = contoured();
+    let mut state = PlanState::new(f.clone(), p.clone());
+    let g = *f.grid();
+    let mut d = f.densities().to_vec();
+    d[g.element_index(0, 0, 0)] = 0.0;
+    let holed = OrientationField::new(g, d, f.orientations().to_vec(), 0.5).unwrap();
+    let delta = state
+        .replan(
+            &holed,
+            &ChangeTolerances::exact(),
+            &ReplanOptions::always_incremental(),
+        )
+        .unwrap();
+    assert!(delta.full, "the outline moved: a full plan");
+    let fresh = crate::plan::plan(&holed, &p);
+    assert_eq!(state.plan().pieces, fresh.pieces);
+}

@@ -356,18 +356,31 @@ fn layout_json(plan: &plan::Plan, params: &vdpg::PlanParams) -> serde_json::Valu
 fn link_json(plan: &plan::Plan) -> serde_json::Value {
     json!({
         "pieces": plan.pieces.len(),
+        "contour_pieces": plan.contour_pieces,
+        "contour_length": contour_length(plan),
         "roads": plan.paths.len(),
         "stats": plan.link,
     })
+}
+
+/// Total length (mm) of the plan's contour roads.
+fn contour_length(plan: &plan::Plan) -> f64 {
+    plan.pieces[..plan.contour_pieces]
+        .iter()
+        .flat_map(|p| p.windows(2))
+        .map(|w| (w[1] - w[0]).length())
+        .sum()
 }
 
 /// One line on what linking joined.
 fn link_line(plan: &plan::Plan) -> String {
     let l = &plan.link;
     format!(
-        "  linked: {} pieces into {} roads with {} connectors ({:.0} mm); \
-         {} pairs of ends refused (left the solid {}, too close to a road {})",
+        "  linked: {} pieces ({} of them contour roads, {:.0} mm) into {} roads with {} \
+         connectors ({:.0} mm); {} pairs of ends refused (left the solid {}, too close to a road {})",
         plan.pieces.len(),
+        plan.contour_pieces,
+        contour_length(plan),
         plan.paths.len(),
         l.joins,
         l.connector_length,
