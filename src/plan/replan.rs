@@ -431,6 +431,10 @@ struct LinkedRoad {
     points: Vec<Vec3>,
 }
 
+/// Spacing (mm) of the points at which [`PlanState`] finds where a
+/// generation's contour roads moved.
+const MOVED_STEP: Real = 0.05;
+
 /// A planned field and its paths, ready for the next generation.
 #[derive(Debug, Clone)]
 pub struct PlanState {
@@ -528,7 +532,7 @@ impl PlanState {
     /// the removed and the added road ids, ascending.
     fn relink(&mut self) -> Result<(Vec<RoadId>, Vec<RoadId>), ReplanError> {
         let mut stored: Vec<&Stored> = self.slots.iter().flatten().collect();
-        stored.sort_unstable_by_key(|s| s.id);
+        stored.sort_unstable_by_key(|s| (!s.contour, s.id));
         let linear: Vec<&[Vec3]> = stored.iter().map(|s| s.linear.as_slice()).collect();
         let (roads, link) = crate::link::link(
             &linear,
@@ -670,7 +674,7 @@ impl PlanState {
     pub fn plan(&self) -> Plan {
         let grid = self.reference.grid();
         let mut stored: Vec<&Stored> = self.slots.iter().flatten().collect();
-        stored.sort_unstable_by_key(|s| s.id);
+        stored.sort_unstable_by_key(|s| (!s.contour, s.id));
         let w = |v: &[Vec3]| -> Vec<Vec3> { v.iter().map(|&p| grid.to_world(p)).collect() };
         let index: HashMap<PathId, usize> =
             stored.iter().enumerate().map(|(k, s)| (s.id, k)).collect();
@@ -746,13 +750,6 @@ impl PlanState {
             .copied()
             .filter(|&i| self.reference.is_solid(i) != field.is_solid(i))
             .collect();
-        // The contour roads follow the whole outline of each layer: a new
-        // solid moves them, and with them the roads they bound.
-        if !flips.is_empty() && self.slots.iter().flatten().any(|s| s.contour) {
-            let mut delta = self.replace(field.clone());
-            delta.stats.changed_elements = changed.len();
-            return Ok(delta);
-        }
 
         // The reference takes the new values of the changed elements only.
         let mut dens = self.reference.densities().to_vec();
@@ -785,6 +782,28 @@ impl PlanState {
             let r = (inset / grid.element_size()).ceil() as usize;
             ring(&grid, &flips, r.max(1), &mut in_gap, &mut gap);
         }
+        // The contour roads of the new reference: those that differ from the
+        // stored ones replace them, and the elements near either are dirty,
+        // so the streamlines placed against the old ones are replanned.
+        let (old_contours, new_contours, moved) = self.contour_changes();
+        if !moved.is_empty() {
+            let points: Vec<[Vec3; 2]> = moved.iter().map(|&q| [q, q]).collect();
+            let lines: Vec<&[Vec3]> = points.iter().map(|w| w.as_slice()).collect();
+            // Kept paths end up at least this far from where the contours
+            // moved (the taint rule below), their chords `d_lin` less; the
+            // points are MOVED_STEP apart.
+            let reach = self
+                .margin
+                .max(self.params.d_term_planned() + self.params.d_lin())
+                + MOVED_STEP;
+            for e in self.elements_near(&lines, reach) {
+                let e = e as usize;
+                if !in_gap[e] {
+                    in_gap[e] = true;
+                    gap.push(e);
+                }
+            }
+        }
         stats.dirty_elements = gap.len();
 
         // Paths near dirty elements lose the segments that come within the
@@ -815,7 +834,7 @@ impl PlanState {
                 .as_ref()
                 .expect("registered slot is set");
             if stored.contour {
-                // The solid is unchanged (above): so is the contour.
+                // Replaced above if it changed, kept whole otherwise.
                 continue;
             }
             let line = &stored.streamline;
@@ -872,6 +891,7 @@ impl PlanState {
             }
         }
         stats.removed_dirty = removed_slots.len();
+        removed_slots.extend(&old_contours);
         let mut is_removed = vec![false; self.slots.len()];
         for &s in &removed_slots {
             is_removed[s as usize] = true;
@@ -940,6 +960,11 @@ impl PlanState {
         // passed through.
         let mut removed_ids = self.unstore_all(&removed_slots);
         removed_ids.sort_unstable();
+        // The new contours are obstacles of the placement below.
+        let mut added = Vec::with_capacity(new_contours.len());
+        for c in new_contours {
+            added.push(self.store_as(c.clone(), c, true)?);
+        }
         let cut_lines: Vec<&[Vec3]> = cut_away.iter().map(|w| w.as_slice()).collect();
         for e in self.elements_near(&cut_lines, 0.0) {
             let e = e as usize;
@@ -1033,7 +1058,6 @@ impl PlanState {
             self.params.d_lin(),
             self.params.d_term_planned(),
         );
-        let mut added = Vec::with_capacity(local.len());
         for (s, l) in local.into_iter().zip(linear) {
             added.push(self.store(s, l)?);
         }
@@ -1049,6 +1073,75 @@ impl PlanState {
             roads_removed,
             roads_added,
         })
+    }
+
+    /// The stored contour roads that the current reference no longer has
+    /// (their slots, ascending), the reference's contour roads not stored
+    /// yet (in [`crate::plan::contour::contours`]' order), and points where
+    /// the one lies off the other, [`MOVED_STEP`] apart (a road that changed
+    /// in one place is replaced whole, but only where it moved are the
+    /// roads beside it placed against another contour).
+    fn contour_changes(&self) -> (Vec<u32>, Vec<Vec<Vec3>>, Vec<Vec3>) {
+        let Some(lattice) = self.layout.lattice() else {
+            return (Vec::new(), Vec::new(), Vec::new());
+        };
+        let df = DirectionField::with_nodes(&self.reference, self.nodes.clone());
+        let fresh = crate::plan::contour::contours(&df, lattice, &self.params);
+        // Exact comparison: the same contour has the same bits.
+        let key = |l: &[Vec3]| -> Vec<[u64; 3]> {
+            l.iter()
+                .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+                .collect()
+        };
+        let mut stored: HashMap<Vec<[u64; 3]>, u32> = HashMap::new();
+        for (slot, s) in self.slots.iter().enumerate() {
+            if let Some(s) = s.as_ref().filter(|s| s.contour) {
+                stored.insert(key(&s.linear), slot as u32);
+            }
+        }
+        let mut new = Vec::new();
+        for c in fresh {
+            if stored.remove(&key(&c)).is_none() {
+                new.push(c);
+            }
+        }
+        let mut old: Vec<u32> = stored.into_values().collect();
+        old.sort_unstable();
+        // Where the two differ: points every MOVED_STEP along each side's
+        // roads farther than 1e-9 mm from the other side's.
+        let old_lines: Vec<&[Vec3]> = old
+            .iter()
+            .filter_map(|&slot| self.slots[slot as usize].as_ref())
+            .map(|s| s.linear.as_slice())
+            .collect();
+        let new_lines: Vec<&[Vec3]> = new.iter().map(Vec::as_slice).collect();
+        let mut moved = Vec::new();
+        for (from, to) in [(&old_lines, &new_lines), (&new_lines, &old_lines)] {
+            let mut index = GridIndex::new(1.0);
+            for l in to.iter() {
+                for w in l.windows(2) {
+                    index.insert(SegmentRecord {
+                        a: w[0],
+                        b: w[1],
+                        path: 0,
+                        arc_a: 0.0,
+                        arc_b: 0.0,
+                    });
+                }
+            }
+            for l in from.iter() {
+                for w in l.windows(2) {
+                    let n = ((w[1] - w[0]).length() / MOVED_STEP).ceil().max(1.0) as usize;
+                    for k in 0..=n {
+                        let q = w[0].lerp(w[1], k as Real / n as Real);
+                        if !index.any_within(q, q, 1e-9, &|_| true) {
+                            moved.push(q);
+                        }
+                    }
+                }
+            }
+        }
+        (old, new, moved)
     }
 
     fn store(&mut self, streamline: Vec<Vec3>, linear: Vec<Vec3>) -> Result<PathId, ReplanError> {

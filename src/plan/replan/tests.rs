@@ -364,9 +364,10 @@ fn contour_roads_stay_through_an_orientation_change() {
 }
 
 #[test]
-fn a_new_solid_replans_the_contours_in_full() {
+fn a_new_solid_replaces_the_contours_near_it_only() {
     let (f, p) = contoured();
     let mut state = PlanState::new(f.clone(), p.clone());
+    let before = state.plan();
     let g = *f.grid();
     let mut d = f.densities().to_vec();
     d[g.element_index(0, 0, 0)] = 0.0;
@@ -378,7 +379,21 @@ fn a_new_solid_replans_the_contours_in_full() {
             &ReplanOptions::always_incremental(),
         )
         .unwrap();
-    assert!(delta.full, "the outline moved: a full plan");
+    assert!(!delta.full);
+    let after = state.plan();
+    // The contours are those of the new solid, exactly.
     let fresh = crate::plan::plan(&holed, &p);
-    assert_eq!(state.plan().pieces, fresh.pieces);
+    assert_eq!(after.contour_pieces, fresh.contour_pieces);
+    assert_eq!(
+        after.pieces[..after.contour_pieces],
+        fresh.pieces[..fresh.contour_pieces]
+    );
+    assert_ne!(
+        after.pieces[..after.contour_pieces],
+        before.pieces[..before.contour_pieces]
+    );
+    assert!(min_spacing(&after.pieces) >= p.d_term() - 1e-9);
+    // Only the corner is dirty: the elements where the contour moved (a
+    // whole changed ring made 81 of the 144 dirty).
+    assert!(delta.stats.dirty_elements <= 16, "{:?}", delta.stats);
 }
