@@ -270,3 +270,145 @@ fn optimize_writes_iterations_and_a_plannable_field() {
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
     assert!(text(&out).contains("field format"), "{}", text(&out));
 }
+
+/// Runs `vdpg` with `args` in `dir`, killed (and the test failed) if it
+/// has not finished in 30 s: a FIFO must not hang it.
+fn vdpg_bounded(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
+    use std::time::{Duration, Instant};
+    let mut child = crate::harness::proc::vdpg_command()
+        .args(args)
+        .current_dir(dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn vdpg");
+    let start = Instant::now();
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("vdpg {args:?} hung");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("output")
+}
+
+fn mkfifo(path: &std::path::Path) {
+    let ok = std::process::Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .expect("mkfifo")
+        .success();
+    assert!(ok, "mkfifo {}", path.display());
+}
+
+#[test]
+fn a_fifo_is_refused_as_input_and_as_output_without_hanging() {
+    let dir = scratch!();
+    mkfifo(&dir.join("field.json"));
+    let out = vdpg_bounded(
+        &dir,
+        &["plan", "--field", "field.json", "--no-metrics", "-q"],
+    );
+    assert_bad_input(&out, "a FIFO field", "FIFO");
+    mkfifo(&dir.join("config.toml"));
+    let out = vdpg_bounded(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "--config",
+            "config.toml",
+            "-q",
+        ],
+    );
+    assert_bad_input(&out, "a FIFO config", "FIFO");
+    mkfifo(&dir.join("out.gcode"));
+    let out = vdpg_bounded(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "--no-metrics",
+            "-q",
+            "-o",
+            "out.gcode",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("FIFO"),
+        "{}",
+        text(&out)
+    );
+    use std::os::unix::fs::FileTypeExt;
+    let kind = std::fs::metadata(dir.join("out.gcode"))
+        .unwrap()
+        .file_type();
+    assert!(kind.is_fifo(), "the FIFO is left as it was");
+}
+
+#[test]
+fn a_character_device_is_written_as_a_stream_not_replaced() {
+    use std::os::unix::fs::{FileTypeExt, MetadataExt};
+    let dir = scratch!();
+    let before = std::fs::metadata("/dev/full").expect("/dev/full");
+    assert!(before.file_type().is_char_device());
+    // A full disk is an output error (exit 4), and the device stays.
+    let out = vdpg_bounded(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "--no-metrics",
+            "-q",
+            "-o",
+            "/dev/full",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("No space left"),
+        "{}",
+        text(&out)
+    );
+    let after = std::fs::metadata("/dev/full").unwrap();
+    assert!(after.file_type().is_char_device(), "/dev/full was replaced");
+    assert_eq!((after.ino(), after.rdev()), (before.ino(), before.rdev()));
+}
+
+#[test]
+fn a_printer_path_that_cannot_be_read_is_named_as_a_file() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "--no-metrics",
+            "-q",
+            "--printer",
+            "/nonexistent/p",
+        ],
+    );
+    assert_bad_input(
+        &out,
+        "a missing printer file",
+        "cannot read printer profile file",
+    );
+}
+
+#[test]
+fn a_json_field_with_a_byte_order_mark_plans() {
+    let dir = scratch!();
+    let mut bytes = b"\xef\xbb\xbf".to_vec();
+    bytes.extend(block_json(6, 3, 1, 1.0, None).into_bytes());
+    std::fs::write(dir.join("bom.json"), bytes).unwrap();
+    let out = vdpg(&dir, &["plan", "--field", "bom.json", "--no-metrics", "-q"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out));
+}

@@ -15,6 +15,56 @@ use vdpg::{cases, io, OrientationField, PlanConfig, PlanParams};
 use vdpg_ipc::producer::{cell_f64, ProducerConfig, WireField};
 use vdpg_ipc::publish::ProducerOptions;
 
+/// Reads an input file whole. Only a regular file is read: a FIFO with no
+/// writer would block the open for ever, and a device never ends, so
+/// anything else is refused with what it is.
+pub(crate) fn read_input(path: &Path) -> std::io::Result<Vec<u8>> {
+    regular_input(path)?;
+    std::fs::read(path)
+}
+
+/// [`read_input`] as UTF-8 text; a leading byte-order mark is dropped.
+pub(crate) fn read_input_text(path: &Path) -> std::io::Result<String> {
+    let bytes = read_input(path)?;
+    let text = String::from_utf8(bytes)
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_owned(),
+        None => text,
+    })
+}
+
+/// `Ok` for a regular file (or a link to one); what else `path` is, as the
+/// error, without opening it.
+fn regular_input(path: &Path) -> std::io::Result<()> {
+    let kind = std::fs::metadata(path)?.file_type();
+    if kind.is_file() {
+        return Ok(());
+    }
+    Err(std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        format!("{} is not a regular file", special_kind(&kind)),
+    ))
+}
+
+/// What a file that is not a regular file is, in words.
+fn special_kind(kind: &std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if kind.is_dir() {
+        "a directory"
+    } else if kind.is_fifo() {
+        "a FIFO (named pipe)"
+    } else if kind.is_socket() {
+        "a socket"
+    } else if kind.is_char_device() {
+        "a character device"
+    } else if kind.is_block_device() {
+        "a block device"
+    } else {
+        "a special file"
+    }
+}
+
 /// The configuration, the validated parameters and the field.
 pub(crate) struct Loaded {
     pub config: Config,
@@ -160,7 +210,7 @@ pub(crate) fn load_config_for(
     printer: &Printer,
 ) -> Result<(Config, PlanParams, RoadSource)> {
     let text = match path {
-        Some(p) => std::fs::read_to_string(p)
+        Some(p) => read_input_text(p)
             .with_context(|| format!("cannot read config file {}", p.display()))?,
         None => String::new(),
     };
@@ -272,11 +322,21 @@ pub(crate) fn load_for(args: &FieldArgs, printer: &Printer) -> Result<Loaded> {
     })
 }
 
+/// A field file's bytes; a JSON file's UTF-8 byte-order mark (which
+/// editors on Windows write) is dropped.
+fn read_field_bytes(path: &Path, format: Format) -> Result<Vec<u8>> {
+    let mut bytes =
+        read_input(path).with_context(|| format!("cannot read field file {}", path.display()))?;
+    if format == Format::Json && bytes.starts_with(b"\xef\xbb\xbf") {
+        bytes.drain(..3);
+    }
+    Ok(bytes)
+}
+
 /// Reads a field file in the format its extension names.
 pub(crate) fn read_field_file(path: &Path, options: &ReadOptions) -> Result<OrientationField> {
     let format = Format::from_path(path)?;
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read field file {}", path.display()))?;
+    let bytes = read_field_bytes(path, format)?;
     fieldio::read_field(&bytes, format, options)
         .with_context(|| format!("invalid field file {}", path.display()))
 }
@@ -285,8 +345,7 @@ pub(crate) fn read_field_file(path: &Path, options: &ReadOptions) -> Result<Orie
 /// forwards them unchanged); VTK arrays by their default names.
 pub(crate) fn read_raw_field_file(path: &Path) -> Result<io::RawField> {
     let format = Format::from_path(path)?;
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read field file {}", path.display()))?;
+    let bytes = read_field_bytes(path, format)?;
     fieldio::read_raw_field(&bytes, format, &ReadOptions::default())
         .with_context(|| format!("invalid field file {}", path.display()))
 }
@@ -328,9 +387,9 @@ pub(crate) fn write_field_file(path: &Path, field: &OrientationField) -> Result<
 /// ending in `.toml` or naming an existing file).
 pub(crate) fn load_printer(spec: &str) -> Result<PrinterProfile> {
     let path = Path::new(spec);
-    if spec.ends_with(".toml") || path.is_file() {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read printer profile {}", path.display()))?;
+    if spec.ends_with(".toml") || spec.contains('/') || path.is_file() {
+        let text = read_input_text(path)
+            .with_context(|| format!("cannot read printer profile file {}", path.display()))?;
         PrinterProfile::from_toml(&text)
             .with_context(|| format!("in printer profile {}", path.display()))
     } else {
@@ -339,8 +398,30 @@ pub(crate) fn load_printer(spec: &str) -> Result<PrinterProfile> {
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed
-/// and synced, then renamed over the target.
+/// and synced, then renamed over the target. A character device (such as
+/// `/dev/null`, or a terminal) is written as a stream instead, never
+/// replaced; a FIFO, socket, block device or directory is refused.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Ok(meta) = std::fs::metadata(path) {
+        use std::os::unix::fs::FileTypeExt;
+        let kind = meta.file_type();
+        if kind.is_char_device() {
+            let result = (|| -> std::io::Result<()> {
+                let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
+                f.write_all(bytes)?;
+                f.flush()
+            })();
+            return result.with_context(|| format!("cannot write {}", path.display()));
+        }
+        if !kind.is_file() {
+            return Err(anyhow!(
+                "cannot write {}: it is {}, not a regular file (refused, so as not to \
+                 replace it or block on it)",
+                path.display(),
+                special_kind(&kind)
+            ));
+        }
+    }
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())

@@ -46,14 +46,14 @@ pub(crate) fn run(args: MetricsArgs) -> Result<(), Failure> {
     let loaded = load_for(&args.input, &printer).code(EXIT_INPUT)?;
     let mut toolpath = None;
     let paths = if let Some(p) = &args.paths {
-        let text = std::fs::read_to_string(p)
+        let text = crate::files::read_input_text(p)
             .with_context(|| format!("cannot read {}", p.display()))
             .code(EXIT_INPUT)?;
         io::paths_from_json(&text)
             .with_context(|| format!("invalid paths file {}", p.display()))
             .code(EXIT_INPUT)?
     } else if let Some(g) = &args.gcode {
-        let text = std::fs::read_to_string(g)
+        let text = crate::files::read_input_text(g)
             .with_context(|| format!("cannot read {}", g.display()))
             .code(EXIT_INPUT)?;
         let mut tp = vdpg::gcode::read_toolpath(&text)

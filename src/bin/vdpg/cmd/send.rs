@@ -32,7 +32,7 @@ pub(crate) fn run(args: SendArgs) -> std::result::Result<(), Failure> {
     crate::log::init(args.quiet, crate::log::LogFormat::Text);
     let sink = Sink::parse(&args.to).code(EXIT_INPUT)?;
     let printer = load_printer(&args.printer).code(EXIT_INPUT)?;
-    let text = std::fs::read_to_string(&args.file)
+    let text = crate::files::read_input_text(&args.file)
         .with_context(|| format!("reading {}", args.file.display()))
         .code(EXIT_INPUT)?;
     if matches!(sink, Sink::Serial { .. }) {
