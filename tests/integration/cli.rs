@@ -412,3 +412,77 @@ fn a_json_field_with_a_byte_order_mark_plans() {
     let out = vdpg(&dir, &["plan", "--field", "bom.json", "--no-metrics", "-q"]);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out));
 }
+
+/// A checksum-valid snapshot of a 2 × 2 × 1 grid with `n` cells, the
+/// last with orientation `last`.
+fn snapshot_of(n: usize, last: [f64; 3]) -> Vec<u8> {
+    #[derive(serde::Serialize)]
+    struct FieldV1 {
+        dims: [u64; 3],
+        element_size: f64,
+        origin: [f64; 3],
+        densities: Vec<f64>,
+        orientations: Vec<[f64; 3]>,
+    }
+    let body = FieldV1 {
+        dims: [2, 2, 1],
+        element_size: 1.0,
+        origin: [0.0; 3],
+        densities: vec![1.0; n],
+        orientations: (0..n)
+            .map(|i| if i + 1 == n { last } else { [1.0, 0.0, 0.0] })
+            .collect(),
+    };
+    let payload = bincode::serde::encode_to_vec(&body, bincode::config::standard()).unwrap();
+    let mut out = vdpg::snapshot::MAGIC.to_vec();
+    out.extend_from_slice(&vdpg::snapshot::VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out
+}
+
+#[test]
+fn publish_refuses_what_plan_refuses_before_sending() {
+    let dir = scratch!();
+    std::fs::write(dir.join("short.vdpg"), snapshot_of(3, [1.0, 0.0, 0.0])).unwrap();
+    std::fs::write(dir.join("nan.vdpg"), snapshot_of(4, [f64::NAN, 0.0, 0.0])).unwrap();
+    let plan = vdpg(
+        &dir,
+        &["plan", "--field", "short.vdpg", "--no-metrics", "-q"],
+    );
+    assert_bad_input(
+        &plan,
+        "plan of a short snapshot",
+        "densities has 3 entries but the grid has 4 elements",
+    );
+    // No daemon runs on this prefix: the refusal comes before connecting.
+    let publish = vdpg_bounded(
+        &dir,
+        &[
+            "publish",
+            "--field",
+            "short.vdpg",
+            "--prefix",
+            "vdpg-test-short-snapshot",
+        ],
+    );
+    assert_bad_input(
+        &publish,
+        "publish of a short snapshot",
+        "densities has 3 entries but the grid has 4 elements",
+    );
+    let plan = vdpg(&dir, &["plan", "--field", "nan.vdpg", "--no-metrics", "-q"]);
+    let publish = vdpg_bounded(
+        &dir,
+        &[
+            "publish",
+            "--field",
+            "nan.vdpg",
+            "--prefix",
+            "vdpg-test-nan-snapshot",
+        ],
+    );
+    assert_bad_input(&plan, "plan of a NaN orientation", "element 3");
+    assert_bad_input(&publish, "publish of a NaN orientation", "element 3");
+}

@@ -351,8 +351,17 @@ pub(crate) fn read_raw_field_file(path: &Path) -> Result<io::RawField> {
 }
 
 /// A field's values as the producer puts them on the wire (rounded to
-/// `f32`).
+/// `f32`), after the checks `vdpg plan` makes of a field (so nothing is sent
+/// that the planner would refuse) and the protocol's grid limit.
 pub(crate) fn wire_field(raw: &io::RawField) -> Result<WireField> {
+    check_wire_size(raw.grid.element_count())?;
+    OrientationField::new(
+        raw.grid,
+        raw.densities.clone(),
+        raw.orientations.clone(),
+        vdpg::params::PlanConfig::default().solid_threshold,
+    )
+    .context("the field is not one vdpg plans")?;
     let dims = raw
         .grid
         .dims()
@@ -365,6 +374,18 @@ pub(crate) fn wire_field(raw: &io::RawField) -> Result<WireField> {
         .collect();
     let (size, origin) = (raw.grid.element_size(), raw.grid.origin().to_array());
     Ok(WireField::new(dims, size, origin, cells)?)
+}
+
+/// Refuses a grid of more elements than one field may have on the wire.
+fn check_wire_size(elements: usize) -> Result<()> {
+    let max = vdpg_ipc::validate::MAX_ELEMENTS;
+    if elements as u64 > max {
+        return Err(anyhow!(
+            "the grid has {elements} elements, more than the {max} (2^24) a field may have \
+             on the wire (docs/ipc.md): nothing was sent"
+        ));
+    }
+    Ok(())
 }
 
 /// The producer options of `vdpg publish` and `vdpg optimize --publish`:
@@ -482,4 +503,16 @@ pub(crate) fn wire_exact_json(f: &vdpg::OrientationField) -> String {
     }
     s.push_str("]}\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grids_beyond_the_protocol_limit_are_refused_before_sending() {
+        assert!(check_wire_size(1 << 24).is_ok());
+        let e = check_wire_size(4097 * 4096).unwrap_err().to_string();
+        assert!(e.contains("16781312 elements") && e.contains("2^24"), "{e}");
+    }
 }
