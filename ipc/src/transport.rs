@@ -507,6 +507,31 @@ impl Endpoint {
         cleaned
     }
 
+    /// Process ids of the other live nodes of this prefix called
+    /// `node_name` (such as a daemon already serving it); dead ones are
+    /// cleaned up by [`Endpoint::open`] first, so they do not count.
+    pub fn live_peers_named(&self, node_name: &str) -> Vec<u32> {
+        use iceoryx2::node::NodeView;
+        let own = self.node.id().value();
+        let prefix = self.names.file_prefix();
+        let mut pids = Vec::new();
+        let _ = IpcNode::list(self.node.config(), |state| {
+            if let NodeState::Alive(view) = &state {
+                if let Some(d) = view.details() {
+                    if view.id().value() != own
+                        && d.name().as_str() == node_name
+                        && d.config().global.prefix.as_bytes() == prefix.as_bytes()
+                    {
+                        pids.push(d.process_id().value() as u32);
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        });
+        pids.sort_unstable();
+        pids
+    }
+
     /// Whether SIGINT or SIGTERM arrived.
     pub fn termination_requested(&self) -> bool {
         self.node.wait(Duration::ZERO).is_err()

@@ -310,3 +310,28 @@ fn a_prefix_that_could_leave_the_pipeline_files_is_refused() {
     let made: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().collect();
     assert!(made.is_empty(), "files written: {made:?}");
 }
+
+/// A second daemon on a prefix that one serves refuses to start, naming
+/// the first (two would answer every streamer, which then resyncs for
+/// ever); once the first is killed, a new one takes the prefix over.
+#[test]
+fn a_second_daemon_refuses_a_served_prefix_and_takes_over_a_dead_one() {
+    let mut p = Pipeline::new(test_name!());
+    p.spawn("serve", &["serve"]);
+    p.status_json("ready");
+    let first = p.pid("serve");
+    let second = p.run("serve2", &["serve"]);
+    assert_eq!(second.code(), Some(1), "{}", p.logs());
+    let said = p.log("serve2");
+    assert!(
+        said.contains(&format!("another vdpg serve (pid {first})")),
+        "{said}"
+    );
+    signal(first, Signal::Kill);
+    let _ = p.wait("serve");
+    p.spawn("serve3", &["serve"]);
+    let s = p.status_json("after");
+    assert!(s.is_object(), "the new daemon answers: {s}");
+    signal(p.pid("serve3"), Signal::Term);
+    assert!(p.wait("serve3").success(), "{}", p.logs());
+}

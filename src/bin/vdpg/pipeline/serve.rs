@@ -547,6 +547,15 @@ fn serve(
     checkpoint: Option<PathBuf>,
 ) -> Result<()> {
     let ep = Endpoint::open(&p.prefix, "vdpg-serve").context("opening the pipeline")?;
+    // Two daemons on one prefix would both answer the streamers, which then
+    // resync for ever; a dead one was cleaned up above and is taken over.
+    if let Some(pid) = ep.live_peers_named("vdpg-serve").first() {
+        anyhow::bail!(
+            "another vdpg serve (pid {pid}) is serving prefix {:?}: stop it first, or \
+             use another --prefix",
+            p.prefix
+        );
+    }
     // Listener first: a notification sent before it exists is lost.
     let listener = ep.daemon_listener()?;
     let clients = ep.client_notifier()?;
