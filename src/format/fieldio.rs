@@ -89,13 +89,24 @@ pub struct ReadOptions {
     pub solid_threshold: Real,
     /// VTK array names (ignored by JSON and snapshots).
     pub arrays: ArrayNames,
+    /// Largest grid (elements) read: a VTK ImageData file declaring more is
+    /// refused before its arrays are decoded (a few MB of zlib can declare
+    /// gigabytes of cells). JSON, legacy VTK and snapshots hold their values
+    /// in the file, so what they allocate is bounded by its size; they are
+    /// checked against it too.
+    pub max_elements: usize,
 }
+
+/// Default of [`ReadOptions::max_elements`]: 2^26 (a 406³ grid; about 4 GB
+/// of planner state), far above the built-in cases (`bench3d`: 1.15 M).
+pub const DEFAULT_MAX_ELEMENTS: usize = 1 << 26;
 
 impl Default for ReadOptions {
     fn default() -> Self {
         Self {
             solid_threshold: DEFAULT_SOLID_THRESHOLD,
             arrays: ArrayNames::default(),
+            max_elements: DEFAULT_MAX_ELEMENTS,
         }
     }
 }
@@ -133,6 +144,14 @@ pub enum ReadFieldError {
     /// The values describe an invalid field.
     #[error("the file describes an invalid field")]
     Invalid(#[source] FieldError),
+    /// The grid has more elements than [`ReadOptions::max_elements`].
+    #[error("the grid has {elements} elements, more than the limit of {max} (--max-elements)")]
+    TooLarge {
+        /// Elements of the grid.
+        elements: usize,
+        /// The limit.
+        max: usize,
+    },
 }
 
 /// Reads a field's values as written (see [`RawField`]): the grid checked,
@@ -142,7 +161,7 @@ pub fn read_raw_field(
     format: Format,
     options: &ReadOptions,
 ) -> Result<RawField, ReadFieldError> {
-    Ok(match format {
+    let raw = match format {
         Format::Json => {
             let text =
                 std::str::from_utf8(bytes).map_err(|e| ReadFieldError::NotUtf8(e.valid_up_to()))?;
@@ -151,11 +170,19 @@ pub fn read_raw_field(
         Format::Vtk => legacy::read(bytes)?
             .to_raw_field(&options.arrays)
             .map_err(ReadFieldError::Image)?,
-        Format::Vti => xml::read(bytes)?
+        Format::Vti => xml::read_limited(bytes, options.max_elements)?
             .to_raw_field(&options.arrays)
             .map_err(ReadFieldError::Image)?,
         Format::Snapshot => snapshot::read_raw(bytes)?,
-    })
+    };
+    let elements = raw.grid.element_count();
+    if elements > options.max_elements {
+        return Err(ReadFieldError::TooLarge {
+            elements,
+            max: options.max_elements,
+        });
+    }
+    Ok(raw)
 }
 
 /// Reads and validates a field in `format`.

@@ -486,3 +486,36 @@ fn publish_refuses_what_plan_refuses_before_sending() {
     assert_bad_input(&plan, "plan of a NaN orientation", "element 3");
     assert_bad_input(&publish, "publish of a NaN orientation", "element 3");
 }
+
+#[test]
+fn a_field_beyond_the_element_limit_is_refused_before_it_is_decoded() {
+    let dir = scratch!();
+    // A few hundred bytes declaring 1024³ cells (4 GiB of densities).
+    let vti = "<VTKFile type=\"ImageData\" header_type=\"UInt64\" \
+        compressor=\"vtkZLibDataCompressor\"><ImageData WholeExtent=\"0 1024 0 1024 0 1024\" \
+        Origin=\"0 0 0\" Spacing=\"1 1 1\"><Piece Extent=\"0 1024 0 1024 0 1024\"><CellData>\
+        <DataArray type=\"Float32\" Name=\"density\" format=\"binary\">AAAA</DataArray>\
+        </CellData></Piece></ImageData></VTKFile>";
+    std::fs::write(dir.join("bomb.vti"), vti).unwrap();
+    let out = vdpg_bounded(&dir, &["plan", "--field", "bomb.vti", "--no-metrics", "-q"]);
+    assert_bad_input(&out, "a 1024³ .vti", "more than the limit of 67108864");
+    // The limit is the user's: a small JSON field over a smaller one.
+    std::fs::write(dir.join("f.json"), block_json(6, 3, 1, 1.0, None)).unwrap();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--field",
+            "f.json",
+            "--no-metrics",
+            "-q",
+            "--max-elements",
+            "10",
+        ],
+    );
+    assert_bad_input(
+        &out,
+        "18 elements over 10",
+        "18 elements, more than the limit of 10",
+    );
+}

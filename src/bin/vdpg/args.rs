@@ -56,4 +56,8 @@ pub(crate) struct FieldArgs {
     /// Override a setting, e.g. `--set plan.d_term=0.35` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Largest field grid read (elements): a file declaring more is refused
+    /// before its arrays are decoded.
+    #[arg(long, value_name = "N", default_value_t = vdpg::fieldio::DEFAULT_MAX_ELEMENTS)]
+    pub max_elements: usize,
 }

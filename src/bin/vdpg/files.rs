@@ -303,6 +303,7 @@ pub(crate) fn load_for(args: &FieldArgs, printer: &Printer) -> Result<Loaded> {
                     density: args.density_array.clone(),
                     orientation: args.orientation_array.clone(),
                 },
+                max_elements: args.max_elements,
             };
             (read_field_file(path, &options)?, path.display().to_string())
         }

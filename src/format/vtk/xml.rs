@@ -282,6 +282,12 @@ fn to_values(bytes: &[u8], ty: Ty, big: bool) -> Vec<Real> {
 
 /// Parses a `.vti` file into an [`Image`].
 pub fn read(bytes: &[u8]) -> Result<Image, VtiError> {
+    read_limited(bytes, usize::MAX)
+}
+
+/// [`read`], refusing an image of more than `max_cells` cells before any
+/// array is decoded.
+pub fn read_limited(bytes: &[u8], max_cells: usize) -> Result<Image, VtiError> {
     // Appended data is raw bytes after the XML proper, so it is cut off and
     // the XML parsed alone.
     let (xml, appended) = match find(bytes, b"<AppendedData") {
@@ -557,6 +563,16 @@ pub fn read(bytes: &[u8]) -> Result<Image, VtiError> {
         attribute: "WholeExtent",
         message: "too many cells".into(),
     })?;
+    if cells > max_cells {
+        return Err(VtiError::Attribute {
+            element: "ImageData".into(),
+            attribute: "WholeExtent",
+            message: format!(
+                "{cells} cells, more than the limit of {max_cells} (--max-elements); \
+                 nothing was decoded"
+            ),
+        });
+    }
     // Appended offsets sorted, so each array's base64 ends where the next begins.
     let mut offsets: Vec<usize> = arrays
         .iter()
@@ -758,6 +774,23 @@ pub fn write(field: &OrientationField, encoding: VtiEncoding) -> Vec<u8> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn an_image_beyond_the_cell_limit_is_refused_before_decoding() {
+        // 1024³ cells declared, an array that would inflate to 4 GiB: the
+        // limit answers first (the data is not even valid).
+        let text = b"<VTKFile type=\"ImageData\" header_type=\"UInt64\" \
+            compressor=\"vtkZLibDataCompressor\"><ImageData WholeExtent=\"0 1024 0 1024 0 1024\" \
+            Origin=\"0 0 0\" Spacing=\"1 1 1\"><Piece Extent=\"0 1024 0 1024 0 1024\"><CellData>\
+            <DataArray type=\"Float32\" Name=\"density\" format=\"binary\">AAAA</DataArray>\
+            </CellData></Piece></ImageData></VTKFile>";
+        let e = read_limited(text, 1 << 26).unwrap_err().to_string();
+        assert!(
+            e.contains("1073741824 cells") && e.contains("67108864"),
+            "{e}"
+        );
+    }
+
     use super::*;
     use crate::vtk::image::ArrayNames;
 
