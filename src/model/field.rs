@@ -92,7 +92,7 @@ pub enum FieldError {
         density: Real,
     },
     /// The solid threshold is not in `(0, 1]`.
-    #[error("solid threshold must be in (0, 1], got {0}")]
+    #[error("solid threshold must be in (0, 1], got {}", crate::model::Num(*.0))]
     BadThreshold(Real),
     /// No element reaches the solid threshold.
     #[error("no element has density >= {threshold}: the part is empty")]

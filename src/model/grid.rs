@@ -47,7 +47,7 @@ pub enum GridError {
         nz: usize,
     },
     /// The element size is not a positive finite number.
-    #[error("element_size must be a positive finite number, got {0}")]
+    #[error("element_size must be a positive finite number, got {}", crate::model::Num(*.0))]
     BadElementSize(Real),
     /// The origin has a NaN or infinite coordinate.
     #[error("origin must be finite, got [{}, {}, {}]", .0[0], .0[1], .0[2])]

@@ -212,7 +212,7 @@ impl PlanConfig {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ParamError {
     /// A distance is not a positive finite number.
-    #[error("{name} must be a positive finite number of mm, got {value}")]
+    #[error("{name} must be a positive finite number of mm, got {}", crate::model::Num(*.value))]
     NotPositive {
         /// Parameter name as in the config file.
         name: &'static str,
@@ -220,7 +220,7 @@ pub enum ParamError {
         value: Real,
     },
     /// A distance is negative or not finite.
-    #[error("{name} must be a finite number >= 0, got {value}")]
+    #[error("{name} must be a finite number >= 0, got {}", crate::model::Num(*.value))]
     Negative {
         /// Parameter name as in the config file.
         name: &'static str,
@@ -284,7 +284,7 @@ impl PlanParams {
         if !(cfg.solid_threshold > 0.0 && cfg.solid_threshold <= 1.0) {
             return Err(ParamError::Inconsistent(format!(
                 "solid_threshold must be in (0, 1], got {}",
-                cfg.solid_threshold
+                crate::model::Num(cfg.solid_threshold)
             )));
         }
         if cfg.d_term > cfg.d_sep {
@@ -333,13 +333,13 @@ impl PlanParams {
         if !(0.0..=90.0).contains(&cfg.contour_max_angle) {
             return Err(ParamError::Inconsistent(format!(
                 "contour_max_angle must be in 0..=90 degrees, got {}",
-                cfg.contour_max_angle
+                crate::model::Num(cfg.contour_max_angle)
             )));
         }
         if !(0.0..=60.0).contains(&cfg.max_layer_tilt) {
             return Err(ParamError::Inconsistent(format!(
                 "max_layer_tilt must be in 0..=60 degrees, got {}",
-                cfg.max_layer_tilt
+                crate::model::Num(cfg.max_layer_tilt)
             )));
         }
         for (name, value, min, max) in [

@@ -173,7 +173,7 @@ pub enum OrderError {
         point: usize,
     },
     /// An option is negative or not finite.
-    #[error("order option {name} must be a finite number >= 0, got {value}")]
+    #[error("order option {name} must be a finite number >= 0, got {}", crate::model::Num(*.value))]
     BadOption {
         /// Option name.
         name: &'static str,

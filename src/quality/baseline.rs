@@ -114,7 +114,7 @@ impl BaselineOptions {
 pub enum BaselineError {
     /// An option is out of range (spacing must be positive, inset and
     /// shortest road non-negative, all finite).
-    #[error("baseline option {name} must be a finite number {rule}, got {value}")]
+    #[error("baseline option {name} must be a finite number {rule}, got {}", crate::model::Num(*.value))]
     BadOption {
         /// Option name.
         name: &'static str,

@@ -343,7 +343,7 @@ impl MetricsConfig {
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum MetricsError {
     /// A setting is not a positive finite number.
-    #[error("metrics setting {name} must be a positive finite number, got {value}")]
+    #[error("metrics setting {name} must be a positive finite number, got {}", crate::model::Num(*.value))]
     NotPositive {
         /// Setting name as in the config file.
         name: &'static str,

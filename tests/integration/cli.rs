@@ -519,3 +519,20 @@ fn a_field_beyond_the_element_limit_is_refused_before_it_is_decoded() {
         "18 elements, more than the limit of 10",
     );
 }
+
+#[test]
+fn a_huge_value_is_shown_with_an_exponent() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "--set",
+            "plan.d_sep=-1e308",
+            "-q",
+        ],
+    );
+    assert_bad_input(&out, "d_sep -1e308", "got -1e308");
+}

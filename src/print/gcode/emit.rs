@@ -245,7 +245,7 @@ pub enum EmitError {
         available: Real,
     },
     /// An option is out of range.
-    #[error("G-code option {name} must be a finite number >= 0, got {value}")]
+    #[error("G-code option {name} must be a finite number >= 0, got {}", crate::model::Num(*.value))]
     BadOption {
         /// Option name.
         name: &'static str,
