@@ -559,3 +559,36 @@ fn a_corrupt_checkpoint_is_reported_and_the_daemon_serves_on() {
     assert!(bytes.len() > 88 + 16 * 80, "checkpoint not rewritten");
     assert!(p.log("serve").contains("ignored"), "{}", p.logs());
 }
+
+/// `vdpg stream --once` of a plan the emitter refuses (non-planar) exits at
+/// once, saying why, instead of waiting out its `--timeout`.
+#[test]
+fn stream_once_of_an_unprintable_plan_exits_with_the_reason() {
+    let mut p = Pipeline::new(test_name!());
+    std::fs::write(
+        p.dir.join("tilted.json"),
+        crate::harness::fixtures::tilted_json(),
+    )
+    .unwrap();
+    p.spawn("serve", &["serve"]);
+    p.spawn(
+        "stream",
+        &["stream", "-o", "out.gcode", "--once", "--timeout", "600"],
+    );
+    assert!(
+        p.run("publish", &["publish", "--field", "tilted.json"])
+            .success(),
+        "{}",
+        p.logs()
+    );
+    let status = p.wait("stream");
+    assert_eq!(status.code(), Some(1), "{}", p.logs());
+    let said = p.log("stream");
+    assert!(
+        said.contains("cannot be written as G-code") && said.contains("planar plans only"),
+        "{said}"
+    );
+    assert!(!p.dir.join("out.gcode").exists());
+    signal(p.pid("serve"), Signal::Term);
+    assert!(p.wait("serve").success(), "{}", p.logs());
+}

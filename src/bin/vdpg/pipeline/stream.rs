@@ -106,13 +106,29 @@ fn commit(
         .iter()
         .map(|p| p.iter().map(|&q| Vec3::from_array(q)).collect())
         .collect();
-    // A plan the emitter refuses (non-planar, off the bed) is logged; the
-    // streamer keeps mirroring.
+    // A plan the emitter refuses (non-planar, off the bed): with `--once`
+    // that is the end, at once; otherwise it is logged, saying what the
+    // output now holds, and the streamer keeps mirroring.
     let text = match emit::emit(&paths, &emit_options(params, printer, c)) {
         Ok(e) => e.text,
+        Err(e) if args.once => {
+            bail!(
+                "plan generation {} (field {} generation {}) cannot be written as G-code: {e}",
+                c.plan_generation,
+                c.field_id,
+                c.field_generation
+            );
+        }
         Err(e) => {
+            let stale = match sink {
+                Sink::File(out) if out.exists() => format!(
+                    "; {} still holds an earlier generation's G-code and is now stale",
+                    out.display()
+                ),
+                _ => String::new(),
+            };
             log(&format!(
-                "plan generation {}: no G-code written: {e}",
+                "plan generation {}: no G-code written: {e}{stale}",
                 c.plan_generation
             ));
             return Ok(Progress::Skipped);
