@@ -294,6 +294,26 @@ fn vdpg_bounded(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
     child.wait_with_output().expect("output")
 }
 
+/// `vdpg plan -o target` of a small case fails as an output error (exit 4)
+/// saying `needle`.
+fn assert_output_refused(dir: &std::path::Path, target: &str, needle: &str) {
+    let out = vdpg_bounded(
+        dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "--no-metrics",
+            "-q",
+            "-o",
+            target,
+        ],
+    );
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(needle), "{}", text(&out));
+}
+
 fn mkfifo(path: &std::path::Path) {
     let ok = std::process::Command::new("mkfifo")
         .arg(path)
@@ -326,24 +346,7 @@ fn a_fifo_is_refused_as_input_and_as_output_without_hanging() {
     );
     assert_bad_input(&out, "a FIFO config", "FIFO");
     mkfifo(&dir.join("out.gcode"));
-    let out = vdpg_bounded(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "mbb-plate",
-            "--no-metrics",
-            "-q",
-            "-o",
-            "out.gcode",
-        ],
-    );
-    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("FIFO"),
-        "{}",
-        text(&out)
-    );
+    assert_output_refused(&dir, "out.gcode", "FIFO");
     use std::os::unix::fs::FileTypeExt;
     let kind = std::fs::metadata(dir.join("out.gcode"))
         .unwrap()
@@ -358,24 +361,7 @@ fn a_character_device_is_written_as_a_stream_not_replaced() {
     let before = std::fs::metadata("/dev/full").expect("/dev/full");
     assert!(before.file_type().is_char_device());
     // A full disk is an output error (exit 4), and the device stays.
-    let out = vdpg_bounded(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "mbb-plate",
-            "--no-metrics",
-            "-q",
-            "-o",
-            "/dev/full",
-        ],
-    );
-    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("No space left"),
-        "{}",
-        text(&out)
-    );
+    assert_output_refused(&dir, "/dev/full", "No space left");
     let after = std::fs::metadata("/dev/full").unwrap();
     assert!(after.file_type().is_char_device(), "/dev/full was replaced");
     assert_eq!((after.ino(), after.rdev()), (before.ino(), before.rdev()));
