@@ -96,18 +96,10 @@ pub fn plan_with(
         (None, Some(l)) => l.seeds(field),
         (None, None) => crate::seed::element_centres(field),
     };
-    let contours = lattice.map_or_else(Vec::new, |l| contour::contours(&df, l, params));
-    let (lines, stats) = place_among(&df, params, lattice, &contours, initial, progress);
-    let traced: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
-    let fixed: Vec<&[Vec3]> = contours.iter().map(Vec::as_slice).collect();
-    let linear =
-        crate::linearize::linearize_among(&fixed, &traced, params.d_lin(), params.d_term_planned());
-    let contour_pieces = contours.len();
-    let mut local = contours.clone();
-    local.extend(traced);
-    let mut linear_all = contours;
-    linear_all.extend(linear);
-    let linear = linear_all;
+    let pieces = pieces(&df, params, lattice, initial, progress);
+    let contour_pieces = pieces.contours;
+    let stats = pieces.stats;
+    let (local, linear) = (pieces.streamlines, pieces.linear);
     let (roads, link) = link::link(&linear, field, lattice, params);
     let world = |v: Vec<Vec<Vec3>>| -> Vec<Vec<Vec3>> {
         v.into_iter()
@@ -124,5 +116,48 @@ pub fn plan_with(
         link,
         stats,
         layout,
+    }
+}
+
+/// The pieces of a plan, before linking (local coordinates).
+pub(crate) struct Pieces {
+    /// How many of the first pieces are contour roads.
+    pub contours: usize,
+    /// Per piece, its polyline before linearisation (a contour's is its
+    /// road).
+    pub streamlines: Vec<Vec<Vec3>>,
+    /// Per piece, the linearised road.
+    pub linear: Vec<Vec<Vec3>>,
+    /// Counters of the placement run.
+    pub stats: PlacementStats,
+}
+
+/// The planner's steps up to linking, shared by [`plan_with`] and
+/// [`replan::PlanState`]'s full plans: the contour roads of a layered plan,
+/// the streamlines placed around them from `initial` seeds, and the
+/// streamlines linearised beside them.
+pub(crate) fn pieces(
+    df: &DirectionField<'_>,
+    params: &PlanParams,
+    lattice: Option<&crate::layers::LayerLattice>,
+    initial: Vec<Vec3>,
+    progress: &mut dyn FnMut(Progress),
+) -> Pieces {
+    let contours = lattice.map_or_else(Vec::new, |l| contour::contours(df, l, params));
+    let (lines, stats) = place_among(df, params, lattice, &contours, initial, progress);
+    let traced: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
+    let fixed: Vec<&[Vec3]> = contours.iter().map(Vec::as_slice).collect();
+    let linear =
+        crate::linearize::linearize_among(&fixed, &traced, params.d_lin(), params.d_term_planned());
+    let n = contours.len();
+    let mut streamlines = contours.clone();
+    streamlines.extend(traced);
+    let mut all = contours;
+    all.extend(linear);
+    Pieces {
+        contours: n,
+        streamlines,
+        linear: all,
+        stats,
     }
 }

@@ -499,27 +499,16 @@ impl PlanState {
             Some(l) => l.seeds(&state.reference),
             None => crate::seed::element_centres(&state.reference),
         };
-        // The same steps as `crate::plan::plan_with`.
-        let contours = lattice.map_or_else(Vec::new, |l| {
-            crate::plan::contour::contours(&df, l, &state.params)
-        });
-        let (lines, stats) =
-            crate::place::place_among(&df, &state.params, lattice, &contours, seeds, &mut |_| {});
-        let local: Vec<Vec<Vec3>> = lines.into_iter().map(|l| l.points).collect();
-        let fixed: Vec<&[Vec3]> = contours.iter().map(Vec::as_slice).collect();
-        let linear = crate::linearize::linearize_among(
-            &fixed,
-            &local,
-            state.params.d_lin(),
-            state.params.d_term_planned(),
-        );
-        state.stats = stats;
+        let pieces = crate::plan::pieces(&df, &state.params, lattice, seeds, &mut |_| {});
+        state.stats = pieces.stats;
         // Ids run out only after 2^64 paths; such a path is dropped.
-        for c in contours {
-            let _ = state.store_as(c.clone(), c, true);
-        }
-        for (s, l) in local.into_iter().zip(linear) {
-            let _ = state.store(s, l);
+        for (k, (s, l)) in pieces
+            .streamlines
+            .into_iter()
+            .zip(pieces.linear)
+            .enumerate()
+        {
+            let _ = state.store_as(s, l, k < pieces.contours);
         }
         // Road ids run out only after 2^64 roads: the plan keeps its paths
         // unlinked then.
