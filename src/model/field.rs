@@ -6,7 +6,9 @@
 //! once, here; solid elements must have one, void elements may be zero.
 
 use crate::grid::{Grid, GridError};
+use crate::solid::{raster_cell, Fill, SmoothSolid, SolidModel, SMOOTH_SUBDIVISION};
 use crate::{Real, Vec3};
+use std::sync::Arc;
 use thiserror::Error;
 
 /// Default density at or above which an element is solid.
@@ -29,6 +31,9 @@ pub struct OrientationField {
     orientations: Vec<Vec3>,
     solid: Vec<bool>,
     solid_threshold: Real,
+    /// The smooth solid when containment follows it
+    /// ([`OrientationField::with_solid_model`]); `None`: the voxels.
+    smooth: Option<Arc<SmoothSolid>>,
 }
 
 /// Why field data was refused. Every variant names the element (flat index
@@ -179,7 +184,100 @@ impl OrientationField {
             orientations,
             solid,
             solid_threshold,
+            smooth: None,
         })
+    }
+
+    /// The same field with containment — [`Self::contains_local`], the
+    /// depths, [`Self::fill`] — following `model` (see [`crate::solid`]).
+    /// Densities, orientations and [`Self::is_solid`] (the elements that
+    /// carry a direction) do not change.
+    pub fn with_solid_model(mut self, model: SolidModel) -> Self {
+        self.smooth = match model {
+            SolidModel::Voxel => None,
+            SolidModel::Smooth => Some(Arc::new(self.smooth_solid())),
+        };
+        self
+    }
+
+    /// Which solid containment follows.
+    pub fn solid_model(&self) -> SolidModel {
+        if self.smooth.is_some() {
+            SolidModel::Smooth
+        } else {
+            SolidModel::Voxel
+        }
+    }
+
+    /// The smooth solid of this field's densities (built anew unless
+    /// containment already follows it).
+    pub fn smooth_solid(&self) -> SmoothSolid {
+        match &self.smooth {
+            Some(s) => (**s).clone(),
+            None => SmoothSolid::new(self.grid.dims(), &self.densities, self.solid_threshold),
+        }
+    }
+
+    /// How much of element `index` the containing solid fills (the voxel
+    /// solid: all of a solid element, none of a void one).
+    #[inline]
+    pub fn fill(&self, index: usize) -> Fill {
+        match &self.smooth {
+            Some(s) => s.fill(index),
+            None if self.solid[index] => Fill::Full,
+            None => Fill::Empty,
+        }
+    }
+
+    /// [`Self::fill`] of element `(ix, iy, iz)`; outside the grid, empty.
+    #[inline]
+    pub fn fill_at(&self, ix: isize, iy: isize, iz: isize) -> Fill {
+        let [nx, ny, nz] = self.grid.dims();
+        if ix < 0 || iy < 0 || iz < 0 {
+            return Fill::Empty;
+        }
+        let (x, y, z) = (ix as usize, iy as usize, iz as usize);
+        if x < nx && y < ny && z < nz {
+            self.fill(self.grid.element_index(x, y, z))
+        } else {
+            Fill::Empty
+        }
+    }
+
+    /// Volume of the containing solid (the voxel solid's is
+    /// [`Self::solid_volume`]).
+    pub fn contained_volume(&self) -> Real {
+        match &self.smooth {
+            Some(s) => {
+                let e = self.grid.element_size();
+                let k = SMOOTH_SUBDIVISION as Real;
+                s.cell_count() as Real * e * e * e / (k * k)
+            }
+            None => self.solid_volume(),
+        }
+    }
+
+    /// Whether local point `p` lies in the containing solid, with its
+    /// element and position there as [`Grid::locate_local`] gives them.
+    #[inline]
+    pub fn locate_in_solid_local(&self, p: Vec3) -> Option<([usize; 3], Vec3)> {
+        let (c, f) = self.grid.locate_local(p)?;
+        let fill = self.fill(self.grid.element_index(c[0], c[1], c[2]));
+        let inside = match fill {
+            Fill::Full => true,
+            Fill::Empty => false,
+            Fill::Mixed(_) => {
+                let (a, b) = raster_cell(f);
+                fill.cell(a, b)
+            }
+        };
+        inside.then_some((c, f))
+    }
+
+    /// Whether local point `p` lies in the containing solid.
+    #[inline]
+    pub fn contains_local(&self, p: Vec3) -> bool {
+        self.locate_in_solid_local(p).is_some()
     }
 
     /// The grid.
@@ -256,7 +354,8 @@ impl OrientationField {
     }
 
     /// Distance from local point `p` to the nearest non-solid region (void
-    /// elements or the outside of the grid), searched up to `max` away.
+    /// elements, or the smooth solid's void raster cells, and the outside of
+    /// the grid), searched up to `max` away.
     /// Returns `None` when `p` is not inside the solid at all, and a value
     /// `>= max` when nothing non-solid is within `max`.
     pub fn depth_local(&self, p: Vec3, max: Real) -> Option<Real> {
@@ -272,33 +371,112 @@ impl OrientationField {
     }
 
     fn depth_within(&self, p: Vec3, max: Real, in_plane: bool) -> Option<Real> {
-        let ([cx, cy, cz], _) = self.grid.locate_local(p)?;
-        if !self.solid[self.grid.element_index(cx, cy, cz)] {
-            return None;
-        }
+        let ([cx, cy, cz], _) = self.locate_in_solid_local(p)?;
         let e = self.grid.element_size();
         let reach = (max / e).ceil().max(1.0) as isize;
         let reach_z = if in_plane { 0 } else { reach };
         let mut best_sq = max * max;
+        let dist_sq = |lo: Vec3, hi: Vec3| {
+            let mut d = (lo - p).max(p - hi).max(Vec3::ZERO);
+            if in_plane {
+                d.z = 0.0;
+            }
+            d.length_squared()
+        };
         for dz in -reach_z..=reach_z {
             for dy in -reach..=reach {
                 for dx in -reach..=reach {
                     let (ix, iy, iz) = (cx as isize + dx, cy as isize + dy, cz as isize + dz);
-                    if self.is_solid_at(ix, iy, iz) {
+                    let fill = self.fill_at(ix, iy, iz);
+                    if fill == Fill::Full {
                         continue;
                     }
                     let lo = Vec3::new(ix as Real, iy as Real, iz as Real) * e;
-                    let hi = lo + e;
-                    let mut d = (lo - p).max(p - hi).max(Vec3::ZERO);
-                    if in_plane {
-                        d.z = 0.0;
+                    let d = dist_sq(lo, lo + e);
+                    if let Fill::Mixed(_) = fill {
+                        if d < best_sq {
+                            best_sq = best_sq.min(void_cells_dist_sq(fill, lo, e, &dist_sq));
+                        }
+                    } else {
+                        best_sq = best_sq.min(d);
                     }
-                    best_sq = best_sq.min(d.length_squared());
                 }
             }
         }
         Some(best_sq.sqrt())
     }
+
+    /// Whether the horizontal segment `[a, b]` (`b.z = a.z`) lies in the
+    /// containing solid of `a`'s element row, at least `inset` (and more
+    /// than 0) from every non-solid part of that row and from the grid's
+    /// sides: exact, box by box (the linking stage's connectors).
+    pub fn segment_inside_in_plane(&self, a: Vec3, b: Vec3, inset: Real) -> bool {
+        use crate::geometry::segment_box_distance_2d;
+        let Some(([_, _, iz], _)) = self.grid.locate_local(a) else {
+            return false;
+        };
+        if !self.contains_local(a) || !self.contains_local(b) {
+            return false;
+        }
+        let e = self.grid.element_size();
+        let r = inset.max(1e-9);
+        let cell = |v: Real| (v / e).floor() as isize;
+        let (x0, x1) = (cell(a.x.min(b.x) - r) - 1, cell(a.x.max(b.x) + r) + 1);
+        let (y0, y1) = (cell(a.y.min(b.y) - r) - 1, cell(a.y.max(b.y) + r) + 1);
+        let (pa, pb) = ([a.x, a.y], [b.x, b.y]);
+        let c = e / SMOOTH_SUBDIVISION as Real;
+        for iy in y0..=y1 {
+            for ix in x0..=x1 {
+                let fill = self.fill_at(ix, iy, iz as isize);
+                if fill == Fill::Full {
+                    continue;
+                }
+                let lo = [ix as Real * e, iy as Real * e];
+                let hi = [lo[0] + e, lo[1] + e];
+                if segment_box_distance_2d(pa, pb, lo, hi) >= r {
+                    continue;
+                }
+                let Fill::Mixed(_) = fill else {
+                    return false;
+                };
+                for bj in 0..SMOOTH_SUBDIVISION {
+                    for ai in 0..SMOOTH_SUBDIVISION {
+                        if fill.cell(ai, bj) {
+                            continue;
+                        }
+                        let clo = [lo[0] + ai as Real * c, lo[1] + bj as Real * c];
+                        let chi = [clo[0] + c, clo[1] + c];
+                        if segment_box_distance_2d(pa, pb, clo, chi) < r {
+                            return false;
+                        }
+                    }
+                }
+            }
+        }
+        true
+    }
+}
+
+/// The smallest `dist_sq` over the void raster cells of a mixed element
+/// whose box starts at `lo` (edge `e`, one element high).
+fn void_cells_dist_sq(
+    fill: Fill,
+    lo: Vec3,
+    e: Real,
+    dist_sq: &impl Fn(Vec3, Vec3) -> Real,
+) -> Real {
+    let k = SMOOTH_SUBDIVISION;
+    let c = e / k as Real;
+    let mut best = Real::INFINITY;
+    for b in 0..k {
+        for a in 0..k {
+            if !fill.cell(a, b) {
+                let clo = lo + Vec3::new(a as Real * c, b as Real * c, 0.0);
+                best = best.min(dist_sq(clo, clo + Vec3::new(c, c, e)));
+            }
+        }
+    }
+    best
 }
 
 #[cfg(test)]
@@ -388,6 +566,109 @@ mod tests {
         ));
         let e = OrientationField::new(grid(), vec![0.1; 4], o, 0.5).unwrap_err();
         assert!(matches!(e, FieldError::NoSolid { .. }));
+    }
+
+    /// A 5 × 4 × 1 field of varied densities, the smooth solid containing.
+    fn smooth_field() -> OrientationField {
+        let g = Grid::new(5, 4, 1, 1.0, Vec3::ZERO).unwrap();
+        let d = (0..20)
+            .map(|i| ((i as Real * 1.7).sin() * 0.6 + 0.55).clamp(0.0, 1.0))
+            .collect();
+        OrientationField::new(g, d, vec![Vec3::X; 20], 0.5)
+            .unwrap()
+            .with_solid_model(SolidModel::Smooth)
+    }
+
+    /// Points on a lattice that is not aligned with the raster.
+    fn probes() -> impl Iterator<Item = Vec3> {
+        (0..50).flat_map(|j| {
+            (0..61).map(move |i| Vec3::new(i as Real * 0.0821, j as Real * 0.0797, 0.5))
+        })
+    }
+
+    #[test]
+    fn smooth_depth_is_the_distance_to_the_void_raster_cells() {
+        let f = smooth_field();
+        assert_eq!(f.solid_model(), SolidModel::Smooth);
+        let max: Real = 0.8;
+        let c = 1.0 / SMOOTH_SUBDIVISION as Real;
+        let mut inside = 0;
+        for p in probes() {
+            // Brute force: every void raster cell of the grid, and the
+            // outside of the grid.
+            let mut best = max.min(p.x).min(5.0 - p.x).min(p.y).min(4.0 - p.y);
+            for e in 0..20 {
+                let [ex, ey, _] = f.grid().element_coords(e);
+                for b in 0..SMOOTH_SUBDIVISION {
+                    for a in 0..SMOOTH_SUBDIVISION {
+                        if f.fill(e).cell(a, b) {
+                            continue;
+                        }
+                        let lo = [ex as Real + a as Real * c, ey as Real + b as Real * c];
+                        let dx = (lo[0] - p.x).max(p.x - lo[0] - c).max(0.0);
+                        let dy = (lo[1] - p.y).max(p.y - lo[1] - c).max(0.0);
+                        best = best.min(dx.hypot(dy));
+                    }
+                }
+            }
+            match f.depth_in_plane_local(p, max) {
+                None => assert!(!f.contains_local(p)),
+                Some(d) => {
+                    inside += 1;
+                    assert!(f.contains_local(p));
+                    assert!((d - best).abs() < 1e-12, "{p}: {d} against {best}");
+                }
+            }
+        }
+        assert!(inside > 500, "{inside}");
+        // Some solid is in void elements, and some of solid elements is out.
+        let void_in = probes().filter(|&p| {
+            f.contains_local(p)
+                && !f.is_solid(
+                    f.grid()
+                        .locate_local(p)
+                        .map(|(c, _)| f.grid().element_index(c[0], c[1], c[2]))
+                        .unwrap(),
+                )
+        });
+        assert!(void_in.count() > 0);
+    }
+
+    #[test]
+    fn smooth_segments_inside_have_every_point_deep_enough() {
+        let f = smooth_field();
+        let pts: Vec<Vec3> = probes()
+            .step_by(37)
+            .filter(|&p| f.contains_local(p))
+            .collect();
+        let (mut yes, mut no) = (0, 0);
+        for (i, &a) in pts.iter().enumerate() {
+            for &b in pts.iter().skip(i + 1).step_by(5) {
+                if (b - a).length() > 1.5 {
+                    continue;
+                }
+                let r = 0.1;
+                let ok = f.segment_inside_in_plane(a, b, r);
+                let n = 200;
+                let shallowest = (0..=n)
+                    .map(|k| {
+                        f.depth_in_plane_local(a.lerp(b, k as Real / n as Real), 1.0)
+                            .unwrap_or(-1.0)
+                    })
+                    .fold(Real::INFINITY, Real::min);
+                if ok {
+                    yes += 1;
+                    assert!(shallowest >= r - 1e-12, "{a} {b}: {shallowest}");
+                } else {
+                    no += 1;
+                    // Refused: a sample is shallow, or the shallowest point
+                    // lies between samples (within a step of r).
+                    let step = (b - a).length() / n as Real;
+                    assert!(shallowest < r + step, "{a} {b} refused at {shallowest}");
+                }
+            }
+        }
+        assert!(yes > 5 && no > 5, "{yes} {no}");
     }
 
     #[test]

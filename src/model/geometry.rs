@@ -69,6 +69,50 @@ pub fn polyline_length(points: &[Vec3]) -> Real {
     points.windows(2).map(|w| (w[1] - w[0]).length()).sum()
 }
 
+/// Distance in the plane from segment `[a, b]` to the box `[lo, hi]` (0 when
+/// they meet).
+pub fn segment_box_distance_2d(a: [Real; 2], b: [Real; 2], lo: [Real; 2], hi: [Real; 2]) -> Real {
+    // Liang–Barsky: does the segment meet the box?
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let (mut t0, mut t1) = (0.0, 1.0);
+    let mut meets = true;
+    for k in 0..2 {
+        if d[k] == 0.0 {
+            if a[k] < lo[k] || a[k] > hi[k] {
+                meets = false;
+            }
+        } else {
+            let (u, v) = ((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]);
+            let (u, v) = (u.min(v), u.max(v));
+            t0 = Real::max(t0, u);
+            t1 = Real::min(t1, v);
+        }
+    }
+    if meets && t0 <= t1 {
+        return 0.0;
+    }
+    let point_box = |p: [Real; 2]| {
+        let dx = (lo[0] - p[0]).max(p[0] - hi[0]).max(0.0);
+        let dy = (lo[1] - p[1]).max(p[1] - hi[1]).max(0.0);
+        dx.hypot(dy)
+    };
+    let point_segment = |p: [Real; 2]| {
+        let len_sq = d[0] * d[0] + d[1] * d[1];
+        let t = if len_sq > 0.0 {
+            (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len_sq).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
+    };
+    let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]];
+    corners
+        .iter()
+        .map(|&c| point_segment(c))
+        .chain([point_box(a), point_box(b)])
+        .fold(Real::INFINITY, Real::min)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,6 +8,7 @@ pub mod field;
 pub mod geometry;
 pub mod grid;
 pub mod params;
+pub mod solid;
 
 /// A deposition path: the polyline the nozzle follows while extruding, one
 /// road (mm; world or local coordinates, as the function taking it says).

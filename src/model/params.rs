@@ -5,6 +5,7 @@
 //! Raw values are parsed (from TOML or `--set`) into [`PlanConfig`], then
 //! validated once into [`PlanParams`]; the planner only ever sees the latter.
 
+use crate::solid::SolidModel;
 use crate::Real;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -101,6 +102,10 @@ pub struct PlanConfig {
     /// member), and the field-aligned roads fill there instead; 90 keeps
     /// the whole outline.
     pub contour_max_angle: Real,
+    /// The solid the plan fills: `"voxel"` (the solid elements) or
+    /// `"smooth"` (the density's threshold iso-line interpolated between
+    /// element centres in the layer plane, see [`crate::solid`]).
+    pub solid: SolidModel,
 }
 
 impl Default for PlanConfig {
@@ -125,6 +130,7 @@ impl Default for PlanConfig {
             link_reach: DEFAULT_LINK_REACH,
             perimeters: DEFAULT_PERIMETERS,
             contour_max_angle: DEFAULT_CONTOUR_MAX_ANGLE,
+            solid: SolidModel::Voxel,
         }
     }
 }
@@ -430,6 +436,10 @@ impl PlanParams {
     /// Largest angle (degrees) between a contour road and the field.
     pub fn contour_max_angle(&self) -> Real {
         self.cfg.contour_max_angle
+    }
+    /// The solid the plan fills.
+    pub fn solid_model(&self) -> SolidModel {
+        self.cfg.solid
     }
     /// Seed clearance (mm).
     pub fn seed_clearance(&self) -> Real {

@@ -37,6 +37,7 @@ use crate::layers::LayerLattice;
 use crate::params::PlanParams;
 use crate::place::arc_gap;
 use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
+use crate::solid::Fill;
 use crate::{Real, Vec3};
 
 /// A closed ring of plane points (local x, y), first point not repeated.
@@ -159,15 +160,17 @@ fn row_rings(field: &OrientationField, iz: usize, offsets: &[Real]) -> Vec<Vec<R
     for j in 0..dy {
         for i in 0..dx {
             let (ex, ey) = (i / m, j / m);
-            if !field.is_solid(grid.element_index(ex, ey, iz)) {
+            let fill = field.fill(grid.element_index(ex, ey, iz));
+            if fill == Fill::Empty {
                 continue;
             }
             let p = Vec3::new((i as Real + 0.5) * h, (j as Real + 0.5) * h, zc);
-            // Far from its element's sides: deeper than the cap.
+            // Far from the sides of an element the solid fills: deeper
+            // than the cap.
             let fx = p.x - ex as Real * e;
             let fy = p.y - ey as Real * e;
             let near_side = fx.min(e - fx).min(fy).min(e - fy);
-            values[j * dx + i] = if near_side >= cap {
+            values[j * dx + i] = if fill == Fill::Full && near_side >= cap {
                 cap
             } else {
                 field.depth_in_plane_local(p, cap).unwrap_or(0.0)

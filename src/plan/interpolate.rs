@@ -73,10 +73,9 @@ impl<'a> DirectionField<'a> {
     #[inline]
     fn corners(&self, p: Vec3) -> Option<([Vec3; 8], [Real; 8])> {
         let grid = self.field.grid();
-        let ([ix, iy, iz], f) = grid.locate_local(p)?;
-        if !self.field.is_solid(grid.element_index(ix, iy, iz)) {
-            return None;
-        }
+        // In the smooth solid a void element's point has a direction too:
+        // at least the node it shares with a solid element is defined.
+        let ([ix, iy, iz], f) = self.field.locate_in_solid_local(p)?;
         let ids = grid.element_nodes(ix, iy, iz);
         let vecs = ids.map(|n| self.nodes.get_or_zero(n));
         let w = std::array::from_fn(|c| {

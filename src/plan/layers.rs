@@ -132,14 +132,26 @@ fn lattice_for_tilt(
 
 /// Decides how `field` is planned and returns the field the planner
 /// follows: `field` itself when it is planned volumetrically or is exactly
-/// planar, else its orientations projected onto the layer plane.
+/// planar, else its orientations projected onto the layer plane; either
+/// containing by the plan's solid model (`Some` whenever that differs
+/// from `field`'s).
 pub fn layout(field: &OrientationField, params: &PlanParams) -> (Layout, Option<OrientationField>) {
     let t = tilt(field);
-    let Some(lattice) = lattice_for_tilt(field, params, t) else {
-        return (Layout::Volumetric { tilt: t }, None);
+    let (layout, projected) = match lattice_for_tilt(field, params, t) {
+        None => (Layout::Volumetric { tilt: t }, None),
+        Some(lattice) => (
+            Layout::Layered { lattice, tilt: t },
+            (t.max_deg > 0.0).then(|| project(field)),
+        ),
     };
-    let projected = (t.max_deg > 0.0).then(|| project(field));
-    (Layout::Layered { lattice, tilt: t }, projected)
+    // The field as planned also contains by the plan's solid model.
+    let model = params.solid_model();
+    let projected = match projected {
+        Some(f) => Some(f.with_solid_model(model)),
+        None if field.solid_model() != model => Some(field.clone().with_solid_model(model)),
+        None => None,
+    };
+    (layout, projected)
 }
 
 /// `field` with every orientation projected onto the XY plane (and

@@ -414,79 +414,11 @@ fn singles(paths: &[&[Vec3]]) -> Vec<Road> {
 }
 
 /// Whether the horizontal segment `[a, b]` (one layer: `b.z = a.z`) lies
-/// in solid elements of `a`'s element row, at least `inset` (and more
-/// than 0) from every other element of that row and from the grid's
-/// sides: exact, box by box.
+/// in the solid of `a`'s element row, at least `inset` (and more than 0)
+/// from every non-solid part of that row and from the grid's sides:
+/// exact, box by box ([`OrientationField::segment_inside_in_plane`]).
 fn inside(field: &OrientationField, a: Vec3, b: Vec3, inset: Real) -> bool {
-    let grid = field.grid();
-    let Some(([_, _, iz], _)) = grid.locate_local(a) else {
-        return false;
-    };
-    if field.solid_element_at_local(a).is_none() || field.solid_element_at_local(b).is_none() {
-        return false;
-    }
-    let e = grid.element_size();
-    let r = inset.max(1e-9);
-    let cell = |v: Real| (v / e).floor() as isize;
-    let (x0, x1) = (cell(a.x.min(b.x) - r) - 1, cell(a.x.max(b.x) + r) + 1);
-    let (y0, y1) = (cell(a.y.min(b.y) - r) - 1, cell(a.y.max(b.y) + r) + 1);
-    for iy in y0..=y1 {
-        for ix in x0..=x1 {
-            if field.is_solid_at(ix, iy, iz as isize) {
-                continue;
-            }
-            let lo = [ix as Real * e, iy as Real * e];
-            let hi = [lo[0] + e, lo[1] + e];
-            if segment_box_distance_2d([a.x, a.y], [b.x, b.y], lo, hi) < r {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-/// Distance in the plane from segment `[a, b]` to the box `[lo, hi]` (0 when
-/// they meet).
-fn segment_box_distance_2d(a: [Real; 2], b: [Real; 2], lo: [Real; 2], hi: [Real; 2]) -> Real {
-    // Liang–Barsky: does the segment meet the box?
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let (mut t0, mut t1) = (0.0, 1.0);
-    let mut meets = true;
-    for k in 0..2 {
-        if d[k] == 0.0 {
-            if a[k] < lo[k] || a[k] > hi[k] {
-                meets = false;
-            }
-        } else {
-            let (u, v) = ((lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]);
-            let (u, v) = (u.min(v), u.max(v));
-            t0 = Real::max(t0, u);
-            t1 = Real::min(t1, v);
-        }
-    }
-    if meets && t0 <= t1 {
-        return 0.0;
-    }
-    let point_box = |p: [Real; 2]| {
-        let dx = (lo[0] - p[0]).max(p[0] - hi[0]).max(0.0);
-        let dy = (lo[1] - p[1]).max(p[1] - hi[1]).max(0.0);
-        dx.hypot(dy)
-    };
-    let point_segment = |p: [Real; 2]| {
-        let len_sq = d[0] * d[0] + d[1] * d[1];
-        let t = if len_sq > 0.0 {
-            (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len_sq).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (p[0] - a[0] - t * d[0]).hypot(p[1] - a[1] - t * d[1])
-    };
-    let corners = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]];
-    corners
-        .iter()
-        .map(|&c| point_segment(c))
-        .chain([point_box(a), point_box(b)])
-        .fold(Real::INFINITY, Real::min)
+    field.segment_inside_in_plane(a, b, inset)
 }
 
 /// Disjoint sets of paths (the chains made so far).
@@ -619,7 +551,7 @@ mod tests {
     #[test]
     fn segment_box_distances() {
         let (lo, hi) = ([0.0, 0.0], [1.0, 1.0]);
-        let d = |a, b| segment_box_distance_2d(a, b, lo, hi);
+        let d = |a, b| crate::geometry::segment_box_distance_2d(a, b, lo, hi);
         assert_eq!(d([-1.0, 0.5], [2.0, 0.5]), 0.0); // through
         assert_eq!(d([0.5, 0.5], [0.6, 0.6]), 0.0); // inside
         assert!((d([-1.0, 1.5], [2.0, 1.5]) - 0.5).abs() < 1e-12); // above

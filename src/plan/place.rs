@@ -28,6 +28,7 @@ use crate::layers::LayerLattice;
 use crate::params::{PlanParams, ProximityKind, SeedOrder};
 use crate::proximity::{GridIndex, KdIndex, SegmentIndex, SegmentRecord};
 use crate::seed::hexagon;
+use crate::solid::Fill;
 use crate::{Real, Vec3};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -105,16 +106,17 @@ impl Domain<'_> {
     #[inline]
     fn inside(&self, p: Vec3) -> bool {
         let grid = self.field.grid();
-        let Some(([x, y, z], f)) = grid.locate_local(p) else {
+        let Some(([x, y, z], f)) = self.field.locate_in_solid_local(p) else {
             return false;
         };
-        if !self.field.is_solid(grid.element_index(x, y, z)) {
-            return false;
-        }
         if self.inset <= 0.0 {
             return true;
         }
-        // Fast path: far enough from all faces of its own (solid) element.
+        // Fast path: far enough from all faces of its own element, which
+        // the solid fills.
+        if self.field.fill(grid.element_index(x, y, z)) != Fill::Full {
+            return self.depth_ok(p);
+        }
         let m = self.inset / grid.element_size();
         let (lo, hi) = if self.planar {
             (f.x.min(f.y), f.x.max(f.y))
@@ -124,6 +126,11 @@ impl Domain<'_> {
         if lo >= m && hi <= 1.0 - m {
             return true;
         }
+        self.depth_ok(p)
+    }
+
+    /// Whether `p` (in the solid) is at least `inset` deep.
+    fn depth_ok(&self, p: Vec3) -> bool {
         let depth = if self.planar {
             self.field.depth_in_plane_local(p, self.inset)
         } else {

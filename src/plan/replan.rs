@@ -96,6 +96,7 @@ use crate::place::{place_around, Piece, PlacementStats};
 use crate::plan::Plan;
 use crate::proximity::{GridIndex, SegmentIndex, SegmentRecord};
 use crate::seed::hexagon;
+use crate::solid::SolidModel;
 use crate::{Grid, Real, Vec3};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -301,13 +302,15 @@ pub fn detect_changes(
     let cos_tol = tol.angle_deg.to_radians().cos();
     let (od, nd) = (old.densities(), new.densities());
     let (oo, no) = (old.orientations(), new.orientations());
+    let smooth = new.solid_model() == SolidModel::Smooth;
     Ok((0..old.grid().element_count())
         .filter(|&i| {
             let (s0, s1) = (old.is_solid(i), new.is_solid(i));
             if all || s0 != s1 {
                 return true;
             }
-            if !s0 {
+            // The smooth solid moves with a void element's density too.
+            if !s0 && !smooth {
                 return false;
             }
             if (nd[i] - od[i]).abs() > tol.density {
@@ -734,7 +737,7 @@ impl PlanState {
         }
         let grid = *self.reference.grid();
         let n = grid.element_count();
-        let flips: Vec<usize> = changed
+        let mut flips: Vec<usize> = changed
             .iter()
             .copied()
             .filter(|&i| self.reference.is_solid(i) != field.is_solid(i))
@@ -747,8 +750,19 @@ impl PlanState {
             dens[i] = field.densities()[i];
             orients[i] = field.orientations()[i];
         }
-        self.reference = OrientationField::new(grid, dens, orients, field.solid_threshold())
-            .map_err(ReplanError::Field)?;
+        let model = self.params.solid_model();
+        let reference = OrientationField::new(grid, dens, orients, field.solid_threshold())
+            .map_err(ReplanError::Field)?
+            .with_solid_model(model);
+        // The smooth solid also moves where no element flips (a density
+        // change moves the iso-line up to an element away): every element
+        // whose raster changed counts as a flip.
+        if model == SolidModel::Smooth {
+            flips = (0..n)
+                .filter(|&i| self.reference.fill(i) != reference.fill(i))
+                .collect();
+        }
+        self.reference = reference;
 
         // Dirty nodes, remapped.
         let mut nodes: Vec<usize> = Vec::with_capacity(changed.len() * 8);
@@ -766,6 +780,7 @@ impl PlanState {
         let mut in_gap = vec![false; n];
         let mut gap: Vec<usize> = Vec::new();
         ring(&grid, &changed, 1, &mut in_gap, &mut gap);
+        ring(&grid, &flips, 1, &mut in_gap, &mut gap);
         let inset = self.params.boundary_inset();
         if inset > 0.0 && !flips.is_empty() {
             let r = (inset / grid.element_size()).ceil() as usize;

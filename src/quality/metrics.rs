@@ -209,6 +209,7 @@ use coverage::Coverage;
 use spacing::spacing_of;
 
 use crate::field::OrientationField;
+use crate::solid::SolidModel;
 use crate::{DepositionPath, Real, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
@@ -403,6 +404,13 @@ pub enum MetricsError {
         /// The limit.
         max: u64,
     },
+    /// The metrics are to be measured against the smooth solid, and it is
+    /// empty (no density is far enough above the threshold to fill one
+    /// lattice cell's centre).
+    #[error(
+        "the smooth solid (plan.solid = \"smooth\") is empty: no lattice cell's centre lies in it"
+    )]
+    EmptySmoothSolid,
     /// kiddo refused to build the candidate tree.
     #[error("building the candidate kd-tree failed: {0}")]
     Index(String),
@@ -472,6 +480,34 @@ pub struct PlanMetrics {
     pub alignment_inside_length: Real,
     /// Path length in void elements or outside the grid (not aligned).
     pub alignment_outside_length: Real,
+    /// The solid `coverage`, `over_deposition`, `solid_volume`,
+    /// `union_volume_in_solid`, `outside_solid_volume` and their error
+    /// figures are measured against: the field's containing solid
+    /// ([`OrientationField::solid_model`]).
+    pub solid: SolidModel,
+    /// The figures against the voxel solid (the solid elements).
+    pub voxel: SolidFit,
+    /// The figures against the smooth solid ([`crate::solid`]); a lattice
+    /// cell counts as in it when its centre lies in its raster.
+    pub smooth: SolidFit,
+}
+
+/// How the roads fill one solid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SolidFit {
+    /// The solid's volume (mm³).
+    pub solid_volume: Real,
+    /// Volume of the tube union inside it.
+    pub union_volume_in_solid: Real,
+    /// Volume of the tube union outside it.
+    pub outside_solid_volume: Real,
+    /// `union_volume_in_solid / solid_volume`.
+    pub coverage: Real,
+    /// `tube_volume / solid_volume − 1`.
+    pub over_deposition: Real,
+    /// Rigorous bound on the error of `coverage`, as
+    /// [`PlanMetrics::coverage_error_bound`].
+    pub coverage_error_bound: Real,
 }
 
 /// The three ratios of the paper's section 4.2.
@@ -574,8 +610,10 @@ pub fn compute(
     let piece = e / 4.0;
     check_alignment_samples(&prep.segs, piece)?;
     let index = CandidateIndex::new(&prep.segs, cfg.road_width)?;
+    let smooth = field.smooth_solid();
     let cov = Coverage {
         field,
+        smooth: &smooth,
         segs: &prep.segs,
         index: &index,
         r,
@@ -592,16 +630,55 @@ pub fn compute(
         .iter()
         .map(|s| std::f64::consts::PI * r * r * s.len)
         .sum();
-    let solid_volume = field.solid_volume();
     // Counts are in units of the smallest (deepest) sub-cells.
     let leaf = cell / (1u64 << cfg.coverage_refine) as Real;
     let leaf_volume = leaf * leaf * leaf;
-    let union_in_solid = cov.union_solid as Real * leaf_volume;
     let union_total = cov.union_total as Real * leaf_volume;
+    let fit = |solid_volume: Real, union: u64, uncertain: u64| {
+        let union_volume_in_solid = union as Real * leaf_volume;
+        SolidFit {
+            solid_volume,
+            union_volume_in_solid,
+            outside_solid_volume: union_total - union_volume_in_solid,
+            coverage: union_volume_in_solid / solid_volume,
+            over_deposition: tube_volume / solid_volume - 1.0,
+            coverage_error_bound: uncertain as Real * leaf_volume / solid_volume,
+        }
+    };
+    let voxel = fit(field.solid_volume(), cov.union_solid, cov.uncertain_solid);
+    let smooth_cells = coverage::smooth_lattice_cells(&smooth, grid.dims(), n_cells as i64);
+    let smooth_volume = smooth_cells as Real * cell * cell * cell;
+    // A smooth solid with no lattice cell (densities barely at the
+    // threshold) reports zero volume and no coverage, not a division by 0.
+    let smooth = if smooth_cells > 0 {
+        fit(smooth_volume, cov.union_smooth, cov.uncertain_smooth)
+    } else {
+        SolidFit {
+            solid_volume: 0.0,
+            union_volume_in_solid: 0.0,
+            outside_solid_volume: union_total,
+            coverage: 0.0,
+            over_deposition: 0.0,
+            coverage_error_bound: 0.0,
+        }
+    };
+    let solid = field.solid_model();
+    if solid == SolidModel::Smooth && smooth_cells == 0 {
+        return Err(MetricsError::EmptySmoothSolid);
+    }
+    let (solid_volume, uncertain_in_solid) = match solid {
+        SolidModel::Voxel => (voxel.solid_volume, cov.uncertain_solid),
+        SolidModel::Smooth => (smooth.solid_volume, cov.uncertain_smooth),
+    };
+    let primary = match solid {
+        SolidModel::Voxel => voxel,
+        SolidModel::Smooth => smooth,
+    };
+    let union_in_solid = primary.union_volume_in_solid;
     let ratios = volume_ratios(union_in_solid, union_total, tube_volume, solid_volume);
-    let in_solid_bound = cov.uncertain_solid as Real * leaf_volume;
+    let in_solid_bound = uncertain_in_solid as Real * leaf_volume;
     // Every sampled cell is a leaf, so √(Σ v²)/2 = √n · v / 2.
-    let in_solid_std_error = (cov.uncertain_solid as Real).sqrt() * leaf_volume / 2.0;
+    let in_solid_std_error = (uncertain_in_solid as Real).sqrt() * leaf_volume / 2.0;
 
     let path_count = local.len();
     let total_length: Real = prep.path_lengths.iter().sum();
@@ -641,6 +718,9 @@ pub fn compute(
             .then(|| alignment.within / alignment.inside),
         alignment_inside_length: alignment.inside,
         alignment_outside_length: alignment.outside,
+        solid,
+        voxel,
+        smooth,
     })
 }
 

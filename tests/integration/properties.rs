@@ -3,6 +3,7 @@
 //! metrics code, not by the planner's own index.
 
 use proptest::prelude::*;
+use vdpg::solid::SolidModel;
 use vdpg::{plan, Grid, OrientationField, PlanConfig, PlanParams, Real, Vec3};
 
 /// A smooth random field on a small grid: the orientation angle is a sum of
@@ -50,11 +51,14 @@ fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseEr
     }
     let grid = field.grid();
     let inset = params.boundary_inset();
+    let smooth = params.solid_model() == SolidModel::Smooth;
     // A layered plan keeps the inset in the layer plane (its lattice keeps
     // roads half a layer from the top and bottom faces).
     let layered = result.layout.lattice().is_some();
     let depth = |local: Vec3| {
-        if layered {
+        if smooth {
+            smooth_depth(field, local, inset)
+        } else if layered {
             field.depth_in_plane_local(local, inset.max(1e-9))
         } else {
             field.depth_local(local, inset.max(1e-9))
@@ -96,6 +100,45 @@ fn check(field: &OrientationField, params: &PlanParams) -> Result<(), TestCaseEr
     Ok(())
 }
 
+/// The density interpolated bilinearly between element centres in the
+/// layer plane at local `p` (centres outside the grid at 0): the smooth
+/// solid's definition, written apart from the planner's raster.
+fn smooth_density(field: &OrientationField, p: Vec3) -> Real {
+    let g = field.grid();
+    let [nx, ny, nz] = g.dims();
+    let e = g.element_size();
+    let iz = ((p.z / e).floor() as isize).clamp(0, nz as isize - 1) as usize;
+    let (u, v) = (p.x / e - 0.5, p.y / e - 0.5);
+    let (i, j) = (u.floor(), v.floor());
+    let (fx, fy) = (u - i, v - j);
+    let at = |a: Real, b: Real| {
+        if a < 0.0 || b < 0.0 || a >= nx as Real || b >= ny as Real {
+            0.0
+        } else {
+            field.densities()[g.element_index(a as usize, b as usize, iz)]
+        }
+    };
+    (at(i, j) * (1.0 - fx) + at(i + 1.0, j) * fx) * (1.0 - fy)
+        + (at(i, j + 1.0) * (1.0 - fx) + at(i + 1.0, j + 1.0) * fx) * fy
+}
+
+/// For the smooth solid: `None` when `p` lies outside the iso-line, else a
+/// depth that is at least the inset when every point of a ring `inset`
+/// away (in the plane, 64 samples, and `p` itself) is inside — a
+/// necessary condition of the planner's guarantee.
+fn smooth_depth(field: &OrientationField, p: Vec3, inset: Real) -> Option<Real> {
+    let t = field.solid_threshold();
+    if smooth_density(field, p) < t - 1e-12 {
+        return None;
+    }
+    let r = (inset - 1e-9).max(0.0);
+    let ring_in = (0..64).all(|k| {
+        let a = k as Real * std::f64::consts::TAU / 64.0;
+        smooth_density(field, p + Vec3::new(a.cos(), a.sin(), 0.0) * r) >= t - 1e-12
+    });
+    Some(if ring_in { inset } else { 0.0 })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
@@ -107,6 +150,7 @@ proptest! {
         d_term in 0.3..0.5f64,
         perimeters in 0u32..3,
         contour_max_angle in prop_oneof![Just(20.0), Just(90.0)],
+        solid in prop_oneof![Just(SolidModel::Voxel), Just(SolidModel::Smooth)],
     ) {
         let f = field(8, 5, 1, 1.5, k, holes, 0.0);
         let cfg = PlanConfig {
@@ -115,6 +159,7 @@ proptest! {
             seed_clearance: d_term,
             perimeters,
             contour_max_angle,
+            solid,
             ..PlanConfig::default()
         };
         check(&f, &PlanParams::new(cfg).unwrap())?;

@@ -313,6 +313,8 @@ pub(crate) fn load_for(args: &FieldArgs, printer: &Printer) -> Result<Loaded> {
             ))
         }
     };
+    // Containment (the planner's and the metrics') follows plan.solid.
+    let field = field.with_solid_model(params.solid_model());
     Ok(Loaded {
         config,
         params,

@@ -3,6 +3,7 @@
 
 use vdpg::gcode::emit::EmitReport;
 use vdpg::metrics::{self, PlanMetrics};
+use vdpg::solid::SolidModel;
 
 pub(crate) fn print_gcode_report(r: &EmitReport, printer: &str) {
     println!(
@@ -69,8 +70,22 @@ pub(crate) fn print_metrics(m: &PlanMetrics, before: Option<&metrics::Spacing>, 
         m.outside_solid_volume
     );
     println!(
-        "  volumes: solid {:.0}  union in solid {:.0}  tubes {:.0} mm³",
-        m.solid_volume, m.union_volume_in_solid, m.tube_volume
+        "  volumes: solid {:.0}  union in solid {:.0}  tubes {:.0} mm³  (against the {} solid)",
+        m.solid_volume,
+        m.union_volume_in_solid,
+        m.tube_volume,
+        m.solid.name()
+    );
+    let (other, name) = match m.solid {
+        SolidModel::Voxel => (&m.smooth, SolidModel::Smooth.name()),
+        SolidModel::Smooth => (&m.voxel, SolidModel::Voxel.name()),
+    };
+    println!(
+        "  against the {name} solid: coverage {:.2} %  over-deposition {:+.2} %  outside {:.1} mm³  (solid {:.0} mm³)",
+        other.coverage * 100.0,
+        other.over_deposition * 100.0,
+        other.outside_solid_volume,
+        other.solid_volume
     );
     println!(
         "  alignment error {}°, {} of the road within {}° of the field  (metrics took {:.2} s)",

@@ -247,17 +247,23 @@ proptest! {
     fn replans_never_violate_d_term(
         x0 in 0usize..12, y0 in 0usize..12, w in 1usize..6, h in 1usize..6,
         deg in prop_oneof![-80.0..-1.0f64, 1.0..80.0f64], retrace in any::<bool>(), void in any::<bool>(),
-        trim in any::<bool>(), extend in any::<bool>(),
+        trim in any::<bool>(), extend in any::<bool>(), smooth in any::<bool>(),
     ) {
         let f = vortex();
-        let mut state = PlanState::new(f.clone(), PlanParams::default());
+        let model = if smooth { SolidModel::Smooth } else { SolidModel::Voxel };
+        let params = PlanParams::new(crate::params::PlanConfig {
+            solid: model,
+            ..crate::params::PlanConfig::default()
+        })
+        .unwrap();
+        let mut state = PlanState::new(f.clone(), params);
         let pick = |c: [usize; 3]| (x0..x0 + w).contains(&c[0]) && (y0..y0 + h).contains(&c[1]);
         let mut g = rotated(&f, deg, pick);
         if void {
             // Hollow out one element of the region too.
             let grid = *g.grid();
             let mut dens = g.densities().to_vec();
-            let _ = &mut dens; // void = false
+            dens[grid.element_index(x0, y0, 0)] = 0.0;
             g = OrientationField::new(grid, dens, g.orientations().to_vec(), 0.5).unwrap();
         }
         let options = ReplanOptions {
@@ -274,7 +280,7 @@ proptest! {
         prop_assert!(d.stats.changed_elements > 0);
         check_spacing(&state)?;
         // The reference is now the new field exactly.
-        prop_assert_eq!(state.reference(), &g);
+        prop_assert_eq!(state.reference(), &g.clone().with_solid_model(model));
         // Back again: still spaced.
         state.replan(&f, &ChangeTolerances::exact(), &options).unwrap();
         check_spacing(&state)?;
@@ -396,4 +402,78 @@ fn a_new_solid_replaces_the_contours_near_it_only() {
     // Only the corner is dirty: the elements where the contour moved (a
     // whole changed ring made 81 of the 144 dirty).
     assert!(delta.stats.dirty_elements <= 16, "{:?}", delta.stats);
+}
+
+#[test]
+fn the_smooth_solid_follows_a_void_elements_density() {
+    // Paths along y on a 20 × 8 block with its 3 × 3 corner void; then
+    // one void element of the corner rises to 0.45 (still void): the voxel
+    // solid does not change, the smooth one grows towards it.
+    let base = field_of(20, 8, |_| Vec3::Y);
+    let g = *base.grid();
+    let mut d = base.densities().to_vec();
+    for y in 0..3 {
+        for x in 0..3 {
+            d[g.element_index(x, y, 0)] = 0.0;
+        }
+    }
+    let f = OrientationField::new(g, d.clone(), base.orientations().to_vec(), 0.5).unwrap();
+    d[g.element_index(2, 1, 0)] = 0.45;
+    let raised = OrientationField::new(g, d, base.orientations().to_vec(), 0.5).unwrap();
+    for model in [SolidModel::Voxel, SolidModel::Smooth] {
+        let p = PlanParams::new(crate::params::PlanConfig {
+            solid: model,
+            ..crate::params::PlanConfig::default()
+        })
+        .unwrap();
+        let mut state = PlanState::new(f.clone(), p.clone());
+        let origin_x = f.grid().origin().x;
+        let contours = state.plan().contour_pieces;
+        let far: Vec<PathId> = state.ids()[contours..]
+            .iter()
+            .copied()
+            .filter(|&id| {
+                let (s, _) = state.path(id).unwrap();
+                s.iter().all(|q| q.x - origin_x > 8.0)
+            })
+            .collect();
+        let delta = state
+            .replan(
+                &raised,
+                &ChangeTolerances::exact(),
+                &ReplanOptions::always_incremental(),
+            )
+            .unwrap();
+        if model == SolidModel::Voxel {
+            assert_eq!(delta.stats.changed_elements, 0, "{:?}", delta.stats);
+            continue;
+        }
+        assert!(!delta.full);
+        assert_eq!(delta.stats.changed_elements, 1, "{:?}", delta.stats);
+        // The reference contains by the new smooth solid, exactly.
+        let expect = raised.clone().with_solid_model(SolidModel::Smooth);
+        assert_eq!(state.reference(), &expect);
+        assert_ne!(
+            state.reference().smooth_solid(),
+            f.clone()
+                .with_solid_model(SolidModel::Smooth)
+                .smooth_solid()
+        );
+        // Every point inside it, the inset in the plane, and spaced.
+        let plan = state.plan();
+        let grid = state.reference().grid();
+        let inset = p.boundary_inset();
+        for line in plan.streamlines.iter().chain(&plan.pieces) {
+            for &q in line {
+                let depth = expect.depth_in_plane_local(grid.to_local(q), inset);
+                assert!(depth.is_some_and(|v| v >= inset - 1e-9), "{q} at {depth:?}");
+            }
+        }
+        assert!(min_spacing(&plan.pieces) >= p.d_term() - 1e-9);
+        // Only streamlines near the corner are replanned.
+        assert!(far.len() > 20, "{}", far.len());
+        for id in &far {
+            assert!(!delta.removed.contains(id), "far path {id:?} removed");
+        }
+    }
 }

@@ -4,6 +4,7 @@
 
 use super::{CandidateIndex, MetricsError, Seg, MAX_COVERAGE_CELLS, MAX_COVERAGE_REFINE};
 use crate::field::OrientationField;
+use crate::solid::{Fill, SmoothSolid, SMOOTH_SUBDIVISION};
 use crate::{Real, Vec3};
 use rayon::prelude::*;
 use rustc_hash::FxHashSet;
@@ -25,6 +26,11 @@ pub(super) struct CoverageCounts {
     pub(super) union_total: u64,
     /// Sampled, anywhere.
     pub(super) uncertain_total: u64,
+    /// Covered, in the smooth solid (a lattice cell counts as in it when
+    /// its centre is, see [`smooth_lattice_cells`]).
+    pub(super) union_smooth: u64,
+    /// Sampled, in the smooth solid.
+    pub(super) uncertain_smooth: u64,
 }
 
 impl std::ops::Add for CoverageCounts {
@@ -35,6 +41,8 @@ impl std::ops::Add for CoverageCounts {
             uncertain_solid: self.uncertain_solid + o.uncertain_solid,
             union_total: self.union_total + o.union_total,
             uncertain_total: self.uncertain_total + o.uncertain_total,
+            union_smooth: self.union_smooth + o.union_smooth,
+            uncertain_smooth: self.uncertain_smooth + o.uncertain_smooth,
         }
     }
 }
@@ -42,6 +50,8 @@ impl std::ops::Add for CoverageCounts {
 /// The coverage estimator (see the module docs).
 pub(super) struct Coverage<'a> {
     pub(super) field: &'a OrientationField,
+    /// The smooth solid of `field`'s densities.
+    pub(super) smooth: &'a SmoothSolid,
     pub(super) segs: &'a [Seg],
     pub(super) index: &'a CandidateIndex,
     /// Tube radius.
@@ -280,18 +290,85 @@ impl Coverage<'_> {
                             refiner.cell(g, list, levels)
                         }
                     };
-                    let solid = self.field.is_solid_at(elem(0, x), ey, ez);
+                    let ex = elem(0, x);
+                    let solid = self.field.is_solid_at(ex, ey, ez);
                     out.union_total += tally.covered;
                     out.uncertain_total += tally.uncertain;
                     if solid {
                         out.union_solid += tally.covered;
                         out.uncertain_solid += tally.uncertain;
                     }
+                    let g = [base[0] + x as i64, base[1] + y as i64];
+                    if self.in_smooth([ex, ey, ez], g) {
+                        out.union_smooth += tally.covered;
+                        out.uncertain_smooth += tally.uncertain;
+                    }
                 }
             }
         }
         out
     }
+}
+
+impl Coverage<'_> {
+    /// Whether the centre of the lattice cell with in-plane lattice index
+    /// `g`, in element `e`, lies in the smooth solid.
+    #[inline]
+    fn in_smooth(&self, e: [isize; 3], g: [i64; 2]) -> bool {
+        let [nx, ny, nz] = self.field.grid().dims();
+        if e.iter().any(|&v| v < 0)
+            || e[0] as usize >= nx
+            || e[1] as usize >= ny
+            || e[2] as usize >= nz
+        {
+            return false;
+        }
+        let i = self
+            .field
+            .grid()
+            .element_index(e[0] as usize, e[1] as usize, e[2] as usize);
+        lattice_cell_in(self.smooth.fill(i), g, self.n_per_element)
+    }
+}
+
+/// Whether the lattice cell of in-plane index `g` (`n` cells per element
+/// edge) has its centre in the solid part of its element, `fill`.
+#[inline]
+fn lattice_cell_in(fill: Fill, g: [i64; 2], n: i64) -> bool {
+    match fill {
+        Fill::Full => true,
+        Fill::Empty => false,
+        Fill::Mixed(_) => {
+            let k = SMOOTH_SUBDIVISION as i64;
+            // Raster cell of the centre (g mod n + 1/2)/n: floor(k·(2m + 1) / 2n).
+            let cell = |v: i64| ((k * (2 * v.rem_euclid(n) + 1)) / (2 * n)) as usize;
+            fill.cell(cell(g[0]), cell(g[1]))
+        }
+    }
+}
+
+/// Lattice cells (`n` per element edge) whose centre lies in the smooth
+/// solid `smooth` of a grid of `dims`: its volume as the coverage
+/// estimator classifies it, so coverage against it is at most 1.
+pub(super) fn smooth_lattice_cells(smooth: &SmoothSolid, dims: [usize; 3], n: i64) -> u64 {
+    let per_element = (n * n * n) as u64;
+    let mut total = 0u64;
+    for i in 0..dims[0] * dims[1] * dims[2] {
+        total += match smooth.fill(i) {
+            Fill::Full => per_element,
+            Fill::Empty => 0,
+            fill => {
+                let mut inside = 0u64;
+                for y in 0..n {
+                    for x in 0..n {
+                        inside += lattice_cell_in(fill, [x, y], n) as u64;
+                    }
+                }
+                inside * n as u64
+            }
+        };
+    }
+    total
 }
 
 /// Piece kinds, in the low two bits of a piece id (the segment index in
