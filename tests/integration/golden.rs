@@ -8,6 +8,7 @@
 
 use vdpg::field::OrientationField;
 use vdpg::metrics::{self, MetricsConfig};
+use vdpg::solid::SolidModel;
 use vdpg::{cases, plan, PlanParams};
 
 /// What a golden test pins: the layer lattice (count, height), the pieces
@@ -31,7 +32,13 @@ struct Golden {
 }
 
 fn check(field: &OrientationField, want: Golden) {
-    let params = PlanParams::default();
+    check_with(field, &PlanParams::default(), want);
+}
+
+/// [`check`] with `params`; the metrics are against `params`' solid.
+fn check_with(field: &OrientationField, params: &PlanParams, want: Golden) -> metrics::PlanMetrics {
+    let field = &field.clone().with_solid_model(params.solid_model());
+    let params = params.clone();
     let result = plan::plan(field, &params);
     let m = metrics::compute(field, &result.paths, &MetricsConfig::default()).unwrap();
     let raw = metrics::spacing(&result.streamlines, 0.7).unwrap();
@@ -108,6 +115,7 @@ fn check(field: &OrientationField, want: Golden) {
         want.alignment_deg,
         0.01,
     );
+    m
 }
 
 /// The default case: the MBB beam designed by `vdpg optimize --case mbb`.
@@ -195,4 +203,44 @@ fn mbb_plate_table_1_figures() {
             alignment_deg: 4.15,
         },
     );
+}
+
+/// The default case planned inside the smooth solid (`plan.solid =
+/// "smooth"`, docs/continuity.md): the figures against it, and against the
+/// voxel solid beside them.
+#[test]
+fn mbb_smooth_solid_figures() {
+    let params = PlanParams::new(vdpg::PlanConfig {
+        solid: SolidModel::Smooth,
+        ..vdpg::PlanConfig::default()
+    })
+    .unwrap();
+    let m = check_with(
+        &cases::mbb(0.5).unwrap(),
+        &params,
+        Golden {
+            layers: (7, 0.571),
+            pieces: 2151,
+            paths: 1068,
+            contours: (392, 4691.9),
+            connectors: 589.4,
+            steps: 30644,
+            length: 29681.7,
+            coverage: 0.8599,
+            overlap: 0.1358,
+            over_deposition: 0.0143,
+            alignment_deg: 6.93,
+        },
+    );
+    assert_eq!(m.solid, SolidModel::Smooth);
+    assert_eq!(m.smooth.coverage, m.ratios.coverage);
+    // The smooth solid of the graded MBB design is 19 % smaller than its
+    // voxels, and the plan covers 66 % of those.
+    assert!(
+        (m.smooth.solid_volume - 11262.0).abs() < 0.5,
+        "{:?}",
+        m.smooth
+    );
+    assert_eq!(m.voxel.solid_volume, 13952.0);
+    assert!((m.voxel.coverage - 0.6583).abs() < 0.0005, "{:?}", m.voxel);
 }

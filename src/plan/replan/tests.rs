@@ -50,18 +50,41 @@ fn min_spacing(paths: &[Vec<Vec3>]) -> Real {
 
 #[test]
 fn a_fresh_state_is_the_plain_plan() {
-    let f = vortex();
-    let p = PlanParams::default();
-    let state = PlanState::new(f.clone(), p.clone());
-    let plain = crate::plan::plan(&f, &p);
-    let mine = state.plan();
-    assert_eq!(mine.streamlines, plain.streamlines);
-    assert_eq!(mine.pieces, plain.pieces);
-    assert_eq!(mine.paths, plain.paths);
-    assert_eq!(mine.parts, plain.parts);
-    assert!(plain.paths.len() < plain.pieces.len(), "nothing linked");
-    assert_eq!(state.ids().len(), plain.pieces.len());
-    assert_eq!(state.road_ids().len(), plain.paths.len());
+    // A block with a hole and graded edges, so the smooth solid differs
+    // from the voxels.
+    let base = vortex();
+    let g = *base.grid();
+    let mut d = base.densities().to_vec();
+    for (x, y, v) in [(5, 5, 0.0), (6, 5, 0.0), (5, 6, 0.3), (0, 3, 0.6), (11, 8, 0.55)] {
+        d[g.element_index(x, y, 0)] = v;
+    }
+    let holed = OrientationField::new(g, d, base.orientations().to_vec(), 0.5).unwrap();
+    let mut plans = Vec::new();
+    for (f, solid) in [
+        (base.clone(), SolidModel::Voxel),
+        (holed.clone(), SolidModel::Voxel),
+        (holed, SolidModel::Smooth),
+    ] {
+        let p = PlanParams::new(crate::params::PlanConfig {
+            solid,
+            ..crate::params::PlanConfig::default()
+        })
+        .unwrap();
+        let state = PlanState::new(f.clone(), p.clone());
+        // The daemon's field carries no solid model; `vdpg plan`'s does.
+        let plain = crate::plan::plan(&f.clone().with_solid_model(solid), &p);
+        assert_eq!(plain, crate::plan::plan(&f, &p));
+        let mine = state.plan();
+        assert_eq!(mine.streamlines, plain.streamlines);
+        assert_eq!(mine.pieces, plain.pieces);
+        assert_eq!(mine.paths, plain.paths);
+        assert_eq!(mine.parts, plain.parts);
+        assert!(plain.paths.len() < plain.pieces.len(), "nothing linked");
+        assert_eq!(state.ids().len(), plain.pieces.len());
+        assert_eq!(state.road_ids().len(), plain.paths.len());
+        plans.push(plain);
+    }
+    assert_ne!(plans[1].paths, plans[2].paths, "the smooth solid changed nothing");
 }
 
 #[test]
