@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""vdpg's field-aligned plan, vdpg's rectilinear baseline and PrusaSlicer,
-side by side on every planar case (issue 15), all three read back from
-their G-code the same way.
+"""vdpg's field-aligned plan (inside the voxel and the smooth solid), vdpg's
+rectilinear baseline and PrusaSlicer, side by side on every planar case
+(issue 15), all four read back from their G-code the same way.
 
     scripts/slicer-compare.py [--vdpg target/release/vdpg] [--work DIR]
                               [--printer config/printers/generic-175-08.toml]
@@ -18,6 +18,8 @@ Per case, in WORK/CASE/:
 
 * `vdpg export-stl` → solid.stl; `vdpg plan --summary --baseline-gcode`
   → vdpg.gcode (field-aligned), baseline.gcode (rectilinear ±45°);
+  `vdpg plan --set plan.solid="smooth"` → vdpg-smooth.gcode (inside the
+  smooth solid, docs/continuity.md);
 * PrusaSlicer on solid.stl with the plan's road: every extrusion width
   d_sep (the summary's), layer and first-layer height the plan's own
   (summary layout, checked against the G-code's `;HEIGHT:`), 100 %
@@ -25,7 +27,8 @@ Per case, in WORK/CASE/:
   and (with `--slicer-speeds profile`, the default) speeds, Z speed,
   volumetric limit and retraction from the printer profile → slicer.gcode;
 * `vdpg metrics --gcode F --json` (`--offset fit` for the slicer's file) →
-  NAME.metrics.json; this script's own reading of the same file (path
+  NAME.metrics.json, the figures against the voxel solid (the STL's) and
+  against the smooth solid; this script's own reading of the same file (path
   lengths, retractions, layers, an acceleration-aware time) →
   NAME.gcode.json, after checking that it finds the same paths, road
   length, travel, filament and acceleration-free time as vdpg's reader;
@@ -72,8 +75,10 @@ import tomllib
 CASES = ["mbb", "mbb-beam", "mbb-thick", "mbb-plate", "cantilever", "lbracket"]
 # `vdpg optimize --case` load cases that are not built-in plan cases.
 OPTIMISE = {"cantilever", "lbracket", "3d"}
-GENERATORS = [("vdpg", "vdpg, field-aligned"), ("baseline", "vdpg rectilinear baseline"),
-              ("slicer", "PrusaSlicer")]
+GENERATORS = [("vdpg", "vdpg, field-aligned"), ("vdpg-smooth", "vdpg, smooth solid"),
+              ("baseline", "vdpg rectilinear baseline"), ("slicer", "PrusaSlicer")]
+# `vdpg plan --set` of the generators planned by vdpg beside the default.
+VARIANTS = {"vdpg-smooth": ['plan.solid="smooth"']}
 
 # Machine limits of the acceleration-aware time (mm/s², mm/s): PrusaSlicer
 # 2.5's defaults (normal mode). Axis order X Y Z E.
@@ -508,6 +513,12 @@ def figures(stats, met, lim):
         "overlap": met["overlap"],
         "over_deposition": met["over_deposition"],
         "outside_solid_share": met["outside_solid_volume"] / met["solid_volume"],
+        # Against each solid (the headline figures above are the voxel
+        # solid's: `vdpg metrics` runs with the default plan.solid).
+        "smooth_solid_volume": met["smooth"]["solid_volume"],
+        "coverage_smooth": met["smooth"]["coverage"],
+        "over_deposition_smooth": met["smooth"]["over_deposition"],
+        "outside_smooth_share": met["smooth"]["outside_solid_volume"] / met["smooth"]["solid_volume"],
         "min_spacing_mm": met["min_spacing"],
         "alignment_error_deg": met["alignment_error_deg"],
         "alignment_within_10deg": met.get("alignment_within_10deg"),
@@ -530,6 +541,10 @@ def do_case(a, prof, lim, builtin, case):
         run(plan)
         if json.load(open(p("summary.json")))["layout"].get("kind") == "layered":
             raise
+    for name, sets in VARIANTS.items():
+        extra = [w for kv in sets for w in ("--set", kv)]
+        run([a.vdpg, "plan", *src, "--printer", a.printer, "--no-metrics", "-q", *extra,
+             "-o", p(name + ".gcode")])
     summary = json.load(open(p("summary.json")))
     layout = summary["layout"]
     if layout.get("kind") != "layered":
@@ -603,6 +618,9 @@ ROWS = [
     ("overlap", lambda f: pct(f["overlap"])),
     ("over-deposition (volume)", lambda f: pct(f["over_deposition"], sign=True)),
     ("outside the solid (% of the solid)", lambda f: pct(f["outside_solid_share"])),
+    ("coverage of the smooth solid", lambda f: pct(f["coverage_smooth"])),
+    ("over-deposition, smooth solid", lambda f: pct(f["over_deposition_smooth"], sign=True)),
+    ("outside the smooth solid", lambda f: pct(f["outside_smooth_share"])),
     ("minimum spacing (mm)", lambda f: num(f["min_spacing_mm"], ".4f")),
     ("alignment error (°)", lambda f: num(f["alignment_error_deg"], ".2f")),
     ("road within 10° of the field", lambda f: pct(f["alignment_within_10deg"])),
@@ -614,7 +632,8 @@ def table(c):
         return f"**{c['case']}** ({c['source']}): left out — {c['left_out']}.\n"
     g = c["generators"]
     solid = g["vdpg"]["solid_volume_mm3"]
-    lines = [f"**{c['case']}** ({c['source']}; solid {solid:.0f} mm³; "
+    smooth = g["vdpg"]["smooth_solid_volume"]
+    lines = [f"**{c['case']}** ({c['source']}; solid {solid:.0f} mm³, smooth solid {smooth:.0f} mm³; "
              f"{c['layers_planned']} layers of {c['layer_height_mm']:.4f} mm, "
              f"road {c['road_width_mm']:.2f} mm)", ""]
     names = [label if k != "slicer" else f"PrusaSlicer {c['slicer_version']}"
