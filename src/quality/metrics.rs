@@ -270,11 +270,18 @@ pub struct MetricsConfig {
 /// measurements in `docs/metrics.md`).
 pub const DEFAULT_COVERAGE_REFINE: u32 = 1;
 
+/// Default of [`MetricsConfig::coverage_cell`] (mm): with one refinement
+/// level, sub-cells of 0.1 mm. On the MBB plan the estimate agrees with
+/// the 0.1 mm lattice refined once to 0.01 points (standard error 0.009)
+/// at 0.4× its time, so the metrics cost about what the plan does
+/// (docs/metrics.md, issue 16).
+pub const DEFAULT_COVERAGE_CELL: Real = 0.2;
+
 impl Default for MetricsConfig {
     fn default() -> Self {
         Self {
             road_width: 0.7,
-            coverage_cell: 0.1,
+            coverage_cell: DEFAULT_COVERAGE_CELL,
             spacing_radius: 0.7,
             coverage_refine: DEFAULT_COVERAGE_REFINE,
         }
@@ -487,8 +494,8 @@ pub struct PlanMetrics {
     pub solid: SolidModel,
     /// The figures against the voxel solid (the solid elements).
     pub voxel: SolidFit,
-    /// The figures against the smooth solid ([`crate::solid`]); a lattice
-    /// cell counts as in it when its centre lies in its raster.
+    /// The figures against the smooth solid ([`crate::solid`]): each
+    /// lattice cell counts by the exact share of it the raster fills.
     pub smooth: SolidFit,
 }
 
@@ -646,12 +653,27 @@ pub fn compute(
         }
     };
     let voxel = fit(field.solid_volume(), cov.union_solid, cov.uncertain_solid);
-    let smooth_cells = coverage::smooth_lattice_cells(&smooth, grid.dims(), n_cells as i64);
-    let smooth_volume = smooth_cells as Real * cell * cell * cell;
-    // A smooth solid with no lattice cell (densities barely at the
-    // threshold) reports zero volume and no coverage, not a division by 0.
+    let k = crate::solid::SMOOTH_SUBDIVISION as Real;
+    let smooth_cells = smooth.cell_count();
+    let smooth_volume = smooth_cells as Real * e * e * e / (k * k);
+    // The smooth counts are in units of a leaf over k².
+    let share = k * k;
+    let smooth_fit = |union: u64, uncertain: u64| {
+        let union_volume_in_solid = union as Real / share * leaf_volume;
+        SolidFit {
+            solid_volume: smooth_volume,
+            union_volume_in_solid,
+            outside_solid_volume: union_total - union_volume_in_solid,
+            coverage: union_volume_in_solid / smooth_volume,
+            over_deposition: tube_volume / smooth_volume - 1.0,
+            coverage_error_bound: uncertain as Real / share * leaf_volume / smooth_volume,
+        }
+    };
+    // An empty smooth solid (no density far enough above the threshold to
+    // fill one raster cell) reports zero volume and no coverage, not a
+    // division by 0.
     let smooth = if smooth_cells > 0 {
-        fit(smooth_volume, cov.union_smooth, cov.uncertain_smooth)
+        smooth_fit(cov.union_smooth, cov.uncertain_smooth)
     } else {
         SolidFit {
             solid_volume: 0.0,
@@ -666,19 +688,18 @@ pub fn compute(
     if solid == SolidModel::Smooth && smooth_cells == 0 {
         return Err(MetricsError::EmptySmoothSolid);
     }
-    let (solid_volume, uncertain_in_solid) = match solid {
-        SolidModel::Voxel => (voxel.solid_volume, cov.uncertain_solid),
-        SolidModel::Smooth => (smooth.solid_volume, cov.uncertain_smooth),
+    // Sampled leaves in the primary solid (for the smooth one, counted by
+    // the share of them it fills).
+    let (primary, uncertain_in_solid) = match solid {
+        SolidModel::Voxel => (voxel, cov.uncertain_solid as Real),
+        SolidModel::Smooth => (smooth, cov.uncertain_smooth as Real / share),
     };
-    let primary = match solid {
-        SolidModel::Voxel => voxel,
-        SolidModel::Smooth => smooth,
-    };
+    let solid_volume = primary.solid_volume;
     let union_in_solid = primary.union_volume_in_solid;
     let ratios = volume_ratios(union_in_solid, union_total, tube_volume, solid_volume);
-    let in_solid_bound = uncertain_in_solid as Real * leaf_volume;
+    let in_solid_bound = uncertain_in_solid * leaf_volume;
     // Every sampled cell is a leaf, so √(Σ v²)/2 = √n · v / 2.
-    let in_solid_std_error = (uncertain_in_solid as Real).sqrt() * leaf_volume / 2.0;
+    let in_solid_std_error = uncertain_in_solid.sqrt() * leaf_volume / 2.0;
 
     let path_count = local.len();
     let total_length: Real = prep.path_lengths.iter().sum();

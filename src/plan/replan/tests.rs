@@ -55,7 +55,13 @@ fn a_fresh_state_is_the_plain_plan() {
     let base = vortex();
     let g = *base.grid();
     let mut d = base.densities().to_vec();
-    for (x, y, v) in [(5, 5, 0.0), (6, 5, 0.0), (5, 6, 0.3), (0, 3, 0.6), (11, 8, 0.55)] {
+    for (x, y, v) in [
+        (5, 5, 0.0),
+        (6, 5, 0.0),
+        (5, 6, 0.3),
+        (0, 3, 0.6),
+        (11, 8, 0.55),
+    ] {
         d[g.element_index(x, y, 0)] = v;
     }
     let holed = OrientationField::new(g, d, base.orientations().to_vec(), 0.5).unwrap();
@@ -84,7 +90,10 @@ fn a_fresh_state_is_the_plain_plan() {
         assert_eq!(state.road_ids().len(), plain.paths.len());
         plans.push(plain);
     }
-    assert_ne!(plans[1].paths, plans[2].paths, "the smooth solid changed nothing");
+    assert_ne!(
+        plans[1].paths, plans[2].paths,
+        "the smooth solid changed nothing"
+    );
 }
 
 #[test]

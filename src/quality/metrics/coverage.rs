@@ -26,10 +26,12 @@ pub(super) struct CoverageCounts {
     pub(super) union_total: u64,
     /// Sampled, anywhere.
     pub(super) uncertain_total: u64,
-    /// Covered, in the smooth solid (a lattice cell counts as in it when
-    /// its centre is, see [`smooth_lattice_cells`]).
+    /// Covered, in the smooth solid, in units of a deepest sub-cell over
+    /// `k²` (`k` raster cells per element edge):
+    /// a lattice cell's volume is split by the exact share of its area that
+    /// the raster fills ([`mixed_weight`]).
     pub(super) union_smooth: u64,
-    /// Sampled, in the smooth solid.
+    /// Sampled, in the smooth solid, in the same units.
     pub(super) uncertain_smooth: u64,
 }
 
@@ -266,6 +268,11 @@ impl Coverage<'_> {
             h,
             cell: c,
             depth: self.refine,
+            smooth: SmoothLookup {
+                field: self.field,
+                smooth: self.smooth,
+                n: self.n_per_element,
+            },
         };
         let whole = 1u64 << (3 * self.refine);
         let n = self.n_per_element;
@@ -278,19 +285,25 @@ impl Coverage<'_> {
                 let row = (z * BLOCK + y) * BLOCK;
                 for x in 0..BLOCK {
                     let i = row + x;
+                    if state[i] == CellState::Out {
+                        continue;
+                    }
+                    let g = [base[0] + x as i64, base[1] + y as i64, base[2] + z as i64];
+                    let ex = elem(0, x);
+                    // A lattice cell and its sub-cells lie in one element.
+                    let fill = refiner.smooth.fill_at([ex, ey, ez]);
                     let tally = match state[i] {
-                        CellState::Out => continue,
                         CellState::In => Tally {
                             covered: whole,
                             uncertain: 0,
+                            covered_smooth: whole * refiner.smooth.weight(fill, 0, g),
+                            uncertain_smooth: 0,
                         },
-                        CellState::Uncertain => {
-                            let g = [base[0] + x as i64, base[1] + y as i64, base[2] + z as i64];
+                        _ => {
                             let list = &pieces[offsets[i] as usize..offsets[i + 1] as usize];
-                            refiner.cell(g, list, levels)
+                            refiner.cell(g, fill, list, levels)
                         }
                     };
-                    let ex = elem(0, x);
                     let solid = self.field.is_solid_at(ex, ey, ez);
                     out.union_total += tally.covered;
                     out.uncertain_total += tally.uncertain;
@@ -298,10 +311,18 @@ impl Coverage<'_> {
                         out.union_solid += tally.covered;
                         out.uncertain_solid += tally.uncertain;
                     }
-                    let g = [base[0] + x as i64, base[1] + y as i64];
-                    if self.in_smooth([ex, ey, ez], g) {
-                        out.union_smooth += tally.covered;
-                        out.uncertain_smooth += tally.uncertain;
+                    match fill {
+                        Some(Fill::Mixed(_)) => {
+                            out.union_smooth += tally.covered_smooth;
+                            out.uncertain_smooth += tally.uncertain_smooth;
+                        }
+                        // A whole element: the cell's share is all or none.
+                        Some(Fill::Full) => {
+                            let k2 = (SMOOTH_SUBDIVISION * SMOOTH_SUBDIVISION) as u64;
+                            out.union_smooth += tally.covered * k2;
+                            out.uncertain_smooth += tally.uncertain * k2;
+                        }
+                        None | Some(Fill::Empty) => {}
                     }
                 }
             }
@@ -310,65 +331,115 @@ impl Coverage<'_> {
     }
 }
 
-impl Coverage<'_> {
-    /// Whether the centre of the lattice cell with in-plane lattice index
-    /// `g`, in element `e`, lies in the smooth solid.
+/// Where the smooth solid lies, for the coverage estimator's (sub-)cells.
+#[derive(Clone, Copy)]
+struct SmoothLookup<'a> {
+    field: &'a OrientationField,
+    smooth: &'a SmoothSolid,
+    /// Lattice cells per element edge.
+    n: i64,
+}
+
+impl SmoothLookup<'_> {
+    /// The fill of element `e`, or `None` outside the grid.
     #[inline]
-    fn in_smooth(&self, e: [isize; 3], g: [i64; 2]) -> bool {
+    fn fill_at(&self, e: [isize; 3]) -> Option<Fill> {
         let [nx, ny, nz] = self.field.grid().dims();
         if e.iter().any(|&v| v < 0)
             || e[0] as usize >= nx
             || e[1] as usize >= ny
             || e[2] as usize >= nz
         {
-            return false;
+            return None;
         }
         let i = self
             .field
             .grid()
             .element_index(e[0] as usize, e[1] as usize, e[2] as usize);
-        lattice_cell_in(self.smooth.fill(i), g, self.n_per_element)
+        Some(self.smooth.fill(i))
     }
-}
 
-/// Whether the lattice cell of in-plane index `g` (`n` cells per element
-/// edge) has its centre in the solid part of its element, `fill`.
-#[inline]
-fn lattice_cell_in(fill: Fill, g: [i64; 2], n: i64) -> bool {
-    match fill {
-        Fill::Full => true,
-        Fill::Empty => false,
-        Fill::Mixed(_) => {
-            let k = SMOOTH_SUBDIVISION as i64;
-            // Raster cell of the centre (g mod n + 1/2)/n: floor(k·(2m + 1) / 2n).
-            let cell = |v: i64| ((k * (2 * v.rem_euclid(n) + 1)) / (2 * n)) as usize;
-            fill.cell(cell(g[0]), cell(g[1]))
+    /// [`mixed_weight`] of the level-`level` sub-cell `g`, in an
+    /// element of `fill` (its [`Self::fill_at`]).
+    #[inline(always)]
+    fn weight(&self, fill: Option<Fill>, level: u32, g: [i64; 3]) -> u64 {
+        match fill {
+            Some(Fill::Full) => (SMOOTH_SUBDIVISION * SMOOTH_SUBDIVISION) as u64,
+            None | Some(Fill::Empty) => 0,
+            Some(f) => mixed_weight(f, [g[0], g[1]], self.n << level),
         }
     }
+
+    /// Whether local point `q`, in an element of `fill`, lies in the smooth
+    /// solid.
+    #[inline(always)]
+    fn contains(&self, fill: Option<Fill>, q: Vec3) -> bool {
+        match fill {
+            None | Some(Fill::Empty) => false,
+            Some(Fill::Full) => true,
+            Some(fill) => {
+                let e = self.field.grid().element_size();
+                let k = SMOOTH_SUBDIVISION as Real;
+                let cell = |v: Real| {
+                    let u = v / e;
+                    (((u - u.floor()) * k) as usize).min(SMOOTH_SUBDIVISION - 1)
+                };
+                fill.cell(cell(q.x), cell(q.y))
+            }
+        }
+    }
+
+    /// A sampled leaf's covered and uncertain volume in the smooth solid,
+    /// in units of a leaf over k²: the sample counts when it lies in the
+    /// solid (an unbiased estimate of the share), and the leaf is
+    /// uncertain for the bound whenever the solid touches it at all.
+    #[inline]
+    fn sampled(
+        &self,
+        fill: Option<Fill>,
+        level: u32,
+        g: [i64; 3],
+        q: Vec3,
+        covered: bool,
+    ) -> (u64, u64) {
+        let k2 = (SMOOTH_SUBDIVISION * SMOOTH_SUBDIVISION) as u64;
+        let inside = covered && self.contains(fill, q);
+        let touched = self.weight(fill, level, g) > 0;
+        (u64::from(inside) * k2, u64::from(touched) * k2)
+    }
 }
 
-/// Lattice cells (`n` per element edge) whose centre lies in the smooth
-/// solid `smooth` of a grid of `dims`: its volume as the coverage
-/// estimator classifies it, so coverage against it is at most 1.
-pub(super) fn smooth_lattice_cells(smooth: &SmoothSolid, dims: [usize; 3], n: i64) -> u64 {
-    let per_element = (n * n * n) as u64;
-    let mut total = 0u64;
-    for i in 0..dims[0] * dims[1] * dims[2] {
-        total += match smooth.fill(i) {
-            Fill::Full => per_element,
-            Fill::Empty => 0,
-            fill => {
-                let mut inside = 0u64;
-                for y in 0..n {
-                    for x in 0..n {
-                        inside += lattice_cell_in(fill, [x, y], n) as u64;
-                    }
-                }
-                inside * n as u64
+/// The share of the lattice cell of in-plane index `g` (`n` cells per
+/// element edge) that the solid part `fill` of its element covers, exactly,
+/// in units of `1/k²` of the cell (`k` raster cells per edge): the overlap
+/// of the cell's square with each solid raster cell, measured in units of
+/// `e/(n·k)` per axis, in which the lattice cell is `k` wide.
+/// Called for mixed elements only (out of line: the boundary is a small
+/// part of the lattice); full ones weigh `k²`, empty ones 0.
+#[inline(never)]
+fn mixed_weight(fill: Fill, g: [i64; 2], n: i64) -> u64 {
+    let k = SMOOTH_SUBDIVISION as i64;
+    // In units of 1/(n·k): the lattice cell spans [m·k, (m+1)·k], raster
+    // cell a spans [a·n, (a+1)·n].
+    let overlap = |m: i64, a: i64| ((m + 1) * k).min((a + 1) * n) - (m * k).max(a * n);
+    let (mx, my) = (g[0].rem_euclid(n), g[1].rem_euclid(n));
+    // Only the raster cells the lattice cell overlaps.
+    let span = |m: i64| (m * k / n, ((m + 1) * k + n - 1) / n);
+    let ((a0, a1), (b0, b1)) = (span(mx), span(my));
+    let mut sum = 0i64;
+    for b in b0..b1 {
+        let oy = overlap(my, b);
+        if oy <= 0 {
+            continue;
+        }
+        for a in a0..a1 {
+            let ox = overlap(mx, a);
+            if ox > 0 && fill.cell(a as usize, b as usize) {
+                sum += ox * oy;
             }
-        };
+        }
     }
-    total
+    sum as u64
 }
 
 /// Piece kinds, in the low two bits of a piece id (the segment index in
@@ -388,6 +459,23 @@ const PIECE_END_B: u32 = 3;
 struct Tally {
     covered: u64,
     uncertain: u64,
+    /// Covered in the smooth solid, in units of a deepest sub-cell over k².
+    covered_smooth: u64,
+    /// Sampled and touching the smooth solid, in the same units.
+    uncertain_smooth: u64,
+}
+
+impl Tally {
+    /// `unit` deepest sub-cells certainly covered, in a (sub-)cell whose
+    /// share in the smooth solid is `weight` (over k²; `None` outside a
+    /// mixed element, whose share the caller applies to the whole tally).
+    #[inline]
+    fn add_covered(&mut self, unit: u64, weight: Option<u64>) {
+        self.covered += unit;
+        if let Some(w) = weight {
+            self.covered_smooth += unit * w;
+        }
+    }
 }
 
 /// Decides an uncertain lattice cell by adaptive refinement.
@@ -412,19 +500,28 @@ struct Refiner<'a> {
     /// Lattice spacing.
     cell: Real,
     depth: u32,
+    smooth: SmoothLookup<'a>,
 }
 
 impl Refiner<'_> {
     /// The tally of the uncertain lattice cell `g` whose pieces are `list`,
     /// using `levels` (one buffer per level) for the sub-cells' lists.
-    fn cell(&self, g: [i64; 3], list: &[u32], levels: &mut [Vec<u32>]) -> Tally {
+    fn cell(
+        &self,
+        g: [i64; 3],
+        fill: Option<Fill>,
+        list: &[u32],
+        levels: &mut [Vec<u32>],
+    ) -> Tally {
         let mut t = Tally::default();
         if self.depth == 0 {
             let q = jittered(g, self.cell);
             t.uncertain = 1;
-            t.covered = list.iter().any(|&piece| self.o(piece, q) <= 0.0) as u64;
+            let covered = list.iter().any(|&piece| self.o(piece, q) <= 0.0);
+            t.covered = covered as u64;
+            (t.covered_smooth, t.uncertain_smooth) = self.smooth.sampled(fill, 0, g, q, covered);
         } else {
-            self.children(g, 0, list, levels, &mut t);
+            self.children(g, fill, 0, list, levels, &mut t);
         }
         t
     }
@@ -442,7 +539,16 @@ impl Refiner<'_> {
 
     /// Certifies the 8 children of node `g` at level `k` (lattice index at
     /// that level), refining or sampling the uncertain ones, into `t`.
-    fn children(&self, g: [i64; 3], k: u32, list: &[u32], levels: &mut [Vec<u32>], t: &mut Tally) {
+    fn children(
+        &self,
+        g: [i64; 3],
+        fill: Option<Fill>,
+        k: u32,
+        list: &[u32],
+        levels: &mut [Vec<u32>],
+        t: &mut Tally,
+    ) {
+        let mixed = matches!(fill, Some(Fill::Mixed(_)));
         let level = k + 1;
         let scale = (1u64 << level) as Real;
         let ck = self.cell / scale;
@@ -478,7 +584,7 @@ impl Refiner<'_> {
                         let (o, dist_sq) = cylinder(s, p, r);
                         if o < -hk {
                             // Deep in this piece: certainly in.
-                            t.covered += unit;
+                            t.add_covered(unit, mixed.then(|| self.smooth.weight(fill, level, gc)));
                             continue 'child;
                         }
                         f = f.min(o);
@@ -490,7 +596,7 @@ impl Refiner<'_> {
                     (PIECE_JOINT, Some(u2)) => {
                         let o = joint(s, s.u, u2, p, r);
                         if o < -hk {
-                            t.covered += unit;
+                            t.add_covered(unit, mixed.then(|| self.smooth.weight(fill, level, gc)));
                             continue 'child;
                         }
                         f = f.min(o);
@@ -513,15 +619,21 @@ impl Refiner<'_> {
                 continue;
             }
             if capsule < deep_sq && !near_end {
-                t.covered += unit;
+                t.add_covered(unit, mixed.then(|| self.smooth.weight(fill, level, gc)));
                 continue;
             }
             if leaf {
                 let q = jittered(gc, ck);
                 t.uncertain += 1;
-                t.covered += buf.iter().any(|&piece| self.o(piece, q) <= 0.0) as u64;
+                let covered = buf.iter().any(|&piece| self.o(piece, q) <= 0.0);
+                t.covered += covered as u64;
+                if mixed {
+                    let (c, u) = self.smooth.sampled(fill, level, gc, q, covered);
+                    t.covered_smooth += c;
+                    t.uncertain_smooth += u;
+                }
             } else {
-                self.children(gc, level, buf, rest, t);
+                self.children(gc, fill, level, buf, rest, t);
             }
         }
     }

@@ -4,7 +4,7 @@
 
 use super::{CandidateIndex, Seg, Spacing, SpacingSummary};
 use crate::geometry::segment_segment_distance_sq;
-use crate::Real;
+use crate::{Real, Vec3};
 use rayon::prelude::*;
 
 /// A segment is cut into pieces of `spacing_radius / SELF_PIECES` when it
@@ -53,9 +53,17 @@ pub(super) fn spacing_of(segs: &[Seg], index: &CandidateIndex, radius: Real) -> 
         .par_iter()
         .map(|s| {
             let mid = (s.a + s.b) * 0.5;
+            let (lo, hi) = (s.a.min(s.b), s.a.max(s.b));
             let mut best = Real::INFINITY;
             index.candidates(mid, radius + s.len * 0.5, |j| {
                 let o = &segs[j];
+                // A segment whose box is farther than the radius or the
+                // best so far cannot change the result: skip the exact
+                // distance (a candidate is also met once per index point).
+                let gap = (lo - o.a.max(o.b)).max(o.a.min(o.b) - hi).max(Vec3::ZERO);
+                if gap.length_squared() > radius_sq.min(best) {
+                    return;
+                }
                 let d = if o.path != s.path {
                     segment_segment_distance_sq(s.a, s.b, o.a, o.b)
                 } else {

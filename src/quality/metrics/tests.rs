@@ -51,7 +51,7 @@ fn paper_ratios_reproduce_section_4_2() {
 fn config_validation() {
     assert!(MetricsConfig::default().validate().is_ok());
     assert_eq!(
-        MetricsConfig::new(0.7, 0.1, 0.7).unwrap(),
+        MetricsConfig::new(0.7, 0.2, 0.7).unwrap(),
         MetricsConfig::default()
     );
     for bad in [0.0, -1.0, Real::NAN, Real::INFINITY] {
@@ -1093,4 +1093,77 @@ mod fuzz {
             prop_assert!(m.total_length >= 0.0 && m.tube_volume >= 0.0);
         }
     }
+}
+
+/// A 6 × 4 × 1 field of 2 mm elements with graded densities, so the smooth
+/// solid has mixed elements, and roads at a 0.6 mm pitch along x.
+fn graded_with_roads() -> (OrientationField, Vec<Vec<Vec3>>) {
+    let g = Grid::new(6, 4, 1, 2.0, Vec3::new(1.0, -2.0, 0.5)).unwrap();
+    let d = (0..24)
+        .map(|i| ((i as Real * 0.9).cos() * 0.45 + 0.6).clamp(0.0, 1.0))
+        .collect();
+    let f = OrientationField::new(g, d, vec![Vec3::X; 24], 0.5).unwrap();
+    let o = g.origin();
+    let roads = (0..13)
+        .map(|j| {
+            let y = o.y + 0.3 + 0.6 * j as Real;
+            line(Vec3::new(o.x + 0.3, y, o.z + 1.0), Vec3::new(o.x + 11.7, y, o.z + 1.0), 40)
+        })
+        .collect();
+    (f, roads)
+}
+
+#[test]
+fn both_solids_are_measured_and_the_smooth_one_is_lattice_independent() {
+    let (f, roads) = graded_with_roads();
+    let smooth = f.smooth_solid();
+    let raster = smooth.cell_count() as Real * 8.0 / 64.0;
+    let mut seen = Vec::new();
+    for (cell, depth) in [(0.2, 1), (0.1, 1), (0.05, 1), (0.3, 0)] {
+        let m = compute(&f, &roads, &cfg_refined(cell, depth)).unwrap();
+        // Voxel headline, both reported.
+        assert_eq!(m.solid, SolidModel::Voxel);
+        assert_eq!(m.voxel.coverage, m.ratios.coverage);
+        assert_eq!(m.voxel.solid_volume, f.solid_volume());
+        // The smooth solid's volume is its raster's, exactly.
+        assert!((m.smooth.solid_volume - raster).abs() < 1e-9, "{:?}", m.smooth);
+        assert!(m.smooth.coverage > 0.0 && m.smooth.coverage <= 1.0);
+        assert!(
+            (m.smooth.outside_solid_volume + m.smooth.union_volume_in_solid - m.union_volume_total)
+                .abs()
+                < 1e-6
+        );
+        seen.push((cell, m.smooth.coverage, m.smooth.coverage_error_bound));
+    }
+    // The lattices agree within their bounds, and far more closely than
+    // the bounds say.
+    let best = seen[2].1;
+    for &(cell, c, bound) in &seen {
+        assert!((c - best).abs() <= bound, "cell {cell}: {c} against {best} (±{bound})");
+        assert!((c - best).abs() < 0.01, "cell {cell}: {c} against {best}");
+    }
+    // Containing by the smooth solid makes it the headline.
+    let fs = f.clone().with_solid_model(SolidModel::Smooth);
+    let m = compute(&fs, &roads, &cfg_refined(0.2, 1)).unwrap();
+    assert_eq!(m.solid, SolidModel::Smooth);
+    assert_eq!(m.ratios.coverage, m.smooth.coverage);
+    assert_eq!(m.solid_volume, m.smooth.solid_volume);
+    assert_ne!(m.smooth.solid_volume, m.voxel.solid_volume);
+}
+
+#[test]
+fn an_empty_smooth_solid_is_refused_only_when_it_is_the_headline() {
+    // One element at the threshold in a void: solid as a voxel, but the
+    // interpolated density reaches 0.5 only at its centre point.
+    let g = Grid::new(3, 3, 1, 1.0, Vec3::ZERO).unwrap();
+    let mut d = vec![0.0; 9];
+    d[4] = 0.5;
+    let f = OrientationField::new(g, d, vec![Vec3::X; 9], 0.5).unwrap();
+    let road = vec![line(Vec3::new(1.2, 1.5, 0.5), Vec3::new(1.8, 1.5, 0.5), 4)];
+    let m = compute(&f, &road, &cfg(0.1)).unwrap();
+    assert_eq!(m.smooth.solid_volume, 0.0);
+    assert_eq!(m.smooth.coverage, 0.0);
+    let e = compute(&f.with_solid_model(SolidModel::Smooth), &road, &cfg(0.1)).unwrap_err();
+    assert_eq!(e, MetricsError::EmptySmoothSolid);
+    assert!(e.to_string().contains("smooth solid"));
 }
