@@ -87,7 +87,11 @@ pub fn contours(
         self_gap: params.self_gap(),
         min_cos: params.contour_max_angle().to_radians().cos() - 1e-12,
     };
-    let mut kept = GridIndex::new((2.0 * clearance).max(1e-6));
+    let mut kept = GridIndex::with_bounds(
+        (2.0 * clearance).max(1e-6),
+        Vec3::ZERO,
+        field.grid().extent(),
+    );
     let mut runs: Vec<Vec<Vec3>> = Vec::new();
     let mut id: u32 = 0;
     for k in 0..lattice.count {

@@ -96,13 +96,25 @@ pub fn linearize_frozen(
             a
         })
         .collect();
-    let mut original = GridIndex::new(cell);
+    // The box of everything indexed: the indexes' dense tables cover it.
+    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    let frozen_points = frozen.iter().flatten().flat_map(|f| f.chords.iter());
+    for &p in lines
+        .iter()
+        .flatten()
+        .chain(fixed.iter().copied().flatten())
+        .chain(frozen_points)
+    {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let mut original = GridIndex::with_bounds(cell, lo, hi);
     for (k, line) in lines.iter().enumerate() {
         for (i, w) in line.windows(2).enumerate() {
             original.insert(record_arc(w[0], w[1], k, arcs[k][i], arcs[k][i + 1]));
         }
     }
-    let mut done = GridIndex::new(cell);
+    let mut done = GridIndex::with_bounds(cell, lo, hi);
     for path in fixed {
         for w in path.windows(2) {
             done.insert(record(w[0], w[1], u32::MAX as usize));

@@ -102,7 +102,11 @@ pub fn link<P: AsRef<[Vec3]>>(
     let self_gap = params.self_gap();
 
     // Every path's segments, with arc lengths, as the obstacles.
-    let mut index = GridIndex::new(crate::place::grid_cell(params));
+    let mut index = GridIndex::with_bounds(
+        crate::place::grid_cell(params),
+        Vec3::ZERO,
+        field.grid().extent(),
+    );
     let mut lengths = Vec::with_capacity(paths.len());
     for (i, p) in paths.iter().enumerate() {
         let mut arc = 0.0;

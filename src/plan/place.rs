@@ -735,7 +735,9 @@ pub fn place_among(
     match params.proximity() {
         ProximityKind::Grid => {
             let cell = grid_cell(params);
-            let placed = load(GridIndex::new(cell), obstacles);
+            // Every placed segment lies in the grid.
+            let extent = df.field().grid().extent();
+            let placed = load(GridIndex::with_bounds(cell, Vec3::ZERO, extent), obstacles);
             place_with(df, params, layers, placed, initial_seeds, progress, || {
                 GridIndex::new(cell)
             })

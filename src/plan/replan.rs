@@ -1476,7 +1476,11 @@ impl<'s> LazyObstacles<'s> {
     fn new(state: &'s PlanState, cell: Real) -> Self {
         Self {
             state,
-            inner: RefCell::new(GridIndex::new(cell)),
+            inner: RefCell::new(GridIndex::with_bounds(
+                cell,
+                Vec3::ZERO,
+                state.reference.grid().extent(),
+            )),
             loaded_elements: RefCell::new(vec![false; state.element_paths.len()]),
             loaded_slots: RefCell::new(vec![false; state.slots.len()]),
             loaded: RefCell::new(0),

@@ -8,12 +8,51 @@ use rustc_hash::FxHashMap;
 /// touches; a query visits the cells of its own box grown by the radius.
 /// With cells about the query radius wide, a query touches a handful of
 /// cells and never more candidates than lie in that neighbourhood.
+///
+/// Cells live in a hash map, or, for an index made with
+/// [`GridIndex::with_bounds`], in a dense table over that box (no hashing
+/// on the hot path; cells outside the box still go to the map). Which
+/// cells hold which segments, and so every answer, is the same either way.
 #[derive(Debug, Clone)]
 pub struct GridIndex {
     cell: Real,
     inv_cell: Real,
     cells: FxHashMap<[i32; 3], Vec<u32>>,
+    dense: Option<Dense>,
     segs: Vec<SegmentRecord>,
+}
+
+/// The dense table of [`GridIndex::with_bounds`]: per cell of the box a
+/// slot into `lists` ([`EMPTY`]: none yet).
+#[derive(Debug, Clone)]
+struct Dense {
+    lo: [i32; 3],
+    dims: [usize; 3],
+    slots: Vec<u32>,
+    lists: Vec<Vec<u32>>,
+}
+
+const EMPTY: u32 = u32::MAX;
+
+/// Largest dense table (cells) [`GridIndex::with_bounds`] allocates, 64 MiB
+/// of slots; a larger box keeps the hash map.
+const MAX_DENSE_CELLS: usize = 1 << 24;
+
+impl Dense {
+    #[inline]
+    fn slot(&self, key: [i32; 3]) -> Option<usize> {
+        let mut at = 0usize;
+        let mut stride = 1usize;
+        for a in 0..3 {
+            let d = key[a].wrapping_sub(self.lo[a]);
+            if d < 0 || d as usize >= self.dims[a] {
+                return None;
+            }
+            at += d as usize * stride;
+            stride *= self.dims[a];
+        }
+        Some(at)
+    }
 }
 
 impl GridIndex {
@@ -28,8 +67,63 @@ impl GridIndex {
             cell,
             inv_cell: 1.0 / cell,
             cells: FxHashMap::default(),
+            dense: None,
             segs: Vec::new(),
         }
+    }
+
+    /// An empty index like [`GridIndex::new`] whose cells over the box
+    /// `[lo, hi]` (where the segments are expected) sit in a dense table;
+    /// without one when the box is not finite or would need more than
+    /// [`MAX_DENSE_CELLS`] cells.
+    pub fn with_bounds(cell: Real, lo: Vec3, hi: Vec3) -> Self {
+        let mut index = Self::new(cell);
+        let (klo, khi) = (index.key(lo), index.key(hi));
+        let dims: Option<Vec<usize>> = (0..3)
+            .map(|a| {
+                let n = i64::from(khi[a]) - i64::from(klo[a]) + 1;
+                (lo.is_finite() && hi.is_finite() && n > 0).then_some(n as usize)
+            })
+            .collect();
+        if let Some(d) = dims {
+            let total = d.iter().try_fold(1usize, |acc, &n| acc.checked_mul(n));
+            if let Some(total) = total.filter(|&t| t <= MAX_DENSE_CELLS) {
+                index.dense = Some(Dense {
+                    lo: klo,
+                    dims: [d[0], d[1], d[2]],
+                    slots: vec![EMPTY; total],
+                    lists: Vec::new(),
+                });
+            }
+        }
+        index
+    }
+
+    /// The segments listed in cell `key`.
+    #[inline]
+    fn list(&self, key: [i32; 3]) -> Option<&Vec<u32>> {
+        if let Some(d) = &self.dense {
+            if let Some(at) = d.slot(key) {
+                let slot = d.slots[at];
+                return (slot != EMPTY).then(|| &d.lists[slot as usize]);
+            }
+        }
+        self.cells.get(&key)
+    }
+
+    /// The list of cell `key`, created empty if need be.
+    #[inline]
+    fn list_mut(&mut self, key: [i32; 3]) -> &mut Vec<u32> {
+        if let Some(d) = &mut self.dense {
+            if let Some(at) = d.slot(key) {
+                if d.slots[at] == EMPTY {
+                    d.slots[at] = d.lists.len() as u32;
+                    d.lists.push(Vec::new());
+                }
+                return &mut d.lists[d.slots[at] as usize];
+            }
+        }
+        self.cells.entry(key).or_default()
     }
 
     /// Edge length of a cell.
@@ -93,8 +187,9 @@ impl GridIndex {
     ) {
         let r_sq = radius * radius;
         let start = out.len();
+        // The filter first: it is cheaper than the exact distance.
         self.for_each_candidate(a, b, radius, |i, s| {
-            if s.distance_sq_to(a, b) < r_sq && keep(s) {
+            if keep(s) && s.distance_sq_to(a, b) < r_sq {
                 out.push(i);
             }
             false
@@ -129,7 +224,7 @@ impl GridIndex {
         let (lo, hi) = (a.min(b), a.max(b));
         let r_sq = radius * radius;
         self.for_each_cell(a, b, radius, |key| {
-            self.cells.get(&key).is_some_and(|list| {
+            self.list(key).is_some_and(|list| {
                 list.iter().any(|&i| {
                     let s = &self.segs[i as usize];
                     let gap = (lo - s.a.max(s.b)).max(s.a.min(s.b) - hi).max(Vec3::ZERO);
@@ -149,7 +244,7 @@ impl SegmentIndex for GridIndex {
             false
         });
         for key in keys {
-            let list = self.cells.entry(key).or_default();
+            let list = self.list_mut(key);
             if list.last() != Some(&id) {
                 list.push(id);
             }
@@ -202,6 +297,10 @@ impl SegmentIndex for GridIndex {
 
     fn clear(&mut self) {
         self.cells.clear();
+        if let Some(d) = &mut self.dense {
+            d.slots.fill(EMPTY);
+            d.lists.clear();
+        }
         self.segs.clear();
     }
 }

@@ -84,6 +84,7 @@ fn next_down(x: Real) -> Real {
 
 /// Every index under test, for data whose typical query radius is `r`:
 /// grids with cells smaller than `r` (segments span many cells) and larger,
+/// one with a dense table over part of the space,
 /// the default k-d index, one whose every insert makes a tree (constant
 /// merging, many trees), and the single-tree layout.
 fn indexes(r: Real) -> Vec<(String, Box<dyn SegmentIndex>)> {
@@ -91,6 +92,15 @@ fn indexes(r: Real) -> Vec<(String, Box<dyn SegmentIndex>)> {
     for f in [0.5, 2.0] {
         v.push((format!("grid({})", f * r), Box::new(GridIndex::new(f * r))));
     }
+    // A dense table over part of the data (the rest in the hash map).
+    v.push((
+        format!("grid-bounded({})", 2.0 * r),
+        Box::new(GridIndex::with_bounds(
+            2.0 * r,
+            Vec3::splat(-3.0),
+            Vec3::new(2.0, 4.0, 3.0),
+        )),
+    ));
     v.push(("kd".into(), Box::new(KdIndex::new())));
     v.push(("kd-log(1)".into(), Box::new(KdIndex::logarithmic(1))));
     v.push((

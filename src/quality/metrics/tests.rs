@@ -1107,7 +1107,11 @@ fn graded_with_roads() -> (OrientationField, Vec<Vec<Vec3>>) {
     let roads = (0..13)
         .map(|j| {
             let y = o.y + 0.3 + 0.6 * j as Real;
-            line(Vec3::new(o.x + 0.3, y, o.z + 1.0), Vec3::new(o.x + 11.7, y, o.z + 1.0), 40)
+            line(
+                Vec3::new(o.x + 0.3, y, o.z + 1.0),
+                Vec3::new(o.x + 11.7, y, o.z + 1.0),
+                40,
+            )
         })
         .collect();
     (f, roads)
@@ -1126,7 +1130,11 @@ fn both_solids_are_measured_and_the_smooth_one_is_lattice_independent() {
         assert_eq!(m.voxel.coverage, m.ratios.coverage);
         assert_eq!(m.voxel.solid_volume, f.solid_volume());
         // The smooth solid's volume is its raster's, exactly.
-        assert!((m.smooth.solid_volume - raster).abs() < 1e-9, "{:?}", m.smooth);
+        assert!(
+            (m.smooth.solid_volume - raster).abs() < 1e-9,
+            "{:?}",
+            m.smooth
+        );
         assert!(m.smooth.coverage > 0.0 && m.smooth.coverage <= 1.0);
         assert!(
             (m.smooth.outside_solid_volume + m.smooth.union_volume_in_solid - m.union_volume_total)
@@ -1139,7 +1147,10 @@ fn both_solids_are_measured_and_the_smooth_one_is_lattice_independent() {
     // the bounds say.
     let best = seen[2].1;
     for &(cell, c, bound) in &seen {
-        assert!((c - best).abs() <= bound, "cell {cell}: {c} against {best} (±{bound})");
+        assert!(
+            (c - best).abs() <= bound,
+            "cell {cell}: {c} against {best} (±{bound})"
+        );
         assert!((c - best).abs() < 0.01, "cell {cell}: {c} against {best}");
     }
     // Containing by the smooth solid makes it the headline.
