@@ -43,13 +43,13 @@ impl Dense {
     fn slot(&self, key: [i32; 3]) -> Option<usize> {
         let mut at = 0usize;
         let mut stride = 1usize;
-        for a in 0..3 {
-            let d = key[a].wrapping_sub(self.lo[a]);
-            if d < 0 || d as usize >= self.dims[a] {
+        for ((&k, &lo), &n) in key.iter().zip(&self.lo).zip(&self.dims) {
+            let d = k.wrapping_sub(lo);
+            if d < 0 || d as usize >= n {
                 return None;
             }
             at += d as usize * stride;
-            stride *= self.dims[a];
+            stride *= n;
         }
         Some(at)
     }
