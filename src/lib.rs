@@ -76,7 +76,7 @@ pub mod topopt;
 // The short paths (`vdpg::grid::Grid`, `vdpg::io::paths_to_json`, …) that
 // the binary, tests, benches and users name.
 pub use format::{fieldio, json as io, snapshot, stl, svg as preview, vtk};
-pub use model::{config, field, geometry, grid, params, solid};
+pub use model::{config, field, geometry, grid, params, solid, units};
 pub use plan::{
     integrate, interpolate, layers, linearize, link, nodes, place, proximity, replan, seed,
 };

@@ -21,6 +21,7 @@
 use crate::field::{FieldError, OrientationField, DEFAULT_SOLID_THRESHOLD};
 use crate::io::{self, FieldJsonError, RawField};
 use crate::snapshot::{self, SnapshotError};
+use crate::units::Units;
 use crate::vtk::image::{ArrayNames, ImageError};
 use crate::vtk::legacy::{self, LegacyEncoding, LegacyVtkError};
 use crate::vtk::xml::{self, VtiEncoding, VtiError};
@@ -95,6 +96,10 @@ pub struct ReadOptions {
     /// in the file, so what they allocate is bounded by its size; they are
     /// checked against it too.
     pub max_elements: usize,
+    /// The length unit of the file's `element_size` and `origin` when it
+    /// declares none (a JSON field's `units` key); `None`: millimetres. A
+    /// file that declares another unit than this is refused.
+    pub units: Option<Units>,
 }
 
 /// Default of [`ReadOptions::max_elements`]: 2^26 (a 406³ grid; about 4 GB
@@ -107,6 +112,7 @@ impl Default for ReadOptions {
             solid_threshold: DEFAULT_SOLID_THRESHOLD,
             arrays: ArrayNames::default(),
             max_elements: DEFAULT_MAX_ELEMENTS,
+            units: None,
         }
     }
 }
@@ -144,6 +150,24 @@ pub enum ReadFieldError {
     /// The values describe an invalid field.
     #[error("the file describes an invalid field")]
     Invalid(#[source] FieldError),
+    /// The file declares one length unit and the reader was told another.
+    #[error("the file says its lengths are in {file} (its \"units\" key), but --units {given} was given")]
+    UnitsConflict {
+        /// The file's unit.
+        file: &'static str,
+        /// The unit given.
+        given: &'static str,
+    },
+    /// Scaling to millimetres made the grid invalid (an element size or
+    /// origin beyond the range of a float).
+    #[error("the grid in {units} is out of range in millimetres")]
+    Scaled {
+        /// The unit scaled from.
+        units: &'static str,
+        /// Why the scaled grid was refused.
+        #[source]
+        source: crate::grid::GridError,
+    },
     /// The grid has more elements than [`ReadOptions::max_elements`].
     #[error("the grid has {elements} elements, more than the limit of {max} (--max-elements)")]
     TooLarge {
@@ -175,6 +199,27 @@ pub fn read_raw_field(
             .map_err(ReadFieldError::Image)?,
         Format::Snapshot => snapshot::read_raw(bytes)?,
     };
+    let mut raw = raw;
+    match (raw.units, options.units) {
+        (Some(file), Some(given)) if file != given => {
+            return Err(ReadFieldError::UnitsConflict {
+                file: file.name(),
+                given: given.name(),
+            })
+        }
+        (None, Some(given)) if given != Units::Mm => {
+            let g = raw.grid;
+            let f = given.to_mm();
+            let [nx, ny, nz] = g.dims();
+            raw.grid = crate::grid::Grid::new(nx, ny, nz, g.element_size() * f, g.origin() * f)
+                .map_err(|source| ReadFieldError::Scaled {
+                    units: given.name(),
+                    source,
+                })?;
+            raw.units = Some(given);
+        }
+        _ => {}
+    }
     let elements = raw.grid.element_count();
     if elements > options.max_elements {
         return Err(ReadFieldError::TooLarge {
@@ -226,6 +271,71 @@ mod tests {
     use super::*;
     use crate::cases;
     use proptest::prelude::*;
+
+    #[test]
+    fn units_scale_every_format_and_conflicts_are_refused() {
+        let f = cases::block(3, 2, 1, 0.5, crate::Vec3::X)
+            .unwrap()
+            .translated_to(crate::Vec3::new(1.0, -2.0, 0.5))
+            .unwrap();
+        let opts = |units| ReadOptions {
+            units,
+            ..ReadOptions::default()
+        };
+        for format in [Format::Json, Format::Vtk, Format::Vti, Format::Snapshot] {
+            let bytes = write_field(&f, format);
+            let mm = read_field(&bytes, format, &opts(None)).unwrap();
+            assert_eq!(
+                mm,
+                read_field(&bytes, format, &opts(Some(Units::Mm))).unwrap()
+            );
+            let inch = read_field(&bytes, format, &opts(Some(Units::In))).unwrap();
+            assert_eq!(inch.grid().element_size(), mm.grid().element_size() * 25.4);
+            assert_eq!(inch.grid().origin(), mm.grid().origin() * 25.4);
+            assert_eq!(inch.densities(), mm.densities());
+        }
+        // A JSON field's own unit, and the flag against it.
+        let text = String::from_utf8(write_field(&f, Format::Json)).unwrap();
+        let keyed = text.replacen('{', r#"{"units":"m","#, 1);
+        let m = read_field(keyed.as_bytes(), Format::Json, &opts(None)).unwrap();
+        assert_eq!(m.grid().element_size(), f.grid().element_size() * 1000.0);
+        assert_eq!(
+            m,
+            read_field(keyed.as_bytes(), Format::Json, &opts(Some(Units::M))).unwrap()
+        );
+        let e = read_field(keyed.as_bytes(), Format::Json, &opts(Some(Units::Mm))).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ReadFieldError::UnitsConflict {
+                    file: "m",
+                    given: "mm"
+                }
+            ),
+            "{e}"
+        );
+        let bad = text.replacen('{', r#"{"units":"cm","#, 1);
+        let e = read_field(bad.as_bytes(), Format::Json, &opts(None)).unwrap_err();
+        assert!(e.to_string().contains("units"), "{e}");
+        // Scaled out of range.
+        let huge = crate::OrientationField::new(
+            crate::Grid::new(1, 1, 1, 1e306, crate::Vec3::ZERO).unwrap(),
+            vec![1.0],
+            vec![crate::Vec3::X],
+            0.5,
+        )
+        .unwrap();
+        let e = read_field(
+            &write_field(&huge, Format::Snapshot),
+            Format::Snapshot,
+            &opts(Some(Units::M)),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, ReadFieldError::Scaled { units: "m", .. }),
+            "{e}"
+        );
+    }
 
     #[test]
     fn extensions_pick_formats() {

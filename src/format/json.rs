@@ -27,6 +27,7 @@
 
 use crate::field::{FieldError, OrientationField};
 use crate::grid::Grid;
+use crate::units::Units;
 use crate::{DepositionPath, Real, Vec3};
 use serde_json::{Map, Value};
 use std::fmt::Write as _;
@@ -297,6 +298,9 @@ pub struct RawField {
     pub densities: Vec<Real>,
     /// The orientations as written.
     pub orientations: Vec<Vec3>,
+    /// The length unit the file declared (its lengths are already scaled
+    /// to millimetres in `grid`); `None` if it declared none.
+    pub units: Option<Units>,
 }
 
 /// Parses a field file without building an [`OrientationField`]: for a
@@ -307,6 +311,17 @@ pub fn raw_field_from_json(text: &str) -> Result<RawField, FieldJsonError> {
     let (nx, ny, nz) = (count(&map, "nx")?, count(&map, "ny")?, count(&map, "nz")?);
     let element_size = number(key(&map, "element_size")?, || "element_size".into())?;
     let origin = point(key(&map, "origin")?, || "origin".into())?;
+    // Lengths in another unit are scaled to millimetres here.
+    let units = match map.get("units") {
+        None => None,
+        Some(v) => Some(
+            v.as_str()
+                .and_then(Units::parse)
+                .ok_or_else(|| wrong("units", "\"mm\", \"m\" or \"in\"", v))?,
+        ),
+    };
+    let scale = units.map_or(1.0, Units::to_mm);
+    let (element_size, origin) = (element_size * scale, origin * scale);
     let densities = array(key(&map, "densities")?, "densities")?;
     let orientations = array(key(&map, "orientations")?, "orientations")?;
     // The header is checked before any array is compared with it.
@@ -339,6 +354,7 @@ pub fn raw_field_from_json(text: &str) -> Result<RawField, FieldJsonError> {
         grid,
         densities,
         orientations,
+        units,
     })
 }
 

@@ -206,6 +206,7 @@ pub fn read_raw(bytes: &[u8]) -> Result<RawField, SnapshotError> {
     .map_err(|e| SnapshotError::Invalid(e.into()))?;
     Ok(RawField {
         grid,
+        units: None,
         densities: body.densities,
         orientations: body
             .orientations

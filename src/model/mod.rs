@@ -9,6 +9,7 @@ pub mod geometry;
 pub mod grid;
 pub mod params;
 pub mod solid;
+pub mod units;
 
 /// A deposition path: the polyline the nozzle follows while extruding, one
 /// road (mm; world or local coordinates, as the function taking it says).

@@ -1,6 +1,6 @@
 //! The `vdpg` binary end to end: outputs, exit codes, error messages.
 
-use crate::harness::fixtures::block_json;
+use crate::harness::fixtures::{block_json, write_block};
 use crate::harness::gcode::assert_safe_default;
 use crate::harness::proc::{assert_bad_input, text, vdpg};
 
@@ -521,4 +521,78 @@ fn a_huge_value_is_shown_with_an_exponent() {
         ],
     );
     assert_bad_input(&out, "d_sep -1e308", "got -1e308");
+}
+
+/// Issue 20, item 16: a field written in metres (a 12 × 3 × 1 block of
+/// 0.002 m elements) plans nothing at its face value, and the error says
+/// how big the part is and how to give the unit; `--units m`, or a
+/// `"units": "m"` key, plans it as the same block in millimetres.
+#[test]
+fn a_field_in_metres_says_so_and_plans_with_units() {
+    let dir = scratch!();
+    write_block(&dir, "mm.json", [12, 3, 1], 2.0);
+    write_block(&dir, "m.json", [12, 3, 1], 0.002);
+    let keyed = block_json(12, 3, 1, 0.002, None).replacen('{', r#"{"units":"m","#, 1);
+    std::fs::write(dir.join("keyed.json"), keyed).unwrap();
+
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--field",
+            "m.json",
+            "--no-metrics",
+            "-q",
+            "-o",
+            "a.gcode",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("the part (0.024 × 0.006 × 0.002 mm) is smaller than one road")
+            && err.contains("--units m"),
+        "{err}"
+    );
+
+    let plan = |field: &str, extra: &[&str], gcode: &str| {
+        let mut args = vec!["plan", "--field", field, "--no-metrics", "-q", "-o", gcode];
+        args.extend_from_slice(extra);
+        let out = vdpg(&dir, &args);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{field} {extra:?}: {}",
+            text(&out)
+        );
+        std::fs::read_to_string(dir.join(gcode)).unwrap()
+    };
+    let want = plan("mm.json", &[], "mm.gcode");
+    assert!(want.contains("G1"), "the millimetre block prints");
+    assert_eq!(plan("m.json", &["--units", "m"], "m.gcode"), want);
+    assert_eq!(plan("keyed.json", &[], "keyed.gcode"), want);
+    assert_eq!(plan("keyed.json", &["--units", "m"], "keyed2.gcode"), want);
+
+    // The file's unit and the flag disagree; an unknown unit.
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--field",
+            "keyed.json",
+            "--units",
+            "in",
+            "-q",
+            "--no-metrics",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(
+        text(&out).contains("lengths are in m") && text(&out).contains("--units in"),
+        "{}",
+        text(&out)
+    );
+    let out = vdpg(&dir, &["plan", "--field", "m.json", "--units", "cm", "-q"]);
+    assert_ne!(out.status.code(), Some(0));
+    assert!(text(&out).contains("mm, m or in"), "{}", text(&out));
 }

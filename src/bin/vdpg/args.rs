@@ -60,4 +60,14 @@ pub(crate) struct FieldArgs {
     /// before its arrays are decoded.
     #[arg(long, value_name = "N", default_value_t = vdpg::fieldio::DEFAULT_MAX_ELEMENTS)]
     pub max_elements: usize,
+    /// Length unit of the field file's element size and origin, scaled to
+    /// millimetres on reading: mm (default), m (SI, as FE codes write) or
+    /// in. A JSON field may say it with a "units" key instead.
+    #[arg(long, value_name = "UNIT", value_parser = parse_units)]
+    pub units: Option<vdpg::units::Units>,
+}
+
+/// `--units`: mm, m or in.
+pub(crate) fn parse_units(s: &str) -> Result<vdpg::units::Units, String> {
+    vdpg::units::Units::parse(s).ok_or_else(|| format!("{s:?} is not a unit: mm, m or in"))
 }

@@ -11,6 +11,7 @@ use vdpg::fieldio::{self, Format, ReadOptions};
 use vdpg::metrics::MetricsConfig;
 use vdpg::params::NOZZLE_SCALED_KEYS;
 use vdpg::printer::PrinterProfile;
+use vdpg::units::Units;
 use vdpg::{cases, io, OrientationField, PlanConfig, PlanParams};
 use vdpg_ipc::producer::{cell_f64, ProducerConfig, WireField};
 use vdpg_ipc::publish::ProducerOptions;
@@ -304,6 +305,7 @@ pub(crate) fn load_for(args: &FieldArgs, printer: &Printer) -> Result<Loaded> {
                     orientation: args.orientation_array.clone(),
                 },
                 max_elements: args.max_elements,
+                units: args.units,
             };
             (read_field_file(path, &options)?, path.display().to_string())
         }
@@ -346,10 +348,14 @@ pub(crate) fn read_field_file(path: &Path, options: &ReadOptions) -> Result<Orie
 
 /// Reads a field file's values as written (for `vdpg publish`, which
 /// forwards them unchanged); VTK arrays by their default names.
-pub(crate) fn read_raw_field_file(path: &Path) -> Result<io::RawField> {
+pub(crate) fn read_raw_field_file(path: &Path, units: Option<Units>) -> Result<io::RawField> {
     let format = Format::from_path(path)?;
     let bytes = read_field_bytes(path, format)?;
-    fieldio::read_raw_field(&bytes, format, &ReadOptions::default())
+    let options = ReadOptions {
+        units,
+        ..ReadOptions::default()
+    };
+    fieldio::read_raw_field(&bytes, format, &options)
         .with_context(|| format!("invalid field file {}", path.display()))
 }
 

@@ -350,6 +350,7 @@ impl Image {
         }
         Ok(RawField {
             grid,
+            units: None,
             densities: dens.values.clone(),
             orientations: orient
                 .values

@@ -297,6 +297,7 @@ fn raw_of(field: &OrientationField) -> RawField {
         grid: *field.grid(),
         densities: field.densities().to_vec(),
         orientations: field.orientations().to_vec(),
+        units: None,
     }
 }
 

@@ -37,6 +37,11 @@ pub(crate) struct PublishArgs {
     /// At most this many files of a `--field` pattern.
     #[arg(long)]
     count: Option<u64>,
+    /// Length unit of the field files' element size and origin: mm
+    /// (default), m or in (as `vdpg plan --units`); the blocks carry
+    /// millimetres.
+    #[arg(long, value_name = "UNIT", value_parser = crate::args::parse_units)]
+    units: Option<vdpg::units::Units>,
     /// Largest block, in elements.
     #[arg(long, default_value_t = 4096)]
     block_elements: u32,
@@ -144,7 +149,7 @@ pub(crate) fn run(args: PublishArgs) -> std::result::Result<(), Failure> {
     // as it goes on the wire).
     let fields = files
         .iter()
-        .map(|f| read_raw_field_file(f).and_then(|raw| wire_field(&raw)))
+        .map(|f| read_raw_field_file(f, args.units).and_then(|raw| wire_field(&raw)))
         .collect::<Result<Vec<_>>>()
         .code(EXIT_INPUT)?;
     let config = ProducerConfig {

@@ -109,6 +109,8 @@ struct Planned {
     printer: PrinterProfile,
     emitted: Result<Emitted, EmitError>,
     compared: Option<anyhow::Result<baseline::Compared>>,
+    /// Why an empty plan is empty, when the part is smaller than a road.
+    empty_hint: Option<String>,
 }
 
 /// `vdpg plan`.
@@ -139,9 +141,13 @@ pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
     }
     // The G-code last: when it is refused, every other output is written.
     if let Some(path) = &args.output {
+        let hint = p.empty_hint;
         let e = p
             .emitted
-            .map_err(anyhow::Error::new)
+            .map_err(|e| match hint {
+                Some(h) => anyhow::Error::new(e).context(h),
+                None => anyhow::Error::new(e),
+            })
             .with_context(|| format!("not writing {}", path.display()))
             .code(EXIT_INPUT)?;
         write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)?;
@@ -217,6 +223,11 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
             args.baseline_spacing,
         )
     });
+    let empty_hint = result
+        .paths
+        .is_empty()
+        .then(|| small_part_hint(&loaded.field, loaded.params.d_sep()))
+        .flatten();
     Ok(Planned {
         loaded,
         result,
@@ -225,7 +236,45 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         printer,
         emitted,
         compared,
+        empty_hint,
     })
+}
+
+/// For an empty plan: if the solid is narrower than one road in the layer
+/// plane, what it measures and how to give its unit (a field written in
+/// metres, as FE codes in SI units do, is a thousandth of its size here).
+fn small_part_hint(field: &vdpg::OrientationField, d_sep: f64) -> Option<String> {
+    let g = field.grid();
+    let (mut lo, mut hi) = (
+        vdpg::Vec3::splat(f64::INFINITY),
+        vdpg::Vec3::splat(f64::NEG_INFINITY),
+    );
+    for i in (0..g.element_count()).filter(|&i| field.is_solid(i)) {
+        let c = g.element_coords(i);
+        let a =
+            g.to_world(vdpg::Vec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * g.element_size());
+        lo = lo.min(a);
+        hi = hi.max(a + g.element_size());
+    }
+    let d = hi - lo;
+    (d.x.min(d.y) < d_sep).then(|| {
+        format!(
+            "the part ({} × {} × {} mm) is smaller than one road ({d_sep} mm) across: if the \
+             field's lengths are in metres or inches, give --units m or --units in (or a \
+             \"units\" key in a JSON field)",
+            short(d.x),
+            short(d.y),
+            short(d.z)
+        )
+    })
+}
+
+/// `v` with three significant digits.
+fn short(v: f64) -> String {
+    format!(
+        "{}",
+        vdpg::model::Num(format!("{v:.3e}").parse().unwrap_or(v))
+    )
 }
 
 /// `--paths`: the linearised paths as JSON.
@@ -437,7 +486,12 @@ fn print_report(p: &Planned) {
     }
     match &p.emitted {
         Ok(e) => print_gcode_report(&e.report, &p.printer.name),
-        Err(e) => println!("  no G-code: {e}"),
+        Err(e) => {
+            println!("  no G-code: {e}");
+            if let Some(h) = &p.empty_hint {
+                println!("  {h}");
+            }
+        }
     }
     match (&p.compared, &p.figures) {
         (Some(Ok(c)), Some(f)) => baseline::print_table(
