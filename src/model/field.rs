@@ -261,6 +261,13 @@ impl OrientationField {
     /// element and position there as [`Grid::locate_local`] gives them.
     #[inline]
     pub fn locate_in_solid_local(&self, p: Vec3) -> Option<([usize; 3], Vec3)> {
+        self.locate_fill_local(p).map(|(c, f, _)| (c, f))
+    }
+
+    /// [`Self::locate_in_solid_local`] with the [`Self::fill`] of the
+    /// element.
+    #[inline]
+    pub fn locate_fill_local(&self, p: Vec3) -> Option<([usize; 3], Vec3, Fill)> {
         let (c, f) = self.grid.locate_local(p)?;
         let fill = self.fill(self.grid.element_index(c[0], c[1], c[2]));
         let inside = match fill {
@@ -271,7 +278,7 @@ impl OrientationField {
                 fill.cell(a, b)
             }
         };
-        inside.then_some((c, f))
+        inside.then_some((c, f, fill))
     }
 
     /// Whether local point `p` lies in the containing solid.

@@ -105,8 +105,7 @@ struct Domain<'a> {
 impl Domain<'_> {
     #[inline]
     fn inside(&self, p: Vec3) -> bool {
-        let grid = self.field.grid();
-        let Some(([x, y, z], f)) = self.field.locate_in_solid_local(p) else {
+        let Some((_, f, fill)) = self.field.locate_fill_local(p) else {
             return false;
         };
         if self.inset <= 0.0 {
@@ -114,10 +113,10 @@ impl Domain<'_> {
         }
         // Fast path: far enough from all faces of its own element, which
         // the solid fills.
-        if self.field.fill(grid.element_index(x, y, z)) != Fill::Full {
+        if fill != Fill::Full {
             return self.depth_ok(p);
         }
-        let m = self.inset / grid.element_size();
+        let m = self.inset / self.field.grid().element_size();
         let (lo, hi) = if self.planar {
             (f.x.min(f.y), f.x.max(f.y))
         } else {
