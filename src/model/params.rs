@@ -106,6 +106,10 @@ pub struct PlanConfig {
     /// `"smooth"` (the density's threshold iso-line interpolated between
     /// element centres in the layer plane, see [`crate::solid`]).
     pub solid: SolidModel,
+    /// Largest estimated road length (mm) a plan may lay: a field whose
+    /// solid volume over one road's cross-section share exceeds it is
+    /// refused before planning ([`crate::plan::size`]).
+    pub max_road_length: Real,
 }
 
 impl Default for PlanConfig {
@@ -131,6 +135,7 @@ impl Default for PlanConfig {
             perimeters: DEFAULT_PERIMETERS,
             contour_max_angle: DEFAULT_CONTOUR_MAX_ANGLE,
             solid: SolidModel::Voxel,
+            max_road_length: DEFAULT_MAX_ROAD_LENGTH,
         }
     }
 }
@@ -140,6 +145,11 @@ impl Default for PlanConfig {
 /// over-deposition from +6.7 % to +2.8 % on the MBB case for 1.5 points of
 /// coverage (docs/continuity.md).
 pub const DEFAULT_BOUNDARY_INSET: Real = 0.1;
+
+/// Default of [`PlanConfig::max_road_length`] (mm): 2 km of road, about
+/// 45 s of planning on the 2-core machine of docs/benchmarks.md (the MBB
+/// beam lays 37 m, `bench3d` about 300 m).
+pub const DEFAULT_MAX_ROAD_LENGTH: Real = 2.0e6;
 
 /// Default of [`PlanConfig::link_reach`] (road widths), chosen from the
 /// measurements in docs/continuity.md.
@@ -284,6 +294,7 @@ impl PlanParams {
         positive("d_step", cfg.d_step)?;
         positive("d_lin", cfg.d_lin)?;
         positive("max_path_length", cfg.max_path_length)?;
+        positive("max_road_length", cfg.max_road_length)?;
         non_negative("l_min", cfg.l_min)?;
         non_negative("boundary_inset", cfg.boundary_inset)?;
         non_negative("seed_clearance", cfg.seed_clearance)?;
@@ -440,6 +451,10 @@ impl PlanParams {
     /// The solid the plan fills.
     pub fn solid_model(&self) -> SolidModel {
         self.cfg.solid
+    }
+    /// Largest estimated road length (mm) of a plan.
+    pub fn max_road_length(&self) -> Real {
+        self.cfg.max_road_length
     }
     /// Seed clearance (mm).
     pub fn seed_clearance(&self) -> Real {

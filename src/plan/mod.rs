@@ -16,6 +16,7 @@ pub mod place;
 pub mod proximity;
 pub mod replan;
 pub mod seed;
+pub mod size;
 
 use crate::field::OrientationField;
 use crate::interpolate::DirectionField;

@@ -596,3 +596,44 @@ fn a_field_in_metres_says_so_and_plans_with_units() {
     assert_ne!(out.status.code(), Some(0));
     assert!(text(&out).contains("mm, m or in"), "{}", text(&out));
 }
+
+/// Issue 20, item 8: a field whose road would be kilometres long (here
+/// 10 m elements) is refused before planning, saying how much road and
+/// which limit; the limit is a setting.
+#[test]
+fn a_plan_far_beyond_the_road_limit_is_refused_before_planning() {
+    let dir = scratch!();
+    write_block(&dir, "huge.json", [4, 2, 1], 1e4);
+    let out = vdpg(
+        &dir,
+        &["plan", "--field", "huge.json", "-q", "-o", "a.gcode"],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("the plan would lay about 1.885e13 mm of road")
+            && err.contains("plan.max_road_length = 2000000 mm"),
+        "{err}"
+    );
+    assert!(!dir.join("a.gcode").exists());
+    // A small part under a limit set below it: refused too.
+    write_block(&dir, "small.json", [4, 2, 1], 2.0);
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--field",
+            "small.json",
+            "-q",
+            "--no-metrics",
+            "--set",
+            "plan.max_road_length=10",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
+    assert!(
+        text(&out).contains("more than plan.max_road_length = 10 mm"),
+        "{}",
+        text(&out)
+    );
+}

@@ -201,6 +201,10 @@ pub(crate) enum PlanFailure {
     /// More than 2^64 wire ids.
     #[error("wire path ids exhausted")]
     IdsExhausted,
+    /// The plan would exceed `plan.max_road_length`: refused before
+    /// planning.
+    #[error(transparent)]
+    TooLarge(#[from] vdpg::plan::size::PlanTooLarge),
 }
 
 /// The daemon's plan: the replanning state and the published paths.
@@ -287,6 +291,8 @@ impl Planner {
         final_flag: bool,
     ) -> Result<Update, PlanFailure> {
         let policy = self.policy;
+        // Refused before anything changes: the published plan stays.
+        vdpg::plan::size::check(&field, &self.params)?;
         let full = match &self.state {
             None => Some(FullBecause::First),
             Some(s) if s.reference().grid() != field.grid() => Some(FullBecause::NewGrid),
@@ -507,6 +513,22 @@ mod tests {
     /// `PlanState` driven with the same fields (same roads, same order),
     /// the update names exactly the library delta's roads, and wire ids
     /// never repeat — across replans, a forced full plan and a new grid.
+    #[test]
+    fn a_field_far_beyond_the_road_limit_is_refused_and_the_plan_stays() {
+        let params = PlanParams::default();
+        let mut planner = Planner::new(policy(&[]).unwrap(), params.clone());
+        planner.plan(field(&[]), false).unwrap();
+        let before: Vec<(u64, Vec<Vec3>)> = planner.paths().map(|(id, p)| (id, world(p))).collect();
+        // The same block in elements of 10 m: about 10^12 mm of road.
+        let g = vdpg::Grid::new(8, 4, 1, 1e4, Vec3::ZERO).unwrap();
+        let huge = OrientationField::new(g, vec![1.0; 32], vec![Vec3::X; 32], 0.5).unwrap();
+        let e = planner.plan(huge, false).unwrap_err();
+        assert!(matches!(e, PlanFailure::TooLarge(_)), "{e}");
+        assert!(e.to_string().contains("plan.max_road_length"), "{e}");
+        let after: Vec<(u64, Vec<Vec3>)> = planner.paths().map(|(id, p)| (id, world(p))).collect();
+        assert_eq!(after, before, "the published plan changed");
+    }
+
     #[test]
     fn the_published_plan_follows_the_library_state() {
         let params = PlanParams::default();

@@ -164,6 +164,12 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     if let (Some(line), false) = (loaded.road.describe(params), args.quiet) {
         eprintln!("{line}");
     }
+    // A plan far beyond the limit (a part in the wrong unit, say) is
+    // refused in milliseconds, not planned for minutes.
+    vdpg::plan::size::check(field, params)
+        .map_err(anyhow::Error::new)
+        .with_context(|| format!("not planning {}", loaded.source))
+        .code(EXIT_INPUT)?;
     // A G-code the emitter would refuse is refused before planning.
     if args.output.is_some() || args.baseline_gcode.is_some() {
         // The height the plan will have: its layer lattice's.
