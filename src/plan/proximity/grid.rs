@@ -75,7 +75,7 @@ impl GridIndex {
     /// An empty index like [`GridIndex::new`] whose cells over the box
     /// `[lo, hi]` (where the segments are expected) sit in a dense table;
     /// without one when the box is not finite or would need more than
-    /// [`MAX_DENSE_CELLS`] cells.
+    /// 2²⁴ cells (64 MiB of slots).
     pub fn with_bounds(cell: Real, lo: Vec3, hi: Vec3) -> Self {
         let mut index = Self::new(cell);
         let (klo, khi) = (index.key(lo), index.key(hi));
