@@ -295,23 +295,18 @@ fn vdpg_bounded(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
 }
 
 /// `vdpg plan -o target` of a small case fails as an output error (exit 4)
-/// saying `needle`.
-fn assert_output_refused(dir: &std::path::Path, target: &str, needle: &str) {
+/// saying `needle`; with `before_planning`, before the plan is made (issue
+/// 20 item 9: the report of a plan, printed after planning, never comes).
+fn assert_output_refused(dir: &std::path::Path, target: &str, needle: &str, before_planning: bool) {
     let out = vdpg_bounded(
         dir,
-        &[
-            "plan",
-            "--case",
-            "mbb-plate",
-            "--no-metrics",
-            "-q",
-            "-o",
-            target,
-        ],
+        &["plan", "--case", "mbb-plate", "--no-metrics", "-o", target],
     );
     assert_eq!(out.status.code(), Some(4), "{}", text(&out));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(needle), "{}", text(&out));
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(!report.contains("planned in"), before_planning, "{report}");
 }
 
 fn mkfifo(path: &std::path::Path) {
@@ -346,7 +341,7 @@ fn a_fifo_is_refused_as_input_and_as_output_without_hanging() {
     );
     assert_bad_input(&out, "a FIFO config", "FIFO");
     mkfifo(&dir.join("out.gcode"));
-    assert_output_refused(&dir, "out.gcode", "FIFO");
+    assert_output_refused(&dir, "out.gcode", "FIFO", true);
     use std::os::unix::fs::FileTypeExt;
     let kind = std::fs::metadata(dir.join("out.gcode"))
         .unwrap()
@@ -361,7 +356,8 @@ fn a_character_device_is_written_as_a_stream_not_replaced() {
     let before = std::fs::metadata("/dev/full").expect("/dev/full");
     assert!(before.file_type().is_char_device());
     // A full disk is an output error (exit 4), and the device stays.
-    assert_output_refused(&dir, "/dev/full", "No space left");
+    // Only the write finds the disk full: after planning.
+    assert_output_refused(&dir, "/dev/full", "No space left", false);
     let after = std::fs::metadata("/dev/full").unwrap();
     assert!(after.file_type().is_char_device(), "/dev/full was replaced");
     assert_eq!((after.ino(), after.rdev()), (before.ino(), before.rdev()));
@@ -636,4 +632,36 @@ fn a_plan_far_beyond_the_road_limit_is_refused_before_planning() {
         "{}",
         text(&out)
     );
+}
+
+/// Issue 20, item 9: every output of `vdpg plan` is checked before the
+/// plan is made — one that cannot be written (here a directory that
+/// cannot be made, under /proc) fails at once, whichever option names it.
+#[test]
+fn an_output_that_cannot_be_written_is_refused_before_planning() {
+    let dir = scratch!();
+    for flag in ["--svg", "--paths", "--summary", "-o"] {
+        let out = vdpg_bounded(
+            &dir,
+            &[
+                "plan",
+                "--case",
+                "mbb-plate",
+                "--no-metrics",
+                flag,
+                "/proc/vdpg-nope/out",
+            ],
+        );
+        assert_eq!(out.status.code(), Some(4), "{flag}: {}", text(&out));
+        assert!(
+            text(&out).contains("cannot create /proc/vdpg-nope"),
+            "{flag}: {}",
+            text(&out)
+        );
+        let report = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            !report.contains("planned in"),
+            "{flag}: planned before refusing: {report}"
+        );
+    }
 }

@@ -432,14 +432,33 @@ pub(crate) fn load_printer(spec: &str) -> Result<PrinterProfile> {
 /// `/dev/null`, or a terminal) is written as a stream instead, never
 /// replaced; a FIFO, socket, block device or directory is refused.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_or_probe(path, Some(bytes))
+}
+
+/// Whether [`write_atomic`] could write `path`, checked before the work
+/// that produces its bytes (so a plan is not made for an output that will
+/// be refused): the same refusals of special files, the directory made,
+/// and a temporary file created and removed beside the target.
+pub(crate) fn check_writable(path: &Path) -> Result<()> {
+    write_or_probe(path, None)
+}
+
+/// [`write_atomic`] of `bytes`, or with `None` only its checks (a character
+/// device is then opened for writing and nothing written).
+fn write_or_probe(path: &Path, bytes: Option<&[u8]>) -> Result<()> {
     if let Ok(meta) = std::fs::metadata(path) {
         use std::os::unix::fs::FileTypeExt;
         let kind = meta.file_type();
         if kind.is_char_device() {
             let result = (|| -> std::io::Result<()> {
                 let mut f = std::fs::OpenOptions::new().write(true).open(path)?;
-                f.write_all(bytes)?;
-                f.flush()
+                match bytes {
+                    Some(b) => {
+                        f.write_all(b)?;
+                        f.flush()
+                    }
+                    None => Ok(()),
+                }
             })();
             return result.with_context(|| format!("cannot write {}", path.display()));
         }
@@ -467,12 +486,15 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     ));
     let result = (|| -> Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
+        let Some(bytes) = bytes else {
+            return Ok(());
+        };
         f.write_all(bytes)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)?;
         Ok(())
     })();
-    if result.is_err() {
+    if result.is_err() || bytes.is_none() {
         let _ = std::fs::remove_file(&tmp);
     }
     result.with_context(|| format!("cannot write {}", path.display()))

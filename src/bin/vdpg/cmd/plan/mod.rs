@@ -10,7 +10,7 @@ mod png;
 
 use crate::args::FieldArgs;
 use crate::exit::{Code, Failure, EXIT_FAILURE, EXIT_INPUT, EXIT_OUTPUT};
-use crate::files::{check_road, load_for, write_atomic, Loaded, Printer};
+use crate::files::{check_road, check_writable, load_for, write_atomic, Loaded, Printer};
 use crate::report::{print_gcode_report, print_metrics};
 use anyhow::{anyhow, Context};
 use clap::Args;
@@ -163,6 +163,21 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     let Loaded { params, field, .. } = &loaded;
     if let (Some(line), false) = (loaded.road.describe(params), args.quiet) {
         eprintln!("{line}");
+    }
+    // Every output is checked before the plan is made for it.
+    for path in [
+        &args.output,
+        &args.paths,
+        &args.svg,
+        &args.png,
+        &args.vtk,
+        &args.summary,
+        &args.baseline_gcode,
+    ]
+    .into_iter()
+    .flatten()
+    {
+        check_writable(path).code(EXIT_OUTPUT)?;
     }
     // A plan far beyond the limit (a part in the wrong unit, say) is
     // refused in milliseconds, not planned for minutes.
