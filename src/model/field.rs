@@ -195,7 +195,7 @@ impl OrientationField {
     pub fn with_solid_model(mut self, model: SolidModel) -> Self {
         self.smooth = match model {
             SolidModel::Voxel => None,
-            SolidModel::Smooth => Some(Arc::new(self.smooth_solid())),
+            SolidModel::Smooth => Some(self.smooth_solid()),
         };
         self
     }
@@ -210,11 +210,15 @@ impl OrientationField {
     }
 
     /// The smooth solid of this field's densities (built anew unless
-    /// containment already follows it).
-    pub fn smooth_solid(&self) -> SmoothSolid {
+    /// containment already follows it, then shared).
+    pub fn smooth_solid(&self) -> Arc<SmoothSolid> {
         match &self.smooth {
-            Some(s) => (**s).clone(),
-            None => SmoothSolid::new(self.grid.dims(), &self.densities, self.solid_threshold),
+            Some(s) => Arc::clone(s),
+            None => Arc::new(SmoothSolid::new(
+                self.grid.dims(),
+                &self.densities,
+                self.solid_threshold,
+            )),
         }
     }
 
@@ -232,16 +236,9 @@ impl OrientationField {
     /// [`Self::fill`] of element `(ix, iy, iz)`; outside the grid, empty.
     #[inline]
     pub fn fill_at(&self, ix: isize, iy: isize, iz: isize) -> Fill {
-        let [nx, ny, nz] = self.grid.dims();
-        if ix < 0 || iy < 0 || iz < 0 {
-            return Fill::Empty;
-        }
-        let (x, y, z) = (ix as usize, iy as usize, iz as usize);
-        if x < nx && y < ny && z < nz {
-            self.fill(self.grid.element_index(x, y, z))
-        } else {
-            Fill::Empty
-        }
+        self.grid
+            .element_index_checked(ix, iy, iz)
+            .map_or(Fill::Empty, |i| self.fill(i))
     }
 
     /// Volume of the containing solid (the voxel solid's is
@@ -317,12 +314,9 @@ impl OrientationField {
     /// coordinates (including negative ones) are void.
     #[inline]
     pub fn is_solid_at(&self, ix: isize, iy: isize, iz: isize) -> bool {
-        let [nx, ny, nz] = self.grid.dims();
-        if ix < 0 || iy < 0 || iz < 0 {
-            return false;
-        }
-        let (x, y, z) = (ix as usize, iy as usize, iz as usize);
-        x < nx && y < ny && z < nz && self.solid[self.grid.element_index(x, y, z)]
+        self.grid
+            .element_index_checked(ix, iy, iz)
+            .is_some_and(|i| self.solid[i])
     }
 
     /// Number of solid elements.

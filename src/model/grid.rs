@@ -136,6 +136,15 @@ impl Grid {
         ix + self.nx * (iy + self.ny * iz)
     }
 
+    /// Flat index of element `(ix, iy, iz)`, or `None` outside the grid
+    /// (negative coordinates included).
+    #[inline]
+    pub fn element_index_checked(&self, ix: isize, iy: isize, iz: isize) -> Option<usize> {
+        let inside = |v: isize, n: usize| v >= 0 && (v as usize) < n;
+        (inside(ix, self.nx) && inside(iy, self.ny) && inside(iz, self.nz))
+            .then(|| self.element_index(ix as usize, iy as usize, iz as usize))
+    }
+
     /// `(ix, iy, iz)` of a flat element index.
     #[inline]
     pub fn element_coords(&self, index: usize) -> [usize; 3] {

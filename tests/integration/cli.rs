@@ -543,13 +543,12 @@ fn a_field_in_metres_says_so_and_plans_with_units() {
             "a.gcode",
         ],
     );
-    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("the part (0.024 × 0.006 × 0.002 mm) is smaller than one road")
-            && err.contains("--units m"),
-        "{err}"
+    assert_bad_input(
+        &out,
+        "a field in metres",
+        "the part (0.024 × 0.006 × 0.002 mm) is smaller than one road",
     );
+    assert!(text(&out).contains("--units m"), "{}", text(&out));
 
     let plan = |field: &str, extra: &[&str], gcode: &str| {
         let mut args = vec!["plan", "--field", field, "--no-metrics", "-q", "-o", gcode];
@@ -582,12 +581,8 @@ fn a_field_in_metres_says_so_and_plans_with_units() {
             "--no-metrics",
         ],
     );
-    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
-    assert!(
-        text(&out).contains("lengths are in m") && text(&out).contains("--units in"),
-        "{}",
-        text(&out)
-    );
+    assert_bad_input(&out, "units disagree", "lengths are in m");
+    assert!(text(&out).contains("--units in"), "{}", text(&out));
     let out = vdpg(&dir, &["plan", "--field", "m.json", "--units", "cm", "-q"]);
     assert_ne!(out.status.code(), Some(0));
     assert!(text(&out).contains("mm, m or in"), "{}", text(&out));
@@ -604,12 +599,15 @@ fn a_plan_far_beyond_the_road_limit_is_refused_before_planning() {
         &dir,
         &["plan", "--field", "huge.json", "-q", "-o", "a.gcode"],
     );
-    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
-    let err = String::from_utf8_lossy(&out.stderr);
+    assert_bad_input(
+        &out,
+        "10 m elements",
+        "the plan would lay about 1.885e13 mm of road",
+    );
     assert!(
-        err.contains("the plan would lay about 1.885e13 mm of road")
-            && err.contains("plan.max_road_length = 2000000 mm"),
-        "{err}"
+        text(&out).contains("plan.max_road_length = 2000000 mm"),
+        "{}",
+        text(&out)
     );
     assert!(!dir.join("a.gcode").exists());
     // A small part under a limit set below it: refused too.
@@ -626,11 +624,10 @@ fn a_plan_far_beyond_the_road_limit_is_refused_before_planning() {
             "plan.max_road_length=10",
         ],
     );
-    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
-    assert!(
-        text(&out).contains("more than plan.max_road_length = 10 mm"),
-        "{}",
-        text(&out)
+    assert_bad_input(
+        &out,
+        "limit below the part",
+        "more than plan.max_road_length = 10 mm",
     );
 }
 

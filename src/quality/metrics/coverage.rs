@@ -344,19 +344,10 @@ impl SmoothLookup<'_> {
     /// The fill of element `e`, or `None` outside the grid.
     #[inline]
     fn fill_at(&self, e: [isize; 3]) -> Option<Fill> {
-        let [nx, ny, nz] = self.field.grid().dims();
-        if e.iter().any(|&v| v < 0)
-            || e[0] as usize >= nx
-            || e[1] as usize >= ny
-            || e[2] as usize >= nz
-        {
-            return None;
-        }
-        let i = self
-            .field
+        self.field
             .grid()
-            .element_index(e[0] as usize, e[1] as usize, e[2] as usize);
-        Some(self.smooth.fill(i))
+            .element_index_checked(e[0], e[1], e[2])
+            .map(|i| self.smooth.fill(i))
     }
 
     /// [`mixed_weight`] of the level-`level` sub-cell `g`, in an
