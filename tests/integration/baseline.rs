@@ -110,6 +110,7 @@ fn baseline_shares_the_plans_layers_and_prints_the_comparison() {
 #[test]
 fn baseline_gcode_without_compare_skips_its_metrics() {
     let dir = scratch!();
+    std::fs::create_dir(dir.join("out")).unwrap();
     let out = vdpg(
         &dir,
         &[
@@ -190,6 +191,7 @@ fn baseline_gcode_without_compare_skips_its_metrics() {
 #[test]
 fn export_stl_writes_the_closed_solid() {
     let dir = scratch!();
+    std::fs::create_dir(dir.join("out")).unwrap();
     let out = vdpg(&dir, &["export-stl", "--case", "mbb", "-o", "out/mbb.stl"]);
     assert!(out.status.success(), "{}", text(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);

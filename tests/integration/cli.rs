@@ -11,6 +11,7 @@ fn plan_builtin_mbb_writes_every_output() {
         &dir,
         &[
             "plan",
+            "--mkdir",
             "--case",
             "mbb",
             "--paths",
@@ -172,6 +173,7 @@ fn unwritable_output_fails_with_code_4() {
 #[test]
 fn optimize_writes_iterations_and_a_plannable_field() {
     let dir = scratch!();
+    std::fs::create_dir(dir.join("out")).unwrap();
     let out = vdpg(
         &dir,
         &[
@@ -651,7 +653,7 @@ fn an_output_that_cannot_be_written_is_refused_before_planning() {
         );
         assert_eq!(out.status.code(), Some(4), "{flag}: {}", text(&out));
         assert!(
-            text(&out).contains("cannot create /proc/vdpg-nope"),
+            text(&out).contains("no such directory /proc/vdpg-nope"),
             "{flag}: {}",
             text(&out)
         );
@@ -661,6 +663,52 @@ fn an_output_that_cannot_be_written_is_refused_before_planning() {
             "{flag}: planned before refusing: {report}"
         );
     }
+}
+
+/// An output in a directory that does not exist is refused (exit 4, the
+/// directory named, nothing created, nothing planned) unless `--mkdir`
+/// asks for it; so are the daemon's checkpoint and the streamer's output,
+/// at start.
+#[test]
+fn a_missing_output_directory_is_refused_unless_mkdir() {
+    let dir = scratch!();
+    let plan = ["plan", "--case", "mbb-plate", "--no-metrics", "-o"];
+    let out = vdpg_bounded(&dir, &[&plan[..], &["missing/dir/out.gcode"]].concat());
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out));
+    assert!(
+        text(&out).contains("no such directory missing/dir (create it, or pass --mkdir)"),
+        "{}",
+        text(&out)
+    );
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("planned in"));
+    assert!(!dir.join("missing").exists(), "a directory was created");
+
+    let out = vdpg_bounded(
+        &dir,
+        &[&["--mkdir"][..], &plan[..], &["missing/dir/out.gcode"]].concat(),
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(dir.join("missing/dir/out.gcode").is_file());
+
+    for args in [
+        &[
+            "serve",
+            "--prefix",
+            "mkdir-s",
+            "--checkpoint",
+            "gone/d.ckpt",
+        ][..],
+        &["stream", "--prefix", "mkdir-t", "-o", "gone/s.gcode"][..],
+    ] {
+        let out = vdpg_bounded(&dir, args);
+        assert_eq!(out.status.code(), Some(4), "{args:?}: {}", text(&out));
+        assert!(
+            text(&out).contains("no such directory gone"),
+            "{args:?}: {}",
+            text(&out)
+        );
+    }
+    assert!(!dir.join("gone").exists());
 }
 
 /// A part far larger than the bed is refused before it is planned (the

@@ -66,6 +66,7 @@ fn trace(gcode: &str) -> Vec<(String, [f64; 4])> {
 #[test]
 fn mbb_gcode_is_printable_and_reads_back_as_the_plan() {
     let dir = scratch!();
+    std::fs::create_dir(dir.join("out")).unwrap();
     let profile = absolute_e_profile(&dir);
     let out = vdpg(
         &dir,
@@ -297,6 +298,7 @@ print(json.dumps({"zs": sorted(g.all_zs), "filament": g.filament_length,
 #[test]
 fn non_planar_plans_are_refused_but_other_outputs_written() {
     let dir = scratch!();
+    std::fs::create_dir(dir.join("out")).unwrap();
     // A solid block whose orientation climbs at 45° in XZ: paths change Z.
     std::fs::write(dir.join("tilted.json"), tilted_json()).unwrap();
     let out = vdpg(

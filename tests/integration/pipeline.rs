@@ -234,7 +234,10 @@ fn killed_daemon_restarts_from_its_checkpoint() {
     // A small part (plans in milliseconds; every value exact in f32).
     write_block(&p.dir, "field.json", [24, 8, 4], 2.0);
     let want = p.reference_gcode("field.json");
-    p.spawn("serve", &["serve", "--checkpoint", "state/daemon.ckpt"]);
+    p.spawn(
+        "serve",
+        &["serve", "--mkdir", "--checkpoint", "state/daemon.ckpt"],
+    );
     // A streamer that lives through the restart.
     p.spawn("live", &["stream", "-o", "live.gcode"]);
     assert!(

@@ -440,6 +440,15 @@ pub(crate) fn load_printer(spec: &str) -> Result<PrinterProfile> {
     }
 }
 
+/// Whether outputs may create their missing directories (`--mkdir`).
+static MAKE_DIRECTORIES: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Lets [`write_atomic`] and [`check_writable`] create an output's missing
+/// directories (the global `--mkdir` flag); without it they refuse.
+pub(crate) fn set_make_directories(on: bool) {
+    MAKE_DIRECTORIES.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed
 /// and synced, then renamed over the target. A character device (such as
 /// `/dev/null`, or a terminal) is written as a stream instead, never
@@ -450,8 +459,9 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// Whether [`write_atomic`] could write `path`, checked before the work
 /// that produces its bytes (so a plan is not made for an output that will
-/// be refused): the same refusals of special files, the directory made,
-/// and a temporary file created and removed beside the target.
+/// be refused): the same refusals of special files, the directory there
+/// (or made, with `--mkdir`), and a temporary file created and removed
+/// beside the target.
 pub(crate) fn check_writable(path: &Path) -> Result<()> {
     write_or_probe(path, None)
 }
@@ -488,7 +498,23 @@ fn write_or_probe(path: &Path, bytes: Option<&[u8]>) -> Result<()> {
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    if !dir.is_dir() {
+        if dir.exists() {
+            return Err(anyhow!(
+                "cannot write {}: {} is not a directory",
+                path.display(),
+                dir.display()
+            ));
+        }
+        if !MAKE_DIRECTORIES.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(anyhow!(
+                "cannot write {}: no such directory {} (create it, or pass --mkdir)",
+                path.display(),
+                dir.display()
+            ));
+        }
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
     let name = path
         .file_name()
         .ok_or_else(|| anyhow!("{} is not a file path", path.display()))?;

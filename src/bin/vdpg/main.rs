@@ -32,6 +32,10 @@ use std::process::ExitCode;
     about = "Field-aligned deposition paths for material-extrusion 3D printing (VDPG)"
 )]
 struct Cli {
+    /// Create an output file's missing directories (without it, an output
+    /// in a directory that does not exist is refused, exit 4).
+    #[arg(long, global = true)]
+    mkdir: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -76,7 +80,9 @@ enum Command {
 }
 
 fn run() -> Result<(), Failure> {
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    files::set_make_directories(cli.mkdir);
+    match cli.command {
         Command::Plan(a) => cmd::plan::run(a),
         Command::Metrics(a) => cmd::metrics::run(a),
         Command::Evaluate(a) => cmd::evaluate::run(a),

@@ -713,6 +713,11 @@ pub(crate) fn run(args: ServeArgs) -> std::result::Result<(), Failure> {
     .map_err(anyhow::Error::from)
     .code(EXIT_INPUT)?;
     let policy = Policy::of(&args.replan, &config.replan).code(EXIT_INPUT)?;
+    if let Some(path) = &args.checkpoint {
+        // A checkpoint that could never be written is refused at start, not
+        // logged at every generation.
+        crate::files::check_writable(path).code(crate::exit::EXIT_OUTPUT)?;
+    }
     serve(p, params, limits, policy, args.checkpoint.clone()).code(EXIT_FAILURE)
 }
 

@@ -76,7 +76,13 @@ pub(crate) fn run(args: StreamArgs) -> std::result::Result<(), Failure> {
     let printer = printer.profile;
     let sink = match (&args.to, &args.output) {
         (Some(t), _) => Sink::parse(t).code(EXIT_INPUT)?,
-        (None, Some(o)) => Sink::File(o.clone()),
+        (None, Some(o)) => {
+            // An output that cannot be written is refused before mirroring.
+            if o.as_os_str() != "-" {
+                crate::files::check_writable(o).code(crate::exit::EXIT_OUTPUT)?;
+            }
+            Sink::File(o.clone())
+        }
         (None, None) => unreachable!("clap requires -o or --to"),
     };
     stream(&args, &sink, &params, &printer).code(EXIT_FAILURE)
