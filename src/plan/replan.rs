@@ -277,6 +277,10 @@ pub enum ReplanError {
     /// More paths than ids.
     #[error("path ids exhausted")]
     IdsExhausted,
+    /// [`PlanState::replan_or_cancel`]'s flag was set while it planned in
+    /// full: that plan was dropped and the state is unchanged.
+    #[error("cancelled while planning in full; the plan state is unchanged")]
+    Cancelled,
 }
 
 /// Stable id of a path across replans.
@@ -574,9 +578,33 @@ impl PlanState {
     /// get ids larger than any earlier one, in placement order, so a
     /// consumer's ids stay unique.
     pub fn replace(&mut self, field: OrientationField) -> Delta {
+        let fresh = Self::fresh(field, self.params.clone(), self.next_id, self.next_road);
+        self.install(fresh)
+    }
+
+    /// [`replace`](Self::replace), dropped with the state unchanged when
+    /// `cancel` is set before the new plan ends.
+    fn replace_or_cancel(
+        &mut self,
+        field: OrientationField,
+        cancel: Option<&std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    ) -> Result<Delta, ReplanError> {
+        let Some(flag) = cancel else {
+            return Ok(self.replace(field));
+        };
+        let (params, next_id, next_road) = (self.params.clone(), self.next_id, self.next_road);
+        let fresh = crate::plan::cancel::with_token(flag, || {
+            Self::fresh(field, params, next_id, next_road)
+        })
+        .map_err(|_| ReplanError::Cancelled)?;
+        Ok(self.install(fresh))
+    }
+
+    /// Puts `fresh` in place of this state: every old path removed, every
+    /// new one added.
+    fn install(&mut self, fresh: Self) -> Delta {
         let removed = self.ids();
         let roads_removed = self.road_ids();
-        let fresh = Self::fresh(field, self.params.clone(), self.next_id, self.next_road);
         *self = fresh;
         let added = self.ids();
         let roads_added = self.road_ids();
@@ -703,15 +731,41 @@ impl PlanState {
         tol: &ChangeTolerances,
         options: &ReplanOptions,
     ) -> Result<Delta, ReplanError> {
+        self.replan_with(field, tol, options, None)
+    }
+
+    /// [`replan`](Self::replan) that a newer request can stop: when it
+    /// falls back to planning in full (another layer lattice, or more than
+    /// [`ReplanOptions::full_above`] of the solid changed) and `cancel` is
+    /// set before that plan ends, it returns [`ReplanError::Cancelled`]
+    /// with the state as it was. The incremental path (bounded by
+    /// `full_above`) changes the state as it goes and so runs to its end;
+    /// it is never cancelled half-done.
+    pub fn replan_or_cancel(
+        &mut self,
+        field: &OrientationField,
+        tol: &ChangeTolerances,
+        options: &ReplanOptions,
+        cancel: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> Result<Delta, ReplanError> {
+        self.replan_with(field, tol, options, Some(cancel))
+    }
+
+    fn replan_with(
+        &mut self,
+        field: &OrientationField,
+        tol: &ChangeTolerances,
+        options: &ReplanOptions,
+        cancel: Option<&std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    ) -> Result<Delta, ReplanError> {
         check_grid(self.reference.grid(), field.grid())?;
         // The generation as the planner follows it: projected when layered.
         // Another lattice (the solid grew or shrank through its height, or
         // it now tilts too much to be layered) moves every road: plan anew.
         let (layout, projected) = crate::layers::layout(field, &self.params);
         if layout.lattice() != self.layout.lattice() {
-            return Ok(self.replace(field.clone()));
+            return self.replace_or_cancel(field.clone(), cancel);
         }
-        self.layout = layout;
         let field = projected.as_ref().unwrap_or(field);
         let changed = detect_changes(&self.reference, field, tol)?;
         let mut stats = ReplanStats {
@@ -719,6 +773,7 @@ impl PlanState {
             ..ReplanStats::default()
         };
         if changed.is_empty() {
+            self.layout = layout;
             return Ok(Delta {
                 removed: Vec::new(),
                 added: Vec::new(),
@@ -731,10 +786,12 @@ impl PlanState {
         }
         let solid = self.reference.solid_count().max(field.solid_count()).max(1);
         if changed.len() as Real > options.full_above * solid as Real {
-            let mut delta = self.replace(field.clone());
+            let mut delta = self.replace_or_cancel(field.clone(), cancel)?;
             delta.stats.changed_elements = changed.len();
             return Ok(delta);
         }
+        // From here on the state changes as the replan goes.
+        self.layout = layout;
         let grid = *self.reference.grid();
         let n = grid.element_count();
         let mut flips: Vec<usize> = changed

@@ -359,6 +359,51 @@ fn a_change_above_full_above_falls_back_to_a_full_plan() {
     }
 }
 
+/// `replan_or_cancel` with its flag set: the fallback to a full plan is
+/// dropped with the state unchanged (the next replan is the one it would
+/// have been), and the incremental path runs to its end regardless; with
+/// the flag clear it is `replan`.
+#[test]
+fn a_cancelled_fallback_leaves_the_state_unchanged() {
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+    let f = vortex();
+    let p = PlanParams::default();
+    let tol = ChangeTolerances::default();
+    let options = ReplanOptions {
+        full_above: 0.2,
+        ..ReplanOptions::default()
+    };
+    let big = rotated(&f, 30.0, |[x, y, _]| x < 6 && y < 6);
+    let small = rotated(&f, 30.0, |[x, y, _]| x < 2 && y < 2);
+    let set = Arc::new(AtomicBool::new(true));
+    let mut state = PlanState::new(f.clone(), p.clone());
+    let before = state.plan();
+    let e = state.replan_or_cancel(&big, &tol, &options, &set);
+    assert!(matches!(e, Err(ReplanError::Cancelled)), "{e:?}");
+    assert_eq!(
+        state.plan(),
+        before,
+        "a cancelled fallback changed the state"
+    );
+    assert_eq!(state.reference(), &f);
+    let d = state
+        .replan_or_cancel(&small, &tol, &options, &set)
+        .unwrap();
+    assert!(!d.full, "the small change is incremental");
+    let mut plain = PlanState::new(f.clone(), p.clone());
+    let want = plain.replan(&small, &tol, &options).unwrap();
+    assert_eq!((d.removed, d.added), (want.removed, want.added));
+    assert_eq!(state.plan(), plain.plan());
+    // A clear flag: the fallback is planned, as by `replan`.
+    let clear = Arc::new(AtomicBool::new(false));
+    let d = state
+        .replan_or_cancel(&big, &tol, &options, &clear)
+        .unwrap();
+    assert!(d.full);
+    assert_eq!(state.plan().paths, crate::plan::plan(&big, &p).paths);
+}
+
 /// The vortex block with contour roads along its whole outline.
 fn contoured() -> (OrientationField, PlanParams) {
     let p = PlanParams::new(crate::params::PlanConfig {

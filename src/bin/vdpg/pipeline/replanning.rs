@@ -198,8 +198,9 @@ pub(crate) enum PlanFailure {
     /// the next generation is planned in full.
     #[error("the planner failed ({0}); the next generation is planned in full")]
     Panicked(String),
-    /// A newer generation arrived while this one was planned in full: its
-    /// plan was stopped and dropped (the published plan stays).
+    /// A newer generation arrived while this one was planned in full
+    /// (by the daemon's choice or the replanner's fallback): its plan was
+    /// stopped and dropped (the published plan stays).
     #[error("superseded by a newer generation while planning; not planned")]
     Cancelled,
     /// More than 2^64 wire ids.
@@ -289,10 +290,13 @@ impl Planner {
 
     /// Plans `field` (`final_flag`: the producer's last generation) on top
     /// of the current plan. On failure the published plan is unchanged.
-    /// A full plan (never an incremental one, which changes the state as
-    /// it goes) stops early when `cancel` is set, with
-    /// [`PlanFailure::Cancelled`]; the state is then empty and the next
-    /// plan is full.
+    /// A plan in full stops early when `cancel` is set, with
+    /// [`PlanFailure::Cancelled`]: one the daemon chose (first, new grid,
+    /// final, `--replan full`) leaves the state empty and the next plan
+    /// full; the replanner's own fallback to a full plan (a large change,
+    /// another layer lattice) leaves the state as it was, so the next
+    /// generation is still replanned incrementally. An incremental replan,
+    /// which changes the state as it goes, runs to its end.
     pub(crate) fn plan(
         &mut self,
         field: OrientationField,
@@ -323,7 +327,17 @@ impl Planner {
         // be half-updated, so it is dropped (the published plan stays).
         let outcome = catch_unwind(AssertUnwindSafe(|| -> Result<Delta, PlanFailure> {
             match state.as_mut() {
-                Some(s) => Ok(s.replan(&field, &policy.tolerances, &policy.options)?),
+                Some(s) => {
+                    let (tol, options) = (&policy.tolerances, &policy.options);
+                    match cancel {
+                        Some(flag) => s.replan_or_cancel(&field, tol, options, flag),
+                        None => s.replan(&field, tol, options),
+                    }
+                    .map_err(|e| match e {
+                        vdpg::replan::ReplanError::Cancelled => PlanFailure::Cancelled,
+                        e => PlanFailure::Replan(e),
+                    })
+                }
                 None => {
                     let s = match cancel {
                         Some(flag) => vdpg::plan::cancel::with_token(flag, || {
@@ -617,5 +631,43 @@ mod tests {
         // An unchanged field: nothing sent but the commit.
         let u = fallback.plan(field(&[18, 19]), false, None).unwrap();
         assert_eq!((u.full, u.removed.len(), u.added.len()), (None, 0, 0));
+    }
+
+    /// A newer generation stops the replanner's fallback to a full plan
+    /// (a large change) and keeps the state, so the generation after is
+    /// still replanned incrementally, to what it would have been without
+    /// the cancelled one; a flag set during an incremental replan does not
+    /// stop it.
+    #[test]
+    fn the_large_change_fallback_is_cancelled_and_the_state_kept() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::Arc;
+        let params = PlanParams::default();
+        let policy = policy(&["--full-above", "0.05"]).unwrap();
+        let flag = Arc::new(AtomicBool::new(false));
+        let mut planner = Planner::new(policy, params.clone());
+        planner.plan(field(&[]), false, Some(&flag)).unwrap();
+        let published: Vec<(u64, Vec<Vec3>)> =
+            planner.paths().map(|(id, p)| (id, world(p))).collect();
+        // 24 of 192 elements (12.5 %) turned: above 5 %, planned in full;
+        // a newer generation is waiting.
+        flag.store(true, Ordering::Release);
+        let big: Vec<usize> = (0..24).collect();
+        let e = planner.plan(field(&big), false, Some(&flag)).unwrap_err();
+        assert!(matches!(e, PlanFailure::Cancelled), "{e}");
+        let kept: Vec<(u64, Vec<Vec3>)> = planner.paths().map(|(id, p)| (id, world(p))).collect();
+        assert_eq!(kept, published, "the published plan changed");
+        // The flag stays set: a small change is replanned incrementally
+        // all the same, from the kept state.
+        let u = planner.plan(field(&[100]), false, Some(&flag)).unwrap();
+        assert_eq!(u.full, None, "the state was not kept");
+        let mut without = Planner::new(policy, params);
+        without.plan(field(&[]), false, None).unwrap();
+        let v = without.plan(field(&[100]), false, None).unwrap();
+        assert_eq!((u.removed, u.added), (v.removed, v.added));
+        let got: Vec<(u64, Vec<Vec3>)> = planner.paths().map(|(id, p)| (id, world(p))).collect();
+        let want: Vec<(u64, Vec<Vec3>)> = without.paths().map(|(id, p)| (id, world(p))).collect();
+        assert_eq!(got, want);
+        assert_eq!((planner.incremental_count, planner.full_count), (1, 1));
     }
 }

@@ -460,8 +460,9 @@ impl Daemon<'_> {
             self.coalesce(&old, &done);
         }
         self.worker.waiting = Some(done);
-        // A full plan in flight is stopped for it (an incremental one,
-        // which changes the state as it goes, runs to its end).
+        // A plan in full in flight is stopped for it, also the replanner's
+        // own fallback to one (an incremental replan, which changes the
+        // state as it goes, runs to its end).
         self.worker
             .cancel
             .store(true, std::sync::atomic::Ordering::Release);
