@@ -5,6 +5,8 @@
 //! - [`wire`]: the `#[repr(C)]` message types, their versioned type names
 //!   and the [`PROTOCOL_VERSION`]; `docs/ipc.md` gives every byte, so a
 //!   peer in Python or C++ can speak the protocol without this crate.
+//! - [`codec`]: the same bytes as plain byte strings, field by field, for
+//!   transports beyond shared memory (the Zenoh bridge).
 //! - [`validate`]: checks of untrusted messages (every length, index and
 //!   dimension, no overflow, nothing allocated from an unchecked header).
 //! - [`transport`]: the iceoryx2 node, services and ports with the no-loss
@@ -30,6 +32,7 @@
 //! ```
 
 pub mod assembly;
+pub mod codec;
 pub mod mirror;
 pub mod producer;
 pub mod publish;

@@ -7,6 +7,8 @@
 mod harness;
 
 mod baseline;
+#[cfg(feature = "bridge")]
+mod bridge;
 mod cli;
 mod daemon_replan;
 mod example_producer;

@@ -12,13 +12,13 @@ use crate::harness::rig::Pipeline;
 use std::path::PathBuf;
 use std::process::Command;
 
-fn producer_script() -> PathBuf {
+pub(crate) fn producer_script() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/python/vdpg_producer.py")
 }
 
 /// Whether `python3` can import the producer's dependencies; under
 /// `CI=true` a missing one fails the test.
-fn python_ready() -> bool {
+pub(crate) fn python_ready() -> bool {
     let out = Command::new("python3")
         .args([
             "-c",

@@ -68,6 +68,10 @@ enum Command {
     /// A Marlin-like virtual printer on a pseudo-terminal (tests, benches).
     #[command(hide = true)]
     VirtualPrinter(cmd::virtual_printer::VirtualPrinterArgs),
+    /// Carry a pipeline's services between hosts over Zenoh (feature
+    /// `bridge`).
+    #[cfg(feature = "bridge")]
+    Bridge(pipeline::bridge::BridgeArgs),
     /// Print the daemon's status.
     Status(pipeline::status::StatusArgs),
     /// Write the field's solid as a closed STL mesh (for slicers).
@@ -93,6 +97,8 @@ fn run() -> Result<(), Failure> {
         Command::Publish(a) => pipeline::publish::run(a),
         Command::Stream(a) => pipeline::stream::run(a),
         Command::Status(a) => pipeline::status::run(a),
+        #[cfg(feature = "bridge")]
+        Command::Bridge(a) => pipeline::bridge::run(a),
         Command::Send(a) => cmd::send::run(a),
         Command::VirtualPrinter(a) => cmd::virtual_printer::run(a),
         Command::ExportStl(a) => cmd::export_stl::run(a),

@@ -94,6 +94,10 @@ pub struct Pipeline {
     // Declared before the prefix: the children die before its files go.
     procs: Procs,
     prefix: IpcPrefix,
+    /// Further prefixes of the test ([`Pipeline::add_prefix`]).
+    others: Vec<IpcPrefix>,
+    /// The test's name, for the further prefixes.
+    name: String,
     /// Children spawned for status queries (their names must be unique).
     queries: usize,
 }
@@ -107,8 +111,36 @@ impl Pipeline {
             procs: Procs::new(dir.clone(), "the pipeline"),
             dir,
             prefix: IpcPrefix::for_test(name),
+            others: Vec::new(),
+            name: name.to_owned(),
             queries: 0,
         }
+    }
+
+    /// A further prefix of this test, standing in for another host (its
+    /// files removed now and when the rig drops), as `--prefix` takes it.
+    pub fn add_prefix(&mut self, tag: &str) -> String {
+        let p = IpcPrefix::for_test(&format!("{}/{tag}", self.name));
+        let s = p.as_str().to_owned();
+        assert!(
+            s != self.prefix() && self.others.iter().all(|o| o.as_str() != s),
+            "prefix {s} taken"
+        );
+        self.others.push(p);
+        s
+    }
+
+    /// Starts `vdpg ARGS --prefix PREFIX` as the child `name`.
+    pub fn spawn_on(&mut self, prefix: &str, name: &str, args: &[&str]) {
+        let mut cmd = super::proc::vdpg_command();
+        cmd.args(args).args(["--prefix", prefix]);
+        self.procs.spawn(name, cmd);
+    }
+
+    /// Runs `vdpg ARGS --prefix PREFIX` to completion as the child `name`.
+    pub fn run_on(&mut self, prefix: &str, name: &str, args: &[&str]) -> ExitStatus {
+        self.spawn_on(prefix, name, args);
+        self.procs.wait(name)
     }
 
     /// The service prefix.
