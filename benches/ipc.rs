@@ -1,7 +1,9 @@
 //! Latency and throughput of the shared-memory pipeline, against the
 //! in-process plan of the same field in the same run.
 //!
-//! Run: `cargo bench --bench ipc` (a plain binary, `harness = false`).
+//! Run: `cargo bench --bench ipc` (a plain binary, `harness = false`);
+//! with `--features bridge` it first compares shared memory with two
+//! `vdpg bridge` processes over Zenoh (`ipc/bridge.rs`).
 //! `VDPG_BENCH_ITERS` sets the repetitions (default 5);
 //! `VDPG_BENCH_REPLAN` the daemon's `--replan` (default `full`, so every
 //! generation is a whole plan to compare with the in-process one). Figures:
@@ -20,6 +22,10 @@
 //!
 //! The time the IPC adds to a plan is `complete − daemon plan time`; the
 //! in-process plan time of the same field is measured first, as baseline.
+
+#[cfg(feature = "bridge")]
+#[path = "ipc/bridge.rs"]
+mod bridge;
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -260,6 +266,15 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(5)
         .max(1);
+    // With the bridge built: its rows first (`VDPG_BENCH_ONLY=bridge`:
+    // only them).
+    #[cfg(feature = "bridge")]
+    {
+        bridge::rows(std::process::id());
+        if std::env::var("VDPG_BENCH_ONLY").is_ok_and(|v| v == "bridge") {
+            return;
+        }
+    }
     let config = vdpg::config::Config::from_toml("", &[]).expect("default config");
     let params = PlanParams::new(config.plan.clone()).expect("default parameters");
     let threshold = params.solid_threshold();

@@ -80,6 +80,15 @@ fn the_pipeline_across_two_bridges_streams_the_plan_byte_identical() {
         assert!(got == want, "streamed G-code differs\n{}", p.logs());
         let warned = p.log("bridge-a");
         assert!(warned.contains("not authenticated"), "{warned}");
+        // A second bridge on a bridged prefix would double every message.
+        let second = p.run_on(
+            &a,
+            "bridge-twice",
+            &["bridge", "--listen", "tcp/127.0.0.1:0"],
+        );
+        assert!(!second.success());
+        let said = p.log("bridge-twice");
+        assert!(said.contains("another vdpg bridge (pid"), "{said}");
         stop(&mut p, &["serve", "bridge-a", "bridge-b"]);
         let moved = p.log("bridge-b");
         assert!(moved.contains("stopping after"), "{moved}");
@@ -401,5 +410,57 @@ fn a_python_producer_publishes_through_the_bridge_unchanged() {
         "streamed G-code differs\n{}",
         p.logs()
     );
+    stop(&mut p, &["serve", "bridge-a", "bridge-b"]);
+}
+
+/// The daemon validates what arrives from the network as it validates
+/// shared memory: a raw producer on A sends, through the bridges, a block
+/// with a NaN and one of the wrong length; each is rejected with its
+/// reason (the rejection comes back through the link), and the good
+/// generation after them is planned.
+#[test]
+fn blocks_from_the_network_are_validated_by_the_daemon() {
+    use crate::harness::fixtures::{block_header, solid_cells};
+    use crate::harness::rig::RawProducer;
+    use vdpg_ipc::wire::{FieldBlockHeader, STATUS_PLANNED, STATUS_REJECTED};
+    let mut p = Pipeline::new(test_name!());
+    let a = p.prefix().to_owned();
+    let b = p.add_prefix("b");
+    start_bridges(&mut p, &a, &b, "tcp", &[]);
+    p.spawn_on(&b, "serve", &["serve"]);
+    let (producer, ready) = RawProducer::connect(&a);
+    assert_eq!(ready.rejected_count, 0);
+    let (nx, ny, nz) = (10u32, 4u32, 1u32);
+    let good = FieldBlockHeader {
+        field_id: 7,
+        ..block_header([nx, ny, nz], 4.0)
+    };
+    let cells = solid_cells((nx * ny) as usize, [1.0, 0.0, 0.0]);
+    let mut nan = cells.clone();
+    nan[3].orientation[1] = f32::NAN;
+    for (k, (what, c, reason)) in [
+        ("NaN", nan, "cell 3"),
+        ("wrong length", cells[1..].to_vec(), "payload has"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        producer.send(good, &c);
+        let s = producer.status_until(|s| s.rejected_count == k as u64 + 1);
+        assert_eq!(s.kind, STATUS_REJECTED, "{what}");
+        assert!(
+            s.message_text().contains(reason),
+            "{what}: {:?}",
+            s.message_text()
+        );
+    }
+    let next = FieldBlockHeader {
+        generation: 2,
+        ..good
+    };
+    producer.send(next, &cells);
+    let s = producer.status_until(|s| s.kind == STATUS_PLANNED);
+    assert_eq!((s.accepted_field_id, s.plan_generation), (7, 1), "{s:?}");
+    drop(producer);
     stop(&mut p, &["serve", "bridge-a", "bridge-b"]);
 }

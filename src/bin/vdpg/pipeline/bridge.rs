@@ -373,6 +373,14 @@ fn bridge(args: &BridgeArgs, plan: &Plan, config: zenoh::Config) -> Result<()> {
     let log = |t: &str| tracing::info!(target: "vdpg bridge", "{t}");
     let prefix = &args.pipeline.prefix;
     let ep = Endpoint::open(prefix, "vdpg-bridge")?;
+    // Two bridges on one prefix would both forward every message: each
+    // would arrive twice on the other hosts.
+    if let Some(pid) = ep.live_peers_named("vdpg-bridge").first() {
+        bail!(
+            "another vdpg bridge (pid {pid}) is bridging prefix {prefix:?}: one bridge per \
+             prefix (it carries every service), or use another --prefix"
+        );
+    }
     // Listeners of the local peers wake on these after a publish.
     let daemon: Notifier = ep.daemon_notifier()?;
     let clients: Notifier = ep.client_notifier()?;
