@@ -60,6 +60,11 @@ pub struct PrinterProfile {
     pub temperature: Temperatures,
     /// The `[gcode]` table.
     pub gcode: Templates,
+    /// The `[head]` table: the nozzle cone and the head's body, for the
+    /// print checker ([`crate::print::check`]); optional, a common hot
+    /// end's shape when missing.
+    #[serde(default)]
+    pub head: crate::print::check::Head,
 }
 
 /// Machine geometry and limits.
@@ -332,6 +337,11 @@ impl PrinterProfile {
 
     /// Checks every range and the templates' placeholders.
     pub fn validate(&self) -> Result<(), ProfileError> {
+        self.head.validate().map_err(|e| match e {
+            crate::print::check::HeadError::Range { key, range, value } => {
+                ProfileError::OutOfRange { key, value, range }
+            }
+        })?;
         let m = &self.machine;
         let s = &self.speed;
         let r = &self.retraction;

@@ -726,3 +726,88 @@ fn plan_refuses_a_part_larger_than_the_bed_before_planning() {
     );
     assert!(!dir.join("long.gcode").exists());
 }
+
+/// `vdpg check`: a planar G-code meets nothing; two roads printed high
+/// then low beside it collide (the cone, named with both roads) in file
+/// order and not in Z order; its JSON summary says the same; bad input is
+/// refused (exit 3).
+#[test]
+fn check_reports_collisions_and_support_of_gcode_and_paths() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "mbb-plate",
+            "-o",
+            "p.gcode",
+            "--no-metrics",
+            "-q",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let out = vdpg(&dir, &["check", "--gcode", "p.gcode"]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("collisions: 0 on 0 roads"),
+        "{}",
+        text(&out)
+    );
+
+    // Road 0 at z 1.1, road 1 at z 0.5 beside it 1.3 mm away (the
+    // checker's oracle test): the cone meets road 0 while road 1 prints.
+    std::fs::write(
+        dir.join("two.json"),
+        r#"{"paths":[[[0,0,1.1],[10,0,1.1]],[[0,1.3,0.5],[10,1.3,0.5]]]}"#,
+    )
+    .unwrap();
+    let out = vdpg(
+        &dir,
+        &[
+            "check",
+            "--paths",
+            "two.json",
+            "--bead-height",
+            "0.5",
+            "--summary",
+            "s.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("road 1 at (0.000, 1.300, 0.500): Cone meets road 0"),
+        "{}",
+        text(&out)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
+    assert_eq!(s["colliding_roads"], 1, "{s}");
+    assert_eq!(s["collisions"][0]["part"], "Cone", "{s}");
+    let out = vdpg(
+        &dir,
+        &[
+            "check",
+            "--paths",
+            "two.json",
+            "--bead-height",
+            "0.5",
+            "--order",
+            "z",
+        ],
+    );
+    assert!(
+        text(&out).contains("collisions: 0 on 0 roads"),
+        "{}",
+        text(&out)
+    );
+
+    for args in [
+        &["check"][..],
+        &["check", "--gcode", "missing.gcode"][..],
+        &["check", "--paths", "two.json", "--bead-width=-1"][..],
+    ] {
+        let out = vdpg(&dir, args);
+        assert_eq!(out.status.code(), Some(3), "{args:?}: {}", text(&out));
+    }
+}

@@ -369,3 +369,69 @@ fn printer_profiles_by_name_and_refusals() {
     assert_eq!(out.status.code(), Some(3), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("generic-175-08"));
 }
+
+/// The independent checker (`vdpg::print::check`) replays the G-code of
+/// the planar multi-layer cases with the default head (a 40° cone 5 mm
+/// tall, a 25 mm body): printed layer by layer, the head meets nothing
+/// printed, and at least 99 % of the road has material or the bed under
+/// it.
+#[test]
+fn planar_gcode_passes_the_independent_checker() {
+    use vdpg::print::check::{check, Bead, CheckSettings, Head};
+    let dir = scratch!();
+    for case in ["mbb", "mbb-thick"] {
+        let out = vdpg(
+            &dir,
+            &[
+                "plan",
+                "--case",
+                case,
+                "-o",
+                &format!("{case}.gcode"),
+                "--no-metrics",
+                "-q",
+            ],
+        );
+        assert!(out.status.success(), "{}", text(&out));
+        let gcode = std::fs::read_to_string(dir.join(format!("{case}.gcode"))).unwrap();
+        let toolpath = vdpg::gcode::read_toolpath(&gcode).unwrap();
+        let mut levels: Vec<f64> = toolpath.paths.iter().flatten().map(|p| p.z).collect();
+        levels.sort_by(f64::total_cmp);
+        levels.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+        let height = if levels.len() > 1 {
+            levels[1] - levels[0]
+        } else {
+            levels[0]
+        };
+        let bead = Bead {
+            width: vdpg::PlanParams::default().d_sep(),
+            height,
+        };
+        let r = check(
+            &toolpath.paths,
+            &Head::default(),
+            bead,
+            &CheckSettings::default(),
+        );
+        eprintln!(
+            "{case}: {} layers, {:.1} mm of road, {} collisions, supported {:.4}",
+            levels.len(),
+            r.length,
+            r.collisions.len(),
+            r.supported_share()
+        );
+        assert!(
+            r.collisions.is_empty(),
+            "{case}: {:?}",
+            &r.collisions[..r.collisions.len().min(5)]
+        );
+        assert_eq!(r.clear_length, r.length);
+        // Measured 2026-12-24: 99.09 % (mbb), 99.73 % (mbb-thick); the
+        // rest are road ends over the layer below's edge.
+        assert!(
+            r.supported_share() >= 0.99,
+            "{case}: {}",
+            r.supported_share()
+        );
+    }
+}

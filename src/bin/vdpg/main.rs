@@ -49,6 +49,9 @@ enum Command {
     /// Predicted stiffness and strength of the part a G-code (or a plan)
     /// prints, under the load case.
     Evaluate(cmd::evaluate::EvaluateArgs),
+    /// Replay a G-code file (or a plan's paths) with the printer's head
+    /// and report collisions with printed material and support.
+    Check(cmd::check::CheckArgs),
     /// Convert a field file (or a built-in case) to another format, chosen
     /// by the output's extension: .json, .vtk, .vti or .vdpg.
     Convert(cmd::convert::ConvertArgs),
@@ -90,6 +93,7 @@ fn run() -> Result<(), Failure> {
         Command::Plan(a) => cmd::plan::run(a),
         Command::Metrics(a) => cmd::metrics::run(a),
         Command::Evaluate(a) => cmd::evaluate::run(a),
+        Command::Check(a) => cmd::check::run(a),
         Command::Convert(a) => cmd::convert::run(a),
         Command::Cases => cmd::list::cases(),
         Command::Printers => cmd::list::printers(),

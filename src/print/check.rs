@@ -1,0 +1,654 @@
+//! An independent print checker: replays roads in their print order with a
+//! model of the nozzle and the head above it, and reports where the head
+//! would meet material already printed (or the bed) and how much of each
+//! road has material or the bed under it. It shares no code with the
+//! planner or the emitter (its own spatial grid, its own geometry), so the
+//! tests can use it to judge what they print.
+//!
+//! **Geometry (3-axis, tool axis +Z).** A road is the polyline of the
+//! nozzle tip, which is the top of the bead it lays: the bead fills
+//! `[z − h, z]` and `w/2` either side (`w`, `h`: [`Bead`]). The head is,
+//! around the tip, a cone of half-angle `α` opening upwards from a flat
+//! tip of radius `r_tip`, `cone_height` tall, and above it a cylinder of
+//! radius `body_radius` that reaches up without end (the heater block, fan
+//! duct, carriage and gantry; [`Head`]). Printed material
+//! meets the head at tip `p` when a printed bead top `q` lies above the tip
+//! (`q.z > p.z + tolerance`) and the top edge of its cross-section (`w`
+//! wide across its road) is horizontally inside the head's radius at that
+//! height: `r_tip + (q.z − p.z)·tan α` in the cone, `body_radius` in the
+//! body (there by columns of at most 1 mm: a top up to a column's diagonal
+//! beyond the radius may count, never one inside it is missed). The bead the nozzle
+//! is laying, within `r_tip + w` of arc behind the tip, is its own
+//! footprint and does not count.
+//!
+//! **Support.** A point of a road is supported when it is on the bed (`z ≤
+//! h + tolerance`) or printed material lies under it: a bead top within
+//! `w/2` horizontally and between `support_gap` below the bead's bottom
+//! and half a bead below the tip (`p.z − h − gap ≤ q.z ≤ p.z − h/2`),
+//! whose cross-section lies under the tip or within `w/4` of it (a road
+//! laid in the groove between two below, as hexagonal packing lays it, is
+//! over their seam).
+//!
+//! Roads are sampled every [`CheckSettings::step`] of arc (and at every
+//! vertex); lengths in the report are sums of the sampled pieces.
+
+use crate::{Real, Vec3};
+use rustc_hash::FxHashMap;
+use serde::{Deserialize, Serialize};
+
+/// The nozzle tip and the head above it (3-axis: the tool axis is +Z).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Head {
+    /// Radius of the nozzle's flat tip (mm).
+    pub tip_radius: Real,
+    /// Half-angle of the nozzle cone from the tool axis (degrees).
+    pub cone_half_angle: Real,
+    /// Height of the cone above the tip (mm).
+    pub cone_height: Real,
+    /// Radius of the head's body above the cone (heater block, fan duct,
+    /// carriage), a cylinder about the tool axis (mm).
+    pub body_radius: Real,
+    /// Height of that body (mm): informative; the checker takes the body,
+    /// and the carriage and gantry above it, as reaching up without end.
+    pub body_height: Real,
+}
+
+impl Default for Head {
+    /// A common E3D-V6-class hot end: a 40° cone 5 mm tall from a 0.5 mm
+    /// tip, under a heater block and fan duct within 25 mm, 30 mm tall.
+    fn default() -> Self {
+        Self {
+            tip_radius: 0.5,
+            cone_half_angle: 40.0,
+            cone_height: 5.0,
+            body_radius: 25.0,
+            body_height: 30.0,
+        }
+    }
+}
+
+/// Why a head model is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HeadError {
+    /// A length or angle outside its range.
+    #[error("{key} must be {range}, got {value}")]
+    Range {
+        /// The key (`head.tip_radius`, …, as in a printer profile).
+        key: &'static str,
+        /// What it must be.
+        range: &'static str,
+        /// The value given.
+        value: Real,
+    },
+}
+
+impl Head {
+    /// Checks every value: finite, lengths ≥ 0 (the cone's height > 0), the
+    /// half-angle in [0, 89]°, the body no narrower than the cone's top.
+    pub fn validate(&self) -> Result<(), HeadError> {
+        let range = |key, range, value: Real, ok: bool| {
+            if ok && value.is_finite() {
+                Ok(())
+            } else {
+                Err(HeadError::Range { key, range, value })
+            }
+        };
+        range(
+            "head.tip_radius",
+            ">= 0",
+            self.tip_radius,
+            self.tip_radius >= 0.0,
+        )?;
+        range(
+            "head.cone_half_angle",
+            "in [0, 89] degrees",
+            self.cone_half_angle,
+            (0.0..=89.0).contains(&self.cone_half_angle),
+        )?;
+        range(
+            "head.cone_height",
+            "> 0",
+            self.cone_height,
+            self.cone_height > 0.0,
+        )?;
+        range(
+            "head.body_radius",
+            "at least the cone's top radius",
+            self.body_radius,
+            self.body_radius >= self.cone_top_radius(),
+        )?;
+        range(
+            "head.body_height",
+            ">= 0",
+            self.body_height,
+            self.body_height >= 0.0,
+        )
+    }
+
+    /// Radius of the cone where it meets the body.
+    pub fn cone_top_radius(&self) -> Real {
+        self.tip_radius + self.cone_height * self.cone_half_angle.to_radians().tan()
+    }
+}
+
+/// The bead a road lays.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bead {
+    /// Width (mm).
+    pub width: Real,
+    /// Height (mm).
+    pub height: Real,
+}
+
+/// How finely and how strictly the checker looks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckSettings {
+    /// Sampling step along each road (mm).
+    pub step: Real,
+    /// Heights within this of each other are level (mm): printed material
+    /// this little above the tip does not count as met.
+    pub tolerance: Real,
+    /// How far below a bead's bottom the material under it may lie and
+    /// still support it (mm).
+    pub support_gap: Real,
+}
+
+impl Default for CheckSettings {
+    fn default() -> Self {
+        Self {
+            step: 0.25,
+            tolerance: 1e-3,
+            support_gap: 0.1,
+        }
+    }
+}
+
+/// What part of the head met printed material.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Part {
+    /// The nozzle cone.
+    Cone,
+    /// The body above it.
+    Body,
+    /// The tip below the bed.
+    Bed,
+}
+
+/// One place where the head met something.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Collision {
+    /// The road being printed (its index in print order).
+    pub road: usize,
+    /// The tip's position.
+    pub at: [Real; 3],
+    /// The road met (`None` for the bed).
+    pub with_road: Option<usize>,
+    /// Where on the head.
+    pub part: Part,
+}
+
+/// The checker's findings.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CheckReport {
+    /// Road length checked (mm).
+    pub length: Real,
+    /// Length of road whose samples met nothing (mm).
+    pub clear_length: Real,
+    /// Length of road with material or the bed under it (mm).
+    pub supported_length: Real,
+    /// Collisions, at most one per road and part, in print order.
+    pub collisions: Vec<Collision>,
+    /// Sampled points at which the head met something.
+    pub colliding_samples: usize,
+    /// Roads with at least one collision.
+    pub colliding_roads: usize,
+}
+
+impl CheckReport {
+    /// `supported_length / length` (1 for no road).
+    pub fn supported_share(&self) -> Real {
+        if self.length > 0.0 {
+            self.supported_length / self.length
+        } else {
+            1.0
+        }
+    }
+}
+
+/// A printed bead top, with the road and arc position it belongs to and
+/// the road's horizontal direction there (zero where it runs vertically).
+#[derive(Debug, Clone, Copy)]
+struct Printed {
+    at: Vec3,
+    road: u32,
+    arc: Real,
+    along: [Real; 2],
+}
+
+impl Printed {
+    /// Horizontal distance from `p` to this sample's bead: to the top edge
+    /// of its cross-section, `w` wide across the road (a disk of radius
+    /// `w/2` where the road is vertical). The bead between samples is the
+    /// neighbouring samples' cross-sections, so a sloped road's material
+    /// is at its own height, not at this sample's.
+    fn distance(&self, p: Vec3, w: Real) -> Real {
+        let (dx, dy) = (p.x - self.at.x, p.y - self.at.y);
+        let [tx, ty] = self.along;
+        if tx == 0.0 && ty == 0.0 {
+            return ((dx * dx + dy * dy).sqrt() - w / 2.0).max(0.0);
+        }
+        let along = dx * tx + dy * ty;
+        let across = (-dx * ty + dy * tx).abs();
+        (along * along + (across - w / 2.0).max(0.0).powi(2)).sqrt()
+    }
+}
+
+/// Printed samples in cubic cells (for the cone and support, which look
+/// a few millimetres around the tip).
+struct Cells {
+    size: Real,
+    cells: FxHashMap<(i64, i64, i64), Vec<Printed>>,
+}
+
+impl Cells {
+    fn key(&self, p: Vec3) -> (i64, i64, i64) {
+        let k = |v: Real| (v / self.size).floor() as i64;
+        (k(p.x), k(p.y), k(p.z))
+    }
+
+    fn insert(&mut self, q: Printed) {
+        let k = self.key(q.at);
+        self.cells.entry(k).or_default().push(q);
+    }
+
+    /// Every sample within `radius` horizontally of `c` (by cell) whose
+    /// height is within `[lo, hi]` (by cell).
+    fn near(&self, c: Vec3, radius: Real, lo: Real, hi: Real, mut f: impl FnMut(&Printed)) {
+        let (x0, y0, z0) = self.key(Vec3::new(c.x - radius, c.y - radius, lo));
+        let (x1, y1, z1) = self.key(Vec3::new(c.x + radius, c.y + radius, hi));
+        for ix in x0..=x1 {
+            for iy in y0..=y1 {
+                for iz in z0..=z1 {
+                    if let Some(v) = self.cells.get(&(ix, iy, iz)) {
+                        v.iter().for_each(&mut f);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The highest bead top printed in each column of a dense horizontal
+/// raster over the roads' extent (with the road it belongs to), and a
+/// coarser raster of the same maxima, for the body's wide look.
+struct Columns {
+    origin: [Real; 2],
+    size: Real,
+    dims: [usize; 2],
+    top: Vec<(Real, u32)>,
+    coarse: Vec<Real>,
+}
+
+/// Fine columns per coarse column, along each axis.
+const COARSE: usize = 8;
+
+impl Columns {
+    fn new(roads: &[Vec<Vec3>], margin: Real, size: Real) -> Self {
+        let (mut lo, mut hi) = ([Real::INFINITY; 2], [Real::NEG_INFINITY; 2]);
+        for p in roads.iter().flatten() {
+            lo = [lo[0].min(p.x), lo[1].min(p.y)];
+            hi = [hi[0].max(p.x), hi[1].max(p.y)];
+        }
+        if lo[0] > hi[0] {
+            (lo, hi) = ([0.0; 2], [0.0; 2]);
+        }
+        let origin = [lo[0] - margin, lo[1] - margin];
+        let n = |a: Real, b: Real| (((b - a) + 2.0 * margin) / size).ceil() as usize + 1;
+        // A raster beyond 2^24 columns (a part over 4 m across at 1 mm)
+        // takes coarser columns instead.
+        let mut size = size;
+        let mut dims = [n(lo[0], hi[0]), n(lo[1], hi[1])];
+        while dims[0].saturating_mul(dims[1]) > 1 << 24 {
+            size *= 2.0;
+            dims = [
+                (((hi[0] - lo[0]) + 2.0 * margin) / size).ceil() as usize + 1,
+                (((hi[1] - lo[1]) + 2.0 * margin) / size).ceil() as usize + 1,
+            ];
+        }
+        let coarse = dims.map(|d| d.div_ceil(COARSE));
+        Self {
+            origin,
+            size,
+            dims,
+            top: vec![(Real::NEG_INFINITY, 0); dims[0] * dims[1]],
+            coarse: vec![Real::NEG_INFINITY; coarse[0] * coarse[1]],
+        }
+    }
+
+    fn cell(&self, x: Real, y: Real) -> Option<[usize; 2]> {
+        let i = ((x - self.origin[0]) / self.size).floor();
+        let j = ((y - self.origin[1]) / self.size).floor();
+        (i >= 0.0 && j >= 0.0 && (i as usize) < self.dims[0] && (j as usize) < self.dims[1])
+            .then_some([i as usize, j as usize])
+    }
+
+    fn insert(&mut self, q: Vec3, road: u32) {
+        if let Some([i, j]) = self.cell(q.x, q.y) {
+            let t = &mut self.top[j * self.dims[0] + i];
+            if q.z > t.0 {
+                *t = (q.z, road);
+            }
+            let cw = self.dims[0].div_ceil(COARSE);
+            let c = &mut self.coarse[(j / COARSE) * cw + i / COARSE];
+            *c = c.max(q.z);
+        }
+    }
+
+    /// A column whose nearest point is within `radius` of `c` horizontally
+    /// and whose top is above `above`, if any: its road. Conservative by
+    /// the column's size: a top just outside the radius may count.
+    fn any_above(&self, c: Vec3, radius: Real, above: Real) -> Option<u32> {
+        let cw = self.dims[0].div_ceil(COARSE);
+        let coarse_size = self.size * COARSE as Real;
+        let span = |v: Real, o: Real, s: Real, n: usize| {
+            let a = ((v - radius - o) / s).floor().max(0.0) as usize;
+            let b = (((v + radius - o) / s).floor().max(0.0) as usize).min(n.saturating_sub(1));
+            a..=b
+        };
+        let ch = self.dims[1].div_ceil(COARSE);
+        let gap = |v: Real, a: Real, s: Real| (a - v).max(v - (a + s)).max(0.0);
+        for cj in span(c.y, self.origin[1], coarse_size, ch) {
+            for ci in span(c.x, self.origin[0], coarse_size, cw) {
+                if self.coarse[cj * cw + ci] <= above {
+                    continue;
+                }
+                let (i0, j0) = (ci * COARSE, cj * COARSE);
+                for j in j0..(j0 + COARSE).min(self.dims[1]) {
+                    let gy = gap(c.y, self.origin[1] + j as Real * self.size, self.size);
+                    for i in i0..(i0 + COARSE).min(self.dims[0]) {
+                        let (top, road) = self.top[j * self.dims[0] + i];
+                        if top <= above {
+                            continue;
+                        }
+                        let gx = gap(c.x, self.origin[0] + i as Real * self.size, self.size);
+                        if gx * gx + gy * gy <= radius * radius {
+                            return Some(road);
+                        }
+                    }
+                }
+            }
+        }
+        None
+    }
+}
+
+/// A sample of a road: tip position, arc position, the length it stands
+/// for, and the road's horizontal direction.
+type Sample = (Vec3, Real, Real, [Real; 2]);
+
+/// Samples of `road` every `step` of arc and at its vertices.
+fn samples(road: &[Vec3], step: Real) -> Vec<Sample> {
+    let mut out = Vec::new();
+    let mut arc = 0.0;
+    let mut along = [0.0; 2];
+    for w in road.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = (b - a).length();
+        let h = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt();
+        along = if h > 1e-12 * len.max(1.0) {
+            [(b.x - a.x) / h, (b.y - a.y) / h]
+        } else {
+            [0.0, 0.0]
+        };
+        let n = (len / step).ceil().max(1.0) as usize;
+        for k in 0..n {
+            let t = k as Real / n as Real;
+            out.push((a + (b - a) * t, arc + len * t, len / n as Real, along));
+        }
+        arc += len;
+    }
+    if let Some(&last) = road.last() {
+        out.push((last, arc, 0.0, along));
+    }
+    out
+}
+
+/// Checks `roads`, printed in this order (each the tip's polyline), with
+/// `head` and `bead` (see the [module docs](self)).
+pub fn check(
+    roads: &[Vec<Vec3>],
+    head: &Head,
+    bead: Bead,
+    settings: &CheckSettings,
+) -> CheckReport {
+    let w = bead.width;
+    let cone_reach = head.cone_top_radius() + w / 2.0;
+    let body_reach = head.body_radius + w / 2.0;
+    let mut cells = Cells {
+        size: 2.0_f64.max(w),
+        cells: FxHashMap::default(),
+    };
+    let mut columns = Columns::new(roads, body_reach, 1.0_f64.max(w / 2.0));
+    let mut report = CheckReport {
+        length: 0.0,
+        clear_length: 0.0,
+        supported_length: 0.0,
+        collisions: Vec::new(),
+        colliding_samples: 0,
+        colliding_roads: 0,
+    };
+    let own_footprint = head.tip_radius + w;
+    let tol = settings.tolerance;
+    for (r, road) in roads.iter().enumerate() {
+        let pts = samples(road, settings.step.max(1e-3));
+        let mut parts_seen = [false; 3];
+        // This road's samples join the columns once it is done: the body
+        // is above the cone, which its own road never reaches but by
+        // descending (the cone test sees that).
+        for &(p, arc, len, along) in &pts {
+            report.length += len;
+            let own = |q: &Printed| q.road as usize == r && arc - q.arc <= own_footprint;
+            let mut met: Option<(Option<usize>, Part)> = None;
+            if p.z < -tol {
+                met = Some((None, Part::Bed));
+            }
+            if met.is_none() {
+                cells.near(p, cone_reach, p.z + tol, p.z + head.cone_height, |q| {
+                    let dz = q.at.z - p.z;
+                    if met.is_some() || own(q) || dz <= tol || dz > head.cone_height {
+                        return;
+                    }
+                    let radius = head.tip_radius + dz * head.cone_half_angle.to_radians().tan();
+                    if q.distance(p, w) <= radius {
+                        met = Some((Some(q.road as usize), Part::Cone));
+                    }
+                });
+            }
+            if met.is_none() {
+                if let Some(k) = columns.any_above(p, body_reach, p.z + head.cone_height) {
+                    met = Some((Some(k as usize), Part::Body));
+                }
+            }
+            let mut supported = p.z <= bead.height + tol;
+            if !supported {
+                let lo = p.z - bead.height - settings.support_gap;
+                let hi = p.z - bead.height / 2.0;
+                cells.near(p, w, lo, hi, |q| {
+                    if !supported
+                        && !own(q)
+                        && (lo..=hi).contains(&q.at.z)
+                        && q.distance(p, w) <= w / 4.0
+                    {
+                        supported = true;
+                    }
+                });
+            }
+            if supported {
+                report.supported_length += len;
+            }
+            match met {
+                None => report.clear_length += len,
+                Some((with_road, part)) => {
+                    report.colliding_samples += 1;
+                    let k = part as usize;
+                    if !parts_seen[k] {
+                        parts_seen[k] = true;
+                        report.collisions.push(Collision {
+                            road: r,
+                            at: p.to_array(),
+                            with_road,
+                            part,
+                        });
+                    }
+                }
+            }
+            cells.insert(Printed {
+                at: p,
+                road: r as u32,
+                arc,
+                along,
+            });
+        }
+        for &(p, ..) in &pts {
+            columns.insert(p, r as u32);
+        }
+        if parts_seen.iter().any(|&s| s) {
+            report.colliding_roads += 1;
+        }
+    }
+    report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BEAD: Bead = Bead {
+        width: 0.7,
+        height: 0.5,
+    };
+
+    fn line(a: [Real; 3], b: [Real; 3]) -> Vec<Vec3> {
+        vec![Vec3::from(a), Vec3::from(b)]
+    }
+
+    fn run(roads: &[Vec<Vec3>]) -> CheckReport {
+        check(roads, &Head::default(), BEAD, &CheckSettings::default())
+    }
+
+    #[test]
+    fn planar_layers_in_order_meet_nothing_and_are_supported() {
+        // Two layers of three parallel roads 0.7 apart, the upper layer
+        // crossing the lower one.
+        let mut roads = Vec::new();
+        for k in 0..3 {
+            let y = 0.7 * k as Real;
+            roads.push(line([0.0, y, 0.5], [1.4, y, 0.5]));
+        }
+        for k in 0..3 {
+            let x = 0.7 * k as Real;
+            roads.push(line([x, 0.0, 1.0], [x, 1.4, 1.0]));
+        }
+        let r = run(&roads);
+        assert!(r.collisions.is_empty(), "{:?}", r.collisions);
+        assert!((r.length - 6.0 * 1.4).abs() < 1e-9, "{}", r.length);
+        assert!((r.supported_share() - 1.0).abs() < 1e-12, "{r:?}");
+        assert_eq!(r.clear_length, r.length);
+    }
+
+    /// A road printed lower than, and beside, one already printed: the
+    /// cone meets it where the bead's edge is inside the cone's radius at
+    /// the height difference (0.5 + 0.6·tan 40° = 1.003 mm; the bead's
+    /// edge 1.3 − 0.35 = 0.95 mm away: met; at 1.5 mm, 1.15: clear).
+    #[test]
+    fn the_cone_meets_a_higher_road_beside_the_tip_by_the_oracle() {
+        let high = line([0.0, 0.0, 1.1], [10.0, 0.0, 1.1]);
+        for (y, meets) in [(1.3, true), (1.5, false)] {
+            let low = line([0.0, y, 0.5], [10.0, y, 0.5]);
+            let r = run(&[high.clone(), low]);
+            assert_eq!(!r.collisions.is_empty(), meets, "y {y}: {r:?}");
+            if meets {
+                let c = r.collisions[0];
+                assert_eq!((c.road, c.with_road, c.part), (1, Some(0), Part::Cone));
+                assert_eq!(r.colliding_roads, 1);
+            }
+        }
+        // The same two roads in the other order: the higher one printed
+        // last meets nothing.
+        let r = run(&[line([0.0, 1.3, 0.5], [10.0, 1.3, 0.5]), high]);
+        assert!(r.collisions.is_empty(), "{r:?}");
+    }
+
+    #[test]
+    fn the_body_meets_tall_material_far_from_the_tip() {
+        // A column of roads 10 mm high, 20 mm from where the tip then
+        // prints at the bed: inside the 25 mm body, above the 5 mm cone.
+        let tower: Vec<Vec<Vec3>> = (1..=20)
+            .map(|k| line([20.0, 0.0, 0.5 * k as Real], [21.0, 0.0, 0.5 * k as Real]))
+            .collect();
+        let mut roads = tower.clone();
+        roads.push(line([0.0, 0.0, 0.5], [1.0, 0.0, 0.5]));
+        let r = run(&roads);
+        let last = r.collisions.last().copied().expect("a collision");
+        assert_eq!((last.road, last.part), (20, Part::Body), "{r:?}");
+        // 30 mm away: clear.
+        let mut roads = tower;
+        roads.push(line([-10.0, 0.0, 0.5], [-9.0, 0.0, 0.5]));
+        assert!(run(&roads).collisions.iter().all(|c| c.road != 20));
+    }
+
+    #[test]
+    fn a_road_over_nothing_is_unsupported_and_a_descending_steep_road_meets_itself() {
+        let r = run(&[line([0.0, 0.0, 3.0], [5.0, 0.0, 3.0])]);
+        assert_eq!(r.supported_length, 0.0);
+        assert!((r.length - 5.0).abs() < 1e-9);
+        // Down at 60° from the horizontal (steeper than the 50° the 40°
+        // cone allows): the cone drags through the bead just laid.
+        let steep = vec![
+            Vec3::new(0.0, 0.0, 5.0),
+            Vec3::new(2.0, 0.0, 5.0 - 2.0 * 3f64.sqrt()),
+        ];
+        let r = run(&[steep]);
+        assert_eq!(
+            r.collisions.first().map(|c| c.part),
+            Some(Part::Cone),
+            "{r:?}"
+        );
+        // Down at 30°: clear.
+        let gentle = vec![
+            Vec3::new(0.0, 0.0, 2.0),
+            Vec3::new(2.0, 0.0, 2.0 - 2.0 / 3f64.sqrt()),
+        ];
+        assert!(run(&[gentle]).collisions.is_empty());
+        // Below the bed.
+        let r = run(&[line([0.0, 0.0, -0.2], [1.0, 0.0, -0.2])]);
+        assert_eq!(r.collisions[0].part, Part::Bed);
+    }
+
+    #[test]
+    fn bad_head_values_are_refused_with_the_key() {
+        let bad = [
+            Head {
+                cone_half_angle: 90.0,
+                ..Head::default()
+            },
+            Head {
+                tip_radius: Real::NAN,
+                ..Head::default()
+            },
+            Head {
+                body_radius: 1.0,
+                ..Head::default()
+            },
+        ];
+        for (h, key) in bad
+            .iter()
+            .zip(["cone_half_angle", "tip_radius", "body_radius"])
+        {
+            let e = h.validate().unwrap_err();
+            assert!(e.to_string().contains(key), "{e}");
+        }
+        Head::default().validate().unwrap();
+    }
+}
