@@ -197,6 +197,22 @@ fn openssl(dir: &std::path::Path, args: &[&str]) {
     );
 }
 
+/// A new P-256 private key in `file`.
+fn ec_key(dir: &std::path::Path, file: &str) {
+    openssl(
+        dir,
+        &[
+            "ecparam",
+            "-name",
+            "prime256v1",
+            "-genkey",
+            "-noout",
+            "-out",
+            file,
+        ],
+    );
+}
+
 /// A certificate authority `NAME-ca.pem` and a certificate `NAME.pem`
 /// (key `NAME.key`) it signed for 127.0.0.1 / localhost.
 fn authority_and_certificate(dir: &std::path::Path, name: &str) {
@@ -207,18 +223,7 @@ fn authority_and_certificate(dir: &std::path::Path, name: &str) {
         format!("{name}.csr"),
         format!("{name}.pem"),
     );
-    openssl(
-        dir,
-        &[
-            "ecparam",
-            "-name",
-            "prime256v1",
-            "-genkey",
-            "-noout",
-            "-out",
-            &ca_key,
-        ],
-    );
+    ec_key(dir, &ca_key);
     openssl(
         dir,
         &[
@@ -235,18 +240,7 @@ fn authority_and_certificate(dir: &std::path::Path, name: &str) {
             &ca,
         ],
     );
-    openssl(
-        dir,
-        &[
-            "ecparam",
-            "-name",
-            "prime256v1",
-            "-genkey",
-            "-noout",
-            "-out",
-            &key,
-        ],
-    );
+    ec_key(dir, &key);
     openssl(
         dir,
         &[

@@ -762,18 +762,8 @@ fn check_reports_collisions_and_support_of_gcode_and_paths() {
         r#"{"paths":[[[0,0,1.1],[10,0,1.1]],[[0,1.3,0.5],[10,1.3,0.5]]]}"#,
     )
     .unwrap();
-    let out = vdpg(
-        &dir,
-        &[
-            "check",
-            "--paths",
-            "two.json",
-            "--bead-height",
-            "0.5",
-            "--summary",
-            "s.json",
-        ],
-    );
+    let two = ["check", "--paths", "two.json", "--bead-height", "0.5"];
+    let out = vdpg(&dir, &[&two[..], &["--summary", "s.json"]].concat());
     assert!(out.status.success(), "{}", text(&out));
     assert!(
         text(&out).contains("road 1 at (0.000, 1.300, 0.500): Cone meets road 0"),
@@ -784,18 +774,7 @@ fn check_reports_collisions_and_support_of_gcode_and_paths() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("s.json")).unwrap()).unwrap();
     assert_eq!(s["colliding_roads"], 1, "{s}");
     assert_eq!(s["collisions"][0]["part"], "Cone", "{s}");
-    let out = vdpg(
-        &dir,
-        &[
-            "check",
-            "--paths",
-            "two.json",
-            "--bead-height",
-            "0.5",
-            "--order",
-            "z",
-        ],
-    );
+    let out = vdpg(&dir, &[&two[..], &["--order", "z"]].concat());
     assert!(
         text(&out).contains("collisions: 0 on 0 roads"),
         "{}",
