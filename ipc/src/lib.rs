@@ -19,7 +19,11 @@
 //!   over the transport (a Rust TO code publishes a field with it).
 //! - [`mirror`]: the streamer's mirror of the plan, without I/O.
 //!
-//! The crate depends on no planner code.
+//! The crate depends on no planner code. It builds iceoryx2 with its
+//! `tracing` logger instead of the console one, so iceoryx2's own log
+//! lines reach the application's `tracing` subscriber (none installed:
+//! they are dropped); a dependent that also enables iceoryx2's default
+//! `console` feature fails to link (two default loggers).
 //!
 //! ```no_run
 //! use vdpg_ipc::transport::{Endpoint, send_copy};
