@@ -134,7 +134,38 @@ pub(crate) fn run(args: BridgeArgs) -> std::result::Result<(), Failure> {
     args.pipeline.init_log();
     let plan = Plan::of(&args).code(EXIT_INPUT)?;
     let config = zenoh_config(&args).code(EXIT_INPUT)?;
-    bridge(&args, &plan, config).code(EXIT_FAILURE)
+    let authenticated = all_tls(&config);
+    bridge(&args, &plan, config, authenticated).code(EXIT_FAILURE)
+}
+
+/// Whether the configuration has an endpoint and every one (connect and
+/// listen, of every mode) is `tls/` or `quic/` (TLS).
+fn all_tls(c: &zenoh::Config) -> bool {
+    fn strings(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::String(s) => out.push(s.clone()),
+            serde_json::Value::Array(a) => a.iter().for_each(|x| strings(x, out)),
+            serde_json::Value::Object(m) => m.values().for_each(|x| strings(x, out)),
+            _ => {}
+        }
+    }
+    let mut all = Vec::new();
+    for key in ["connect/endpoints", "listen/endpoints"] {
+        if let Some(v) = c
+            .get_json(key)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        {
+            strings(&v, &mut all);
+        }
+    }
+    // Locator groups ({"strategy": …, "locators": […]}) hold a strategy
+    // word besides the endpoints.
+    all.retain(|e| e.contains('/'));
+    !all.is_empty()
+        && all
+            .iter()
+            .all(|e| e.starts_with("tls/") || e.starts_with("quic/"))
 }
 
 /// What the flags ask for, checked.
@@ -142,8 +173,6 @@ pub(crate) fn run(args: BridgeArgs) -> std::result::Result<(), Failure> {
 struct Plan {
     /// Each carried service with its key.
     services: Vec<(Service, String)>,
-    /// Whether every link is TLS (or QUIC, which is TLS).
-    authenticated: bool,
 }
 
 impl Plan {
@@ -183,22 +212,22 @@ impl Plan {
                 args.allow
             );
         }
-        let endpoints = args.connect.iter().chain(&args.listen);
         let tls = |e: &String| e.starts_with("tls/") || e.starts_with("quic/");
-        let authenticated =
-            args.connect.len() + args.listen.len() > 0 && endpoints.clone().all(tls);
-        if endpoints.clone().any(tls) && args.tls_ca.is_none() {
+        // With a configuration file, its TLS keys may hold what the flags
+        // would (Zenoh then says what is missing when it opens the link).
+        let file = args.zenoh_config.is_some();
+        if !file && args.connect.iter().chain(&args.listen).any(tls) && args.tls_ca.is_none() {
             bail!(
                 "a tls/ endpoint needs --tls-ca (and --tls-cert/--tls-key to listen or for --mtls)"
             );
         }
-        if !args.listen.is_empty()
+        if !file
             && args.listen.iter().any(tls)
             && (args.tls_cert.is_none() || args.tls_key.is_none())
         {
             bail!("listening on tls/ needs --tls-cert and --tls-key");
         }
-        if args.mtls && (args.tls_cert.is_none() || args.tls_key.is_none()) {
+        if !file && args.mtls && (args.tls_cert.is_none() || args.tls_key.is_none()) {
             bail!("--mtls needs --tls-cert and --tls-key");
         }
         for (flag, path) in [
@@ -212,10 +241,7 @@ impl Plan {
                     .with_context(|| format!("cannot read {flag} {}", p.display()))?;
             }
         }
-        Ok(Self {
-            services,
-            authenticated,
-        })
+        Ok(Self { services })
     }
 }
 
@@ -369,7 +395,12 @@ struct Counts {
     refused: u64,
 }
 
-fn bridge(args: &BridgeArgs, plan: &Plan, config: zenoh::Config) -> Result<()> {
+fn bridge(
+    args: &BridgeArgs,
+    plan: &Plan,
+    config: zenoh::Config,
+    authenticated: bool,
+) -> Result<()> {
     let log = |t: &str| tracing::info!(target: "vdpg bridge", "{t}");
     let prefix = &args.pipeline.prefix;
     let ep = Endpoint::open(prefix, "vdpg-bridge")?;
@@ -430,7 +461,7 @@ fn bridge(args: &BridgeArgs, plan: &Plan, config: zenoh::Config) -> Result<()> {
         args.connect,
         if args.scout { "on" } else { "off" }
     ));
-    if !plan.authenticated {
+    if !authenticated {
         tracing::warn!(
             target: "vdpg bridge",
             "the link is not authenticated or encrypted (not every endpoint is tls/): anyone \
@@ -556,6 +587,12 @@ mod tests {
         b: BridgeArgs,
     }
 
+    /// Whether the configuration of `args` is TLS only (no warning).
+    fn tls(args: &[&str]) -> bool {
+        let cli = Cli::try_parse_from(std::iter::once("t").chain(args.iter().copied())).unwrap();
+        all_tls(&zenoh_config(&cli.b).unwrap())
+    }
+
     fn plan(args: &[&str]) -> Result<Plan> {
         let cli = Cli::try_parse_from(std::iter::once("t").chain(args.iter().copied()))?;
         Plan::of(&cli.b)
@@ -575,7 +612,10 @@ mod tests {
                 "lab/cell7/heartbeat"
             ]
         );
-        assert!(!p.authenticated, "no endpoint at all is not authenticated");
+        assert!(
+            !tls(&["--key", "lab/cell7"]),
+            "no endpoint at all is not authenticated"
+        );
         let p = plan(&[
             "--services",
             "segments,heartbeat",
@@ -635,17 +675,21 @@ mod tests {
             plan(&["--services", "blocks"]).is_err(),
             "an unknown service"
         );
-        let p = plan(&["--connect", "tls/h:1", "--tls-ca", "/etc/hostname"]).unwrap();
-        assert!(p.authenticated);
-        let p = plan(&[
-            "--connect",
-            "tls/h:1",
-            "--listen",
-            "tcp/h:2",
-            "--tls-ca",
-            "/etc/hostname",
-        ])
-        .unwrap();
-        assert!(!p.authenticated, "one plain endpoint");
+        assert!(tls(&["--connect", "tls/h:1", "--tls-ca", "/etc/hostname"]));
+        assert!(
+            !tls(&[
+                "--connect",
+                "tls/h:1",
+                "--listen",
+                "tcp/h:2",
+                "--tls-ca",
+                "/etc/hostname"
+            ]),
+            "one plain endpoint"
+        );
+        // The example file listens on tls/ only: no warning.
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/config/zenoh-bridge.json5");
+        assert!(tls(&["--zenoh-config", file]));
+        assert!(!tls(&["--zenoh-config", file, "--connect", "tcp/h:1"]));
     }
 }
