@@ -38,6 +38,25 @@ fn start_bridges(p: &mut Pipeline, a: &str, b: &str, scheme: &str, extra: &[&str
     endpoint
 }
 
+/// The daemon (`serve`) on `daemon`, a streamer (`stream`, once) on
+/// `streamer`, `vdpg publish field.json` on `producer`: the producer's
+/// verdict is "accepted" and the streamed `out.gcode` is `want`.
+fn publish_and_stream(p: &mut Pipeline, producer: &str, daemon: &str, streamer: &str, want: &str) {
+    p.spawn_on(daemon, "serve", &["serve"]);
+    p.spawn_on(streamer, "stream", &["stream", "-o", "out.gcode", "--once"]);
+    let published = p.run_on(
+        producer,
+        "publish",
+        &["publish", "--field", "field.json", "--timeout", "30"],
+    );
+    assert!(published.success(), "{}", p.logs());
+    let said = p.read("publish.out");
+    assert!(said.contains("accepted by the daemon"), "{}", p.logs());
+    assert!(p.wait("stream").success(), "{}", p.logs());
+    let got = p.read("out.gcode");
+    assert!(got == want, "streamed G-code differs\n{}", p.logs());
+}
+
 /// SIGTERM to `names`; each must exit 0.
 fn stop(p: &mut Pipeline, names: &[&str]) {
     for n in names {
@@ -65,19 +84,7 @@ fn the_pipeline_across_two_bridges_streams_the_plan_byte_identical() {
         write_block(&p.dir, "field.json", [24, 8, 4], 2.0);
         let want = p.reference_gcode("field.json");
         start_bridges(&mut p, &a, &b, "tcp", &[]);
-        p.spawn_on(if daemon_on_a { &a } else { &b }, "serve", &["serve"]);
-        p.spawn_on(&b, "stream", &["stream", "-o", "out.gcode", "--once"]);
-        let published = p.run_on(
-            &a,
-            "publish",
-            &["publish", "--field", "field.json", "--timeout", "30"],
-        );
-        assert!(published.success(), "{}", p.logs());
-        let said = p.read("publish.out");
-        assert!(said.contains("accepted by the daemon"), "{}", p.logs());
-        assert!(p.wait("stream").success(), "{}", p.logs());
-        let got = p.read("out.gcode");
-        assert!(got == want, "streamed G-code differs\n{}", p.logs());
+        publish_and_stream(&mut p, &a, if daemon_on_a { &a } else { &b }, &b, &want);
         let warned = p.log("bridge-a");
         assert!(warned.contains("not authenticated"), "{warned}");
         // A second bridge on a bridged prefix would double every message.
@@ -307,15 +314,7 @@ fn a_mutual_tls_link_carries_the_pipeline_and_a_foreign_certificate_is_refused()
         "--mtls",
     ];
     let endpoint = start_bridges(&mut p, &a, &b, "tls", &tls);
-    p.spawn_on(&b, "serve", &["serve"]);
-    p.spawn_on(&b, "stream", &["stream", "-o", "out.gcode", "--once"]);
-    let published = p.run_on(
-        &a,
-        "publish",
-        &["publish", "--field", "field.json", "--timeout", "30"],
-    );
-    assert!(published.success(), "{}", p.logs());
-    assert!(p.wait("stream").success(), "{}", p.logs());
+    publish_and_stream(&mut p, &a, &b, &b, &want);
     assert!(
         p.read("out.gcode") == want,
         "streamed G-code differs\n{}",
