@@ -36,6 +36,9 @@ use crate::{Real, Vec3};
 use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 
+/// Default [`Head::press_depth`] (mm): a third of a 0.3 mm bead.
+pub const DEFAULT_PRESS_DEPTH: Real = 0.1;
+
 /// The nozzle tip and the head above it (3-axis: the tool axis is +Z).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -52,6 +55,11 @@ pub struct Head {
     /// Height of that body (mm): informative; the checker takes the body,
     /// and the carriage and gantry above it, as reaching up without end.
     pub body_height: Real,
+    /// How deep the flat tip may press into printed material (mm): on a
+    /// sloped road the roads beside it rise across the tip's flat, which
+    /// smooths their tops, as on every non-planar print; deeper is a
+    /// collision. Planar prints never press.
+    pub press_depth: Real,
 }
 
 impl Default for Head {
@@ -64,6 +72,7 @@ impl Default for Head {
             cone_height: 5.0,
             body_radius: 25.0,
             body_height: 30.0,
+            press_depth: DEFAULT_PRESS_DEPTH,
         }
     }
 }
@@ -123,6 +132,12 @@ impl Head {
             ">= 0",
             self.body_height,
             self.body_height >= 0.0,
+        )?;
+        range(
+            "head.press_depth",
+            "in [0, 1] mm",
+            self.press_depth,
+            (0.0..=1.0).contains(&self.press_depth),
         )
     }
 
@@ -186,6 +201,9 @@ pub struct Collision {
     pub with_road: Option<usize>,
     /// Where on the head.
     pub part: Part,
+    /// Whether the head met it on a travel (before road `road`) rather
+    /// than while printing `road`.
+    pub travel: bool,
 }
 
 /// The checker's findings.
@@ -201,8 +219,12 @@ pub struct CheckReport {
     pub collisions: Vec<Collision>,
     /// Sampled points at which the head met something.
     pub colliding_samples: usize,
-    /// Roads with at least one collision.
+    /// Roads (and travels) with at least one collision.
     pub colliding_roads: usize,
+    /// Sampled points of travels at which the head met something.
+    pub travel_collisions: usize,
+    /// Largest tilt of the tool axis from +Z along the roads (degrees).
+    pub max_tilt: Real,
 }
 
 impl CheckReport {
@@ -224,6 +246,8 @@ struct Printed {
     road: u32,
     arc: Real,
     along: [Real; 2],
+    /// Half the horizontal length of road the sample stands for.
+    half: Real,
 }
 
 impl Printed {
@@ -238,7 +262,8 @@ impl Printed {
         if tx == 0.0 && ty == 0.0 {
             return ((dx * dx + dy * dy).sqrt() - w / 2.0).max(0.0);
         }
-        let along = dx * tx + dy * ty;
+        // The sample stands for the road half-way to its neighbours.
+        let along = ((dx * tx + dy * ty).abs() - self.half).max(0.0);
         let across = (-dx * ty + dy * tx).abs();
         (along * along + (across - w / 2.0).max(0.0).powi(2)).sqrt()
     }
@@ -383,16 +408,52 @@ impl Columns {
     }
 }
 
-/// A sample of a road: tip position, arc position, the length it stands
-/// for, and the road's horizontal direction.
-type Sample = (Vec3, Real, Real, [Real; 2]);
+/// One move of the head, in print order: a road (extruding) or a travel.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Move {
+    /// The tip's polyline (mm).
+    pub points: Vec<Vec3>,
+    /// The tool axis at each point (unit, from the tip up into the
+    /// nozzle); empty for +Z throughout (a 3-axis printer).
+    pub axes: Vec<Vec3>,
+    /// The bead height of each segment (mm); empty for the [`Bead`]'s.
+    pub heights: Vec<Real>,
+    /// Whether it lays material (a road) or not (a travel).
+    pub extruding: bool,
+}
 
-/// Samples of `road` every `step` of arc and at its vertices.
-fn samples(road: &[Vec3], step: Real) -> Vec<Sample> {
+impl Move {
+    /// A road along `points` with the tool along +Z and the nominal bead.
+    pub fn road(points: Vec<Vec3>) -> Self {
+        Self {
+            points,
+            extruding: true,
+            ..Self::default()
+        }
+    }
+}
+
+/// A sample of a move: tip position, arc position, the length it stands
+/// for, the road's horizontal direction, the tool axis and bead height.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    at: Vec3,
+    arc: Real,
+    len: Real,
+    along: [Real; 2],
+    axis: Vec3,
+    height: Real,
+}
+
+/// Samples of `m` every `step` of arc and at its vertices.
+fn samples(m: &Move, step: Real, bead_height: Real) -> Vec<Sample> {
+    let road = &m.points;
+    let axis_at = |i: usize| m.axes.get(i).copied().unwrap_or(Vec3::Z);
+    let height_of = |i: usize| m.heights.get(i).copied().unwrap_or(bead_height);
     let mut out = Vec::new();
     let mut arc = 0.0;
     let mut along = [0.0; 2];
-    for w in road.windows(2) {
+    for (i, w) in road.windows(2).enumerate() {
         let (a, b) = (w[0], w[1]);
         let len = (b - a).length();
         let h = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt();
@@ -402,22 +463,66 @@ fn samples(road: &[Vec3], step: Real) -> Vec<Sample> {
             [0.0, 0.0]
         };
         let n = (len / step).ceil().max(1.0) as usize;
+        let (na, nb) = (axis_at(i), axis_at(i + 1));
         for k in 0..n {
             let t = k as Real / n as Real;
-            out.push((a + (b - a) * t, arc + len * t, len / n as Real, along));
+            out.push(Sample {
+                at: a + (b - a) * t,
+                arc: arc + len * t,
+                len: len / n as Real,
+                along,
+                axis: (na * (1.0 - t) + nb * t).try_normalize().unwrap_or(Vec3::Z),
+                height: height_of(i),
+            });
         }
         arc += len;
     }
     if let Some(&last) = road.last() {
-        out.push((last, arc, 0.0, along));
+        let i = road.len().saturating_sub(2);
+        out.push(Sample {
+            at: last,
+            arc,
+            len: 0.0,
+            along,
+            axis: axis_at(road.len() - 1),
+            height: height_of(i),
+        });
     }
     out
 }
 
 /// Checks `roads`, printed in this order (each the tip's polyline), with
-/// `head` and `bead` (see the [module docs](self)).
+/// `head` and `bead` (see the [module docs](self)): a 3-axis print with
+/// the nominal bead and no travel.
 pub fn check(
     roads: &[Vec<Vec3>],
+    head: &Head,
+    bead: Bead,
+    settings: &CheckSettings,
+) -> CheckReport {
+    let moves: Vec<Move> = roads.iter().map(|r| Move::road(r.clone())).collect();
+    check_moves(&moves, head, bead, settings)
+}
+
+/// The lowest point of the head (tip disk, cone, body) at a tip `p` with
+/// tool axis `n`, as a height: below 0 the head is in the bed.
+fn head_bottom(head: &Head, p: Vec3, n: Vec3) -> Real {
+    let sin = (1.0 - n.z * n.z).max(0.0).sqrt();
+    let top_r = head.cone_top_radius();
+    let rim = |along: Real, radius: Real| p.z + along * n.z - radius * sin;
+    rim(0.0, head.tip_radius)
+        .min(rim(head.cone_height, top_r))
+        .min(rim(head.cone_height, head.body_radius))
+}
+
+/// Checks `moves` in this order: roads lay material, travels only move
+/// the head; both are checked against what is printed and the bed. A move
+/// with tool axes tilted from +Z is checked about its own axis (cone,
+/// body, support along it; isotropic bead edges `w/2` about each printed
+/// sample, which is conservative), and its body against every printed
+/// sample within reach.
+pub fn check_moves(
+    moves: &[Move],
     head: &Head,
     bead: Bead,
     settings: &CheckSettings,
@@ -429,7 +534,13 @@ pub fn check(
         size: 2.0_f64.max(w),
         cells: FxHashMap::default(),
     };
-    let mut columns = Columns::new(roads, body_reach, 1.0_f64.max(w / 2.0));
+    let all: Vec<Vec<Vec3>> = moves.iter().map(|m| m.points.clone()).collect();
+    let mut columns = Columns::new(&all, body_reach, 1.0_f64.max(w / 2.0));
+    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for p in all.iter().flatten() {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
     let mut report = CheckReport {
         length: 0.0,
         clear_length: 0.0,
@@ -437,60 +548,117 @@ pub fn check(
         collisions: Vec::new(),
         colliding_samples: 0,
         colliding_roads: 0,
+        travel_collisions: 0,
+        max_tilt: 0.0,
     };
     let own_footprint = head.tip_radius + w;
     let tol = settings.tolerance;
-    for (r, road) in roads.iter().enumerate() {
-        let pts = samples(road, settings.step.max(1e-3));
+    let press = settings.tolerance.max(head.press_depth);
+    let tan_a = head.cone_half_angle.to_radians().tan();
+    let mut road_index = 0usize;
+    for m in moves {
+        let r = road_index;
+        let pts = samples(m, settings.step.max(1e-3), bead.height);
         let mut parts_seen = [false; 3];
         // This road's samples join the columns once it is done: the body
         // is above the cone, which its own road never reaches but by
         // descending (the cone test sees that).
-        for &(p, arc, len, along) in &pts {
-            report.length += len;
-            let own = |q: &Printed| q.road as usize == r && arc - q.arc <= own_footprint;
+        for q in &pts {
+            let (p, arc, len, n) = (q.at, q.arc, q.len, q.axis);
+            let tilted = n.z < 1.0 - 1e-12;
+            if m.extruding {
+                report.length += len;
+                report.max_tilt = report
+                    .max_tilt
+                    .max(n.z.clamp(-1.0, 1.0).acos().to_degrees());
+            }
+            let own =
+                |o: &Printed| m.extruding && o.road as usize == r && arc - o.arc <= own_footprint;
             let mut met: Option<(Option<usize>, Part)> = None;
-            if p.z < -tol {
+            if head_bottom(head, p, n) < -tol {
                 met = Some((None, Part::Bed));
             }
-            if met.is_none() {
-                cells.near(p, cone_reach, p.z + tol, p.z + head.cone_height, |q| {
-                    let dz = q.at.z - p.z;
-                    if met.is_some() || own(q) || dz <= tol || dz > head.cone_height {
+            if met.is_none() && !tilted {
+                cells.near(p, cone_reach, p.z + press, p.z + head.cone_height, |o| {
+                    let dz = o.at.z - p.z;
+                    if met.is_some() || own(o) || dz <= press || dz > head.cone_height {
                         return;
                     }
-                    let radius = head.tip_radius + dz * head.cone_half_angle.to_radians().tan();
-                    if q.distance(p, w) <= radius {
-                        met = Some((Some(q.road as usize), Part::Cone));
+                    let radius = head.tip_radius + dz * tan_a;
+                    if o.distance(p, w) <= radius {
+                        met = Some((Some(o.road as usize), Part::Cone));
+                    }
+                });
+                if met.is_none() {
+                    if let Some(k) = columns.any_above(p, body_reach, p.z + head.cone_height) {
+                        met = Some((Some(k as usize), Part::Body));
+                    }
+                }
+            } else if met.is_none() {
+                // About the tilted axis: every printed sample that can be
+                // in reach of the cone or the body.
+                let reach = body_reach;
+                let lo_z = p.z - reach;
+                cells.near(p, reach, lo_z.max(lo.z - 1.0), hi.z + 1.0, |o| {
+                    if met.is_some() || own(o) {
+                        return;
+                    }
+                    let d = o.at - p;
+                    let dz = d.dot(n);
+                    if dz <= press {
+                        return;
+                    }
+                    let rho = ((d.length_squared() - dz * dz).max(0.0)).sqrt() - w / 2.0;
+                    if dz <= head.cone_height {
+                        if rho <= head.tip_radius + dz * tan_a {
+                            met = Some((Some(o.road as usize), Part::Cone));
+                        }
+                    } else if rho <= head.body_radius {
+                        met = Some((Some(o.road as usize), Part::Body));
                     }
                 });
             }
-            if met.is_none() {
-                if let Some(k) = columns.any_above(p, body_reach, p.z + head.cone_height) {
-                    met = Some((Some(k as usize), Part::Body));
+            if m.extruding {
+                let h = q.height;
+                let gap = settings.support_gap;
+                let mut supported = if tilted {
+                    n.z > 1e-9 && p.z / n.z <= h + gap + tol
+                } else {
+                    p.z <= h + gap + tol
+                };
+                if !supported {
+                    let (lo_d, hi_d) = (h / 2.0, h + settings.support_gap);
+                    let reach = hi_d + w;
+                    cells.near(p, reach, p.z - reach, p.z, |o| {
+                        if supported || own(o) {
+                            return;
+                        }
+                        if tilted {
+                            let d = p - o.at;
+                            let dz = d.dot(n);
+                            let rho = ((d.length_squared() - dz * dz).max(0.0)).sqrt();
+                            supported = (lo_d..=hi_d).contains(&dz) && rho <= 0.75 * w;
+                        } else {
+                            supported = (p.z - hi_d..=p.z - lo_d).contains(&o.at.z)
+                                && o.distance(p, w) <= w / 4.0;
+                        }
+                    });
+                }
+                if supported {
+                    report.supported_length += len;
                 }
             }
-            let mut supported = p.z <= bead.height + tol;
-            if !supported {
-                let lo = p.z - bead.height - settings.support_gap;
-                let hi = p.z - bead.height / 2.0;
-                cells.near(p, w, lo, hi, |q| {
-                    if !supported
-                        && !own(q)
-                        && (lo..=hi).contains(&q.at.z)
-                        && q.distance(p, w) <= w / 4.0
-                    {
-                        supported = true;
-                    }
-                });
-            }
-            if supported {
-                report.supported_length += len;
-            }
             match met {
-                None => report.clear_length += len,
+                None => {
+                    if m.extruding {
+                        report.clear_length += len;
+                    }
+                }
                 Some((with_road, part)) => {
                     report.colliding_samples += 1;
+                    if !m.extruding {
+                        report.travel_collisions += 1;
+                    }
                     let k = part as usize;
                     if !parts_seen[k] {
                         parts_seen[k] = true;
@@ -499,22 +667,32 @@ pub fn check(
                             at: p.to_array(),
                             with_road,
                             part,
+                            travel: !m.extruding,
                         });
                     }
                 }
             }
-            cells.insert(Printed {
-                at: p,
-                road: r as u32,
-                arc,
-                along,
-            });
+            if m.extruding {
+                let horizontal = (q.along[0] != 0.0 || q.along[1] != 0.0) as u8 as Real;
+                cells.insert(Printed {
+                    at: p,
+                    road: r as u32,
+                    arc,
+                    along: q.along,
+                    half: 0.5 * q.len * horizontal,
+                });
+            }
         }
-        for &(p, ..) in &pts {
-            columns.insert(p, r as u32);
+        if m.extruding {
+            for q in &pts {
+                columns.insert(q.at, r as u32);
+            }
         }
         if parts_seen.iter().any(|&s| s) {
             report.colliding_roads += 1;
+        }
+        if m.extruding {
+            road_index += 1;
         }
     }
     report
@@ -624,6 +802,63 @@ mod tests {
         // Below the bed.
         let r = run(&[line([0.0, 0.0, -0.2], [1.0, 0.0, -0.2])]);
         assert_eq!(r.collisions[0].part, Part::Bed);
+    }
+
+    /// A road beside a printed one at the same height, 1.2 mm away: with
+    /// the tool along +Z nothing is met; tilted 60° towards it, the
+    /// neighbour is 1.2·sin 60° = 1.04 mm up the axis and 0.6 mm from it
+    /// (its edge 0.25 mm), inside the cone's 0.5 + 1.04·tan 40° = 1.37 mm;
+    /// tilted away it is below the tip. A travel under the printed road's
+    /// top meets it too, and is not counted as road.
+    #[test]
+    fn a_tilted_head_and_a_travel_are_checked_about_their_own_axis() {
+        // High above the bed, so that the tilted body stays clear of it.
+        let printed = Move::road(line([0.0, 0.0, 30.0], [10.0, 0.0, 30.0]));
+        let beside = |axis: Vec3| Move {
+            points: line([0.0, 1.2, 30.0], [10.0, 1.2, 30.0]),
+            axes: vec![axis; 2],
+            heights: Vec::new(),
+            extruding: true,
+        };
+        let t = 60f64.to_radians();
+        let run = |m: Move| {
+            check_moves(
+                &[printed.clone(), m],
+                &Head::default(),
+                BEAD,
+                &CheckSettings::default(),
+            )
+        };
+        assert!(run(beside(Vec3::Z)).collisions.is_empty());
+        let towards = run(beside(Vec3::new(0.0, -t.sin(), t.cos())));
+        assert_eq!(
+            towards.collisions.first().map(|c| c.part),
+            Some(Part::Cone),
+            "{towards:?}"
+        );
+        assert!((towards.max_tilt - 60.0).abs() < 1e-9);
+        let away = run(beside(Vec3::new(0.0, t.sin(), t.cos())));
+        assert!(
+            away.collisions.iter().all(|c| c.part != Part::Cone),
+            "{away:?}"
+        );
+        let travel = Move {
+            points: line([5.0, -3.0, 29.8], [5.0, 3.0, 29.8]),
+            ..Move::default()
+        };
+        let r = check_moves(
+            &[printed, travel],
+            &Head::default(),
+            BEAD,
+            &CheckSettings::default(),
+        );
+        assert!(r.travel_collisions > 0, "{r:?}");
+        assert!(r.collisions[0].travel);
+        assert!(
+            (r.length - 10.0).abs() < 1e-9,
+            "travel is not road: {}",
+            r.length
+        );
     }
 
     #[test]

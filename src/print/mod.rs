@@ -1,10 +1,13 @@
 //! From paths to a printer: the print [`order`] of a planar plan, the
 //! [`printer`] profiles, the [`gcode`] emitter and reader, and the
 //! Marlin/RepRap [`host`] protocol as pure state; [`check`], an
-//! independent checker of where the head meets printed material.
+//! independent checker of where the head meets printed material;
+//! [`kinematics`], the rotary axes of a 5-axis machine (tip and tool axis
+//! to machine pose and back).
 
 pub mod check;
 pub mod gcode;
 pub mod host;
+pub mod kinematics;
 pub mod order;
 pub mod printer;

@@ -14,7 +14,7 @@ use thiserror::Error;
 pub const DEFAULT_PRINTER: &str = "generic-175-08";
 
 /// Built-in profiles: name and TOML text.
-pub const BUILTIN_PRINTERS: [(&str, &str); 3] = [
+pub const BUILTIN_PRINTERS: [(&str, &str); 4] = [
     (
         "generic-175-04",
         include_str!("../../config/printers/generic-175-04.toml"),
@@ -26,6 +26,10 @@ pub const BUILTIN_PRINTERS: [(&str, &str); 3] = [
     (
         "generic-175-12",
         include_str!("../../config/printers/generic-175-12.toml"),
+    ),
+    (
+        "generic-5axis-ac",
+        include_str!("../../config/printers/generic-5axis-ac.toml"),
     ),
 ];
 
@@ -65,6 +69,10 @@ pub struct PrinterProfile {
     /// end's shape when missing.
     #[serde(default)]
     pub head: crate::print::check::Head,
+    /// The `[kinematics]` table: the rotary axes of a multi-axis machine
+    /// ([`crate::print::kinematics`]); absent for a 3-axis printer.
+    #[serde(default)]
+    pub kinematics: Option<crate::print::kinematics::Kinematics>,
 }
 
 /// Machine geometry and limits.
@@ -342,6 +350,15 @@ impl PrinterProfile {
                 ProfileError::OutOfRange { key, value, range }
             }
         })?;
+        if let Some(k) = &self.kinematics {
+            k.validate().map_err(|e| match e {
+                crate::print::kinematics::KinematicsError::Range { key, range, value } => {
+                    ProfileError::OutOfRange { key, value, range }
+                }
+                // validate() reports ranges only.
+                other => ProfileError::Parse(other.to_string()),
+            })?;
+        }
         let m = &self.machine;
         let s = &self.speed;
         let r = &self.retraction;
@@ -487,6 +504,56 @@ mod tests {
             matches!(&e, ProfileError::Placeholder { name, .. } if name == "homing"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_5axis_profile_has_kinematics_and_3axis_ones_none() {
+        use crate::print::kinematics::Kinematics;
+        let p = PrinterProfile::builtin("generic-5axis-ac").unwrap();
+        assert_eq!(
+            p.kinematics,
+            Some(Kinematics::TableTableAc {
+                pivot: [110.0, 110.0, 0.0],
+                a_min: -90.0,
+                a_max: 90.0,
+                c_min: -36000.0,
+                c_max: 36000.0,
+            })
+        );
+        assert_eq!(p.head.cone_height, 25.0);
+        assert_eq!(p.machine.nozzle_diameter, 0.4);
+        for name in ["generic-175-04", "generic-175-08", "generic-175-12"] {
+            assert_eq!(PrinterProfile::builtin(name).unwrap().kinematics, None);
+        }
+        let text = BUILTIN_PRINTERS
+            .iter()
+            .find(|(n, _)| *n == "generic-5axis-ac")
+            .unwrap()
+            .1;
+        let bad = text.replace("a_max = 90.0", "a_max = 190.0");
+        assert_ne!(bad, text);
+        let e = PrinterProfile::from_toml(&bad).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ProfileError::OutOfRange {
+                    key: "kinematics.a_max",
+                    value: 190.0,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let typo = text.replace("c_min =", "cmin =");
+        assert!(matches!(
+            PrinterProfile::from_toml(&typo),
+            Err(ProfileError::Parse(_))
+        ));
+        let other = text.replace("\"table-table-ac\"", "\"table-table-bc\"");
+        assert!(matches!(
+            PrinterProfile::from_toml(&other),
+            Err(ProfileError::Parse(_))
+        ));
     }
 
     #[test]
