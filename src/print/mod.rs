@@ -3,11 +3,16 @@
 //! Marlin/RepRap [`host`] protocol as pure state; [`check`], an
 //! independent checker of where the head meets printed material;
 //! [`kinematics`], the rotary axes of a 5-axis machine (tip and tool axis
-//! to machine pose and back).
+//! to machine pose and back); [`sequence`], the print order of a
+//! volumetric plan (a precedence graph and a tour through it); [`replay`],
+//! G-code text through the kinematics into the checker's moves.
 
 pub mod check;
 pub mod gcode;
 pub mod host;
 pub mod kinematics;
+pub mod nonplanar;
 pub mod order;
 pub mod printer;
+pub mod replay;
+pub mod sequence;

@@ -1,0 +1,850 @@
+//! G-code for volumetric plans: non-planar roads on a 3-axis printer, and
+//! the same with a tool axis per point on a 5-axis machine (the printer
+//! profile's `[kinematics]`), plus a neutral per-point toolpath
+//! (`x y z i j k width height`) that robot toolchains read.
+//!
+//! The plan is placed as the planar emitter places it (centred on the bed,
+//! its lowest point a thinnest bead above it, a full one on 5-axis), ordered by [`sequence`] (supported
+//! and collision-free pieces, the rest refused and reported), and written:
+//!
+//! * **Roads**: one `G1` per half-gap between samples, so that every
+//!   sample's bead height holds on both sides of it: `E` is the bead's
+//!   cross-section (a rectangle of the bead height with semicircular
+//!   sides, as in the planar emitter) times the length, over the
+//!   filament's section. The feed is the profile's printing feed, lowered
+//!   so that the thickest bead stays within `max_volumetric_flow`.
+//! * **Travels** (3-axis): retract, lift straight up to clear everything
+//!   printed near the way (the highest top within the cone's reach of the
+//!   travel's rectangle, or the highest top anywhere less the cone's
+//!   height, whichever is higher, plus the Z-hop), move across, go
+//!   straight down to the next piece and unretract. Straight up from a
+//!   piece's end and straight down onto a piece's start meet nothing the
+//!   order allowed (see [`sequence`]).
+//! * **5-axis**: every point's pose from [`Kinematics::inverse`]
+//!   (continuous with the previous one); `G1 X Y Z A|B C E F` in machine
+//!   coordinates. A travel lifts along the tool axis to `safe_z` (machine
+//!   Z above the part's bounding sphere about the pivot), turns the rotary
+//!   axes there, and comes down along the next tool axis.
+//!
+//! The time estimate is acceleration-free (the tip's path length over its
+//! feed; the rotary axes are taken as no slower), a lower bound like the
+//! planar one.
+
+use crate::print::check::Move;
+use crate::print::kinematics::{Kinematics, KinematicsError, Pose};
+use crate::print::printer::PrinterProfile;
+use crate::print::sequence::{
+    sequence, Refused, Sequence, SequenceError, SequenceSettings, ToolAxis,
+};
+use crate::{DepositionPath, Real, Vec3};
+use std::fmt::Write as _;
+use thiserror::Error;
+
+/// Default largest tilt of the tool from +Z on a 5-axis machine (degrees).
+pub const DEFAULT_MAX_TILT: Real = 45.0;
+
+/// Inputs of [`emit`] besides the paths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NonPlanarOptions<'a> {
+    /// The printer (with `[kinematics]` for 5-axis output).
+    pub printer: &'a PrinterProfile,
+    /// Bead width (mm): the plan's `d_sep`.
+    pub road_width: Real,
+    /// Nominal bead height (mm): the plan's layer pitch.
+    pub layer_height: Real,
+    /// Largest tilt of the tool from +Z (degrees; 5-axis only).
+    pub max_tilt: Real,
+    /// Sample spacing along roads (mm).
+    pub step: Real,
+}
+
+impl<'a> NonPlanarOptions<'a> {
+    /// Beads `road_width × layer_height` on `printer`, tilting at most
+    /// [`DEFAULT_MAX_TILT`], samples every 0.5 mm.
+    pub fn new(printer: &'a PrinterProfile, road_width: Real, layer_height: Real) -> Self {
+        Self {
+            printer,
+            road_width,
+            layer_height,
+            max_tilt: DEFAULT_MAX_TILT,
+            step: 0.5,
+        }
+    }
+}
+
+/// Why [`emit`] wrote nothing.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum NonPlanarError {
+    /// The road does not suit the printer.
+    #[error(transparent)]
+    Road(#[from] crate::print::printer::RoadError),
+    /// The order could not be made.
+    #[error(transparent)]
+    Sequence(#[from] SequenceError),
+    /// A pose the machine cannot reach.
+    #[error("piece {piece} point {point}: {source}")]
+    Kinematics {
+        /// Piece index in print order.
+        piece: usize,
+        /// Point index in the piece.
+        point: usize,
+        /// What the kinematics said.
+        #[source]
+        source: KinematicsError,
+    },
+    /// The part does not fit the printer.
+    #[error(
+        "the part needs {needed:.1} mm along {axis} but printer {printer} has {available:.1} mm"
+    )]
+    OutsideBuildVolume {
+        /// The printer's name.
+        printer: String,
+        /// X, Y or Z.
+        axis: char,
+        /// What the part needs (mm).
+        needed: Real,
+        /// What the printer has (mm).
+        available: Real,
+    },
+    /// Nothing could be printed.
+    #[error("no road of the plan can be printed on this machine ({refused:.1} mm refused: nothing under it)")]
+    Nothing {
+        /// Road length refused (mm).
+        refused: Real,
+    },
+}
+
+/// The figures of a non-planar print.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct NonPlanarReport {
+    /// `"3-axis"` or `"5-axis A/C"`, `"5-axis B/C"`.
+    pub machine: String,
+    /// Roads of the plan.
+    pub roads: usize,
+    /// Pieces printed (road starts).
+    pub pieces: usize,
+    /// Plan road length (mm).
+    pub length: Real,
+    /// Road printed (mm).
+    pub printed_length: Real,
+    /// Road refused (mm).
+    pub refused_length: Real,
+    /// The refused stretches (road, place, length, why), at most 100.
+    pub refused: Vec<Refused>,
+    /// Refused stretches in all.
+    pub refused_stretches: usize,
+    /// Road starts per metre printed.
+    pub starts_per_metre: Real,
+    /// Travel length (mm).
+    pub travel_length: Real,
+    /// Filament (mm).
+    pub filament: Real,
+    /// Acceleration-free time estimate (s).
+    pub print_time: Real,
+    /// Largest tool tilt from +Z (degrees).
+    pub max_tilt: Real,
+    /// Largest rotary change between two consecutive poses of a road
+    /// (degrees; 5-axis).
+    pub max_rotary_step: Real,
+    /// Samples set to +Z to break a cycle of tilted heads.
+    pub untilted: usize,
+    /// The height band the head's body allows (mm).
+    pub band: Real,
+    /// Thinnest and thickest bead written (mm).
+    pub bead_heights: [Real; 2],
+    /// Placement: machine (part) = plan + offset (mm).
+    pub offset: [Real; 3],
+}
+
+/// What [`emit`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NonPlanarEmitted {
+    /// The G-code.
+    pub gcode: String,
+    /// The neutral per-point toolpath (`x y z i j k width height`).
+    pub toolpath: String,
+    /// The figures.
+    pub report: NonPlanarReport,
+    /// Roads and travels in part coordinates, in order (what the G-code
+    /// does), for the checker.
+    pub moves: Vec<Move>,
+}
+
+/// The bead's cross-section (mm²) for width `w` and height `h`: a
+/// rectangle with semicircular sides (the planar emitter's model).
+pub fn bead_area(w: Real, h: Real) -> Real {
+    h * (w - h * (1.0 - std::f64::consts::FRAC_PI_4))
+}
+
+/// The bead height of cross-section `area` at width `w` (the inverse of
+/// [`bead_area`]; `None` when no height gives it).
+pub fn bead_height(w: Real, area: Real) -> Option<Real> {
+    let k = 1.0 - std::f64::consts::FRAC_PI_4;
+    // k h² − w h + area = 0, the smaller root.
+    let disc = w * w - 4.0 * k * area;
+    (disc >= 0.0 && area >= 0.0).then(|| (w - disc.sqrt()) / (2.0 * k))
+}
+
+/// Orders, places and writes `paths` (see the module docs). Never panics.
+pub fn emit(
+    paths: &[DepositionPath],
+    opts: &NonPlanarOptions<'_>,
+) -> Result<NonPlanarEmitted, NonPlanarError> {
+    let p = opts.printer;
+    let m = &p.machine;
+    let (w, h) = (opts.road_width, opts.layer_height);
+    p.check_road(w, h)?;
+    let kin = p.kinematics;
+    let axis = match kin {
+        None => ToolAxis::Vertical,
+        Some(_) => ToolAxis::Normal {
+            max_tilt: opts.max_tilt,
+        },
+    };
+    // Placement: centred on the bed, the lowest point a thinnest bead
+    // above it, so the most low roads reach the bed.
+    let (mut lo, mut hi) = (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY));
+    for q in paths.iter().flatten() {
+        if q.is_finite() {
+            lo = lo.min(*q);
+            hi = hi.max(*q);
+        }
+    }
+    if lo.x > hi.x {
+        return Err(NonPlanarError::Nothing { refused: 0.0 });
+    }
+    let centre = (lo + hi) * 0.5;
+    let (cx, cy) = match kin {
+        Some(Kinematics::TableTableAc { pivot, .. }) => (pivot[0], pivot[1]),
+        _ => (m.bed_x / 2.0, m.bed_y / 2.0),
+    };
+    let mut settings = SequenceSettings::new(w, h, m.nozzle_diameter, axis);
+    settings.step = opts.step;
+    // A tilted tool's flat dips `r_tip·sin τ` below the tip: on a 5-axis
+    // machine the first bead is a full one, which clears the bed at tilts
+    // up to asin(h / r_tip).
+    let first = if kin.is_some() {
+        h
+    } else {
+        settings.min_height
+    };
+    let offset = Vec3::new(cx - centre.x, cy - centre.y, first - lo.z);
+    for (axis, needed, available) in [
+        ('X', hi.x - lo.x + w, m.bed_x),
+        ('Y', hi.y - lo.y + w, m.bed_y),
+        ('Z', hi.z - lo.z + h + p.retraction.z_hop, m.max_z),
+    ] {
+        if needed > available {
+            return Err(NonPlanarError::OutsideBuildVolume {
+                printer: p.name.clone(),
+                axis,
+                needed,
+                available,
+            });
+        }
+    }
+    let placed: Vec<Vec<Vec3>> = paths
+        .iter()
+        .map(|r| r.iter().map(|&q| q + offset).collect())
+        .collect();
+    let seq = sequence(&placed, &p.head, &settings)?;
+    if seq.pieces.is_empty() {
+        return Err(NonPlanarError::Nothing {
+            refused: seq.refused_length,
+        });
+    }
+    let mut writer = Writer::new(opts, &seq);
+    writer.write(&seq)?;
+    Ok(writer.finish(&seq, offset))
+}
+
+/// The running state of the writer.
+struct Writer<'a, 'b> {
+    o: &'b NonPlanarOptions<'a>,
+    out: String,
+    toolpath: String,
+    moves: Vec<Move>,
+    e: Real,
+    retracted: bool,
+    pos: Option<(Vec3, Vec3)>,
+    pose: Option<Pose>,
+    time: Real,
+    filament: Real,
+    travel: Real,
+    max_step: Real,
+    heights: [Real; 2],
+    print_feed: Real,
+    tops: Tops,
+    safe_z: Real,
+}
+
+/// The highest printed top per 1 mm column, for the travels' lift.
+struct Tops {
+    origin: [Real; 2],
+    dims: [usize; 2],
+    top: Vec<Real>,
+    max: Real,
+}
+
+impl Tops {
+    fn new(seq: &Sequence, margin: Real) -> Self {
+        let (mut lo, mut hi) = ([Real::INFINITY; 2], [Real::NEG_INFINITY; 2]);
+        for q in seq.pieces.iter().flat_map(|p| &p.points) {
+            lo = [lo[0].min(q.x), lo[1].min(q.y)];
+            hi = [hi[0].max(q.x), hi[1].max(q.y)];
+        }
+        let origin = [lo[0] - margin, lo[1] - margin];
+        let dims = [
+            ((hi[0] - lo[0] + 2.0 * margin).ceil() as usize + 1).min(1 << 12),
+            ((hi[1] - lo[1] + 2.0 * margin).ceil() as usize + 1).min(1 << 12),
+        ];
+        Self {
+            origin,
+            dims,
+            top: vec![Real::NEG_INFINITY; dims[0] * dims[1]],
+            max: Real::NEG_INFINITY,
+        }
+    }
+    fn index(&self, x: Real, y: Real) -> [usize; 2] {
+        let c = |v: Real, o: Real, n: usize| ((v - o).floor().max(0.0) as usize).min(n - 1);
+        [
+            c(x, self.origin[0], self.dims[0]),
+            c(y, self.origin[1], self.dims[1]),
+        ]
+    }
+    fn insert(&mut self, q: Vec3) {
+        let [i, j] = self.index(q.x, q.y);
+        let t = &mut self.top[j * self.dims[0] + i];
+        *t = t.max(q.z);
+        self.max = self.max.max(q.z);
+    }
+    /// The highest top in the rectangle around `a` and `b` grown by `r`.
+    fn highest(&self, a: Vec3, b: Vec3, r: Real) -> Real {
+        let [i0, j0] = self.index(a.x.min(b.x) - r, a.y.min(b.y) - r);
+        let [i1, j1] = self.index(a.x.max(b.x) + r, a.y.max(b.y) + r);
+        let mut best = Real::NEG_INFINITY;
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                best = best.max(self.top[j * self.dims[0] + i]);
+            }
+        }
+        best
+    }
+}
+
+fn fmt_e(e: Real) -> String {
+    format!("{e:.5}")
+}
+
+impl<'a, 'b> Writer<'a, 'b> {
+    fn new(o: &'b NonPlanarOptions<'a>, seq: &Sequence) -> Self {
+        let p = o.printer;
+        let hmax = seq
+            .pieces
+            .iter()
+            .flat_map(|q| q.heights.iter().copied())
+            .fold(o.layer_height, Real::max);
+        let flow_feed = p.speed.max_volumetric_flow / bead_area(o.road_width, hmax);
+        let print_feed = p.speed.print.min(flow_feed);
+        let reach = p.head.cone_top_radius() + o.road_width;
+        // 5-axis: machine Z above the part's bounding sphere about the
+        // pivot, with the head's tip clear by the Z-hop.
+        let safe_z = match p.kinematics {
+            Some(Kinematics::TableTableAc { pivot, .. }) => {
+                let c = Vec3::from(pivot);
+                let r = seq
+                    .pieces
+                    .iter()
+                    .flat_map(|q| &q.points)
+                    .map(|q| (*q - c).length())
+                    .fold(0.0, Real::max);
+                c.z + r + p.retraction.z_hop.max(1.0)
+            }
+            _ => 0.0,
+        };
+        Self {
+            o,
+            out: String::new(),
+            toolpath: String::new(),
+            moves: Vec::new(),
+            e: 0.0,
+            retracted: false,
+            pos: None,
+            pose: None,
+            time: 0.0,
+            filament: 0.0,
+            travel: 0.0,
+            max_step: 0.0,
+            heights: [Real::INFINITY, 0.0],
+            print_feed,
+            tops: Tops::new(seq, reach + 1.0),
+            safe_z,
+        }
+    }
+
+    fn e_word(&mut self, de: Real) -> String {
+        if self.o.printer.extrusion.absolute_e {
+            self.e += de;
+            fmt_e(self.e)
+        } else {
+            fmt_e(de)
+        }
+    }
+
+    fn retract(&mut self) {
+        let r = &self.o.printer.retraction;
+        if self.retracted || r.length <= 0.0 || self.pos.is_none() {
+            return;
+        }
+        let e = self.e_word(-r.length);
+        let _ = writeln!(self.out, "G1 E{e} F{:.0} ; retract", r.speed * 60.0);
+        self.time += r.length / r.speed;
+        self.retracted = true;
+    }
+
+    fn unretract(&mut self) {
+        let r = &self.o.printer.retraction;
+        if !self.retracted {
+            return;
+        }
+        let e = self.e_word(r.length);
+        let _ = writeln!(self.out, "G1 E{e} F{:.0} ; unretract", r.speed * 60.0);
+        self.time += r.length / r.speed;
+        self.retracted = false;
+    }
+
+    /// A move of the tip to `q` with axis `n` (part coordinates), with
+    /// `e` extruded, at `feed` (mm/s).
+    fn go(
+        &mut self,
+        g: u8,
+        q: Vec3,
+        n: Vec3,
+        de: Option<Real>,
+        feed: Real,
+        (piece, point): (usize, usize),
+    ) -> Result<(), NonPlanarError> {
+        let len = self.pos.map_or(0.0, |(a, _)| (q - a).length());
+        let f = feed * 60.0;
+        match self.o.printer.kinematics {
+            None => {
+                let _ = write!(self.out, "G{g} X{:.3} Y{:.3} Z{:.3}", q.x, q.y, q.z);
+            }
+            Some(k) => {
+                let pose = k.inverse(q, n, self.pose.as_ref()).map_err(|source| {
+                    NonPlanarError::Kinematics {
+                        piece,
+                        point,
+                        source,
+                    }
+                })?;
+                if let (Some(prev), true) = (self.pose.as_ref(), de.is_some()) {
+                    self.max_step = self
+                        .max_step
+                        .max(crate::print::kinematics::rotary_jump(prev, &pose));
+                }
+                let [a, c] = k.rotary_names();
+                let _ = write!(
+                    self.out,
+                    "G{g} X{:.3} Y{:.3} Z{:.3} {a}{:.3} {c}{:.3}",
+                    pose.x, pose.y, pose.z, pose.tilt, pose.turn
+                );
+                self.pose = Some(pose);
+            }
+        }
+        if let Some(de) = de {
+            let e = self.e_word(de);
+            let _ = write!(self.out, " E{e}");
+            self.filament += de;
+        }
+        let _ = writeln!(self.out, " F{f:.0}");
+        self.time += len / feed;
+        self.pos = Some((q, n));
+        Ok(())
+    }
+
+    fn header(&mut self, seq: &Sequence) {
+        let p = self.o.printer;
+        let t = &p.temperature;
+        let machine = machine_name(p.kinematics);
+        let _ = writeln!(
+            self.out,
+            "; generated by vdpg {} (non-planar, {machine})",
+            env!("CARGO_PKG_VERSION")
+        );
+        let _ = writeln!(self.out, "; printer: {}", p.name);
+        let _ = writeln!(
+            self.out,
+            "; road width {:.4} mm, nominal bead height {:.4} mm, {} pieces of {} roads",
+            self.o.road_width,
+            self.o.layer_height,
+            seq.pieces.len(),
+            seq.roads
+        );
+        let _ = writeln!(
+            self.out,
+            "; road printed {:.1} mm of {:.1} mm; refused {:.1} mm (nothing under it)",
+            seq.printed_length, seq.length, seq.refused_length
+        );
+        if t.bed > 0 {
+            let _ = writeln!(self.out, "M140 S{} ; bed", t.bed);
+        }
+        let _ = writeln!(self.out, "M104 S{} ; nozzle", t.nozzle);
+        if t.bed > 0 {
+            let _ = writeln!(self.out, "M190 S{} ; wait for the bed", t.bed);
+        }
+        let _ = writeln!(self.out, "M109 S{} ; wait for the nozzle", t.nozzle);
+        let start = p
+            .fill(&p.gcode.start)
+            .unwrap_or_else(|_| p.gcode.start.clone());
+        self.out.push_str(start.trim_matches('\n'));
+        self.out.push('\n');
+        self.out.push_str("G21 ; millimetres\nG90 ; absolute XYZ\n");
+        self.out.push_str(if p.extrusion.absolute_e {
+            "M82 ; absolute E\n"
+        } else {
+            "M83 ; relative E\n"
+        });
+        self.out.push_str("G92 E0\n");
+        if t.fan_percent > 0 {
+            let _ = writeln!(
+                self.out,
+                "M106 S{:.0}",
+                255.0 * t.fan_percent as Real / 100.0
+            );
+        }
+        let _ = writeln!(
+            self.toolpath,
+            "# vdpg toolpath 1: x y z i j k width height (mm; i j k the unit tool axis from the tip into the nozzle), part coordinates as placed on the bed"
+        );
+        let _ = writeln!(self.toolpath, "# printer: {}; {machine}", p.name);
+    }
+
+    fn write(&mut self, seq: &Sequence) -> Result<(), NonPlanarError> {
+        self.header(seq);
+        let p = self.o.printer;
+        let travel_f = p.speed.travel;
+        let z_f = p.speed.z;
+        let w = self.o.road_width;
+        let fil_area = std::f64::consts::FRAC_PI_4 * p.machine.filament_diameter.powi(2);
+        let reach = p.head.cone_top_radius() + w;
+        for (k, piece) in seq.pieces.iter().enumerate() {
+            let (start, n0) = (piece.points[0], piece.axes[0]);
+            // The travel.
+            let mut travel = Move::default();
+            if let Some((from, nf)) = self.pos {
+                self.retract();
+                travel.points.push(from);
+                travel.axes.push(nf);
+                match p.kinematics {
+                    None => {
+                        let lift = self
+                            .tops
+                            .highest(from, start, reach)
+                            .max(self.tops.max - p.head.cone_height)
+                            .max(from.z)
+                            .max(start.z)
+                            + p.retraction.z_hop.max(0.2);
+                        let up = Vec3::new(from.x, from.y, lift);
+                        let over = Vec3::new(start.x, start.y, lift);
+                        self.go(0, up, Vec3::Z, None, z_f, (k, 0))?;
+                        self.go(0, over, Vec3::Z, None, travel_f, (k, 0))?;
+                        self.go(0, start, Vec3::Z, None, z_f, (k, 0))?;
+                        travel.points.extend([up, over, start]);
+                        travel.axes.extend([Vec3::Z; 3]);
+                    }
+                    Some(kin) => {
+                        // Lift along the tool to safe machine Z, turn
+                        // there, come down along the next axis.
+                        let prev = self.pose.expect("a pose after the first piece");
+                        let up_pose = Pose {
+                            z: self.safe_z.max(prev.z),
+                            ..prev
+                        };
+                        let (up, _) = kin.forward(&up_pose);
+                        let target = kin.inverse(start, n0, Some(&prev)).map_err(|source| {
+                            NonPlanarError::Kinematics {
+                                piece: k,
+                                point: 0,
+                                source,
+                            }
+                        })?;
+                        let down_pose = Pose {
+                            z: up_pose.z.max(target.z),
+                            ..target
+                        };
+                        let (above, _) = kin.forward(&down_pose);
+                        let [a, c] = kin.rotary_names();
+                        let _ = writeln!(self.out, "G0 Z{:.3} F{:.0}", up_pose.z, z_f * 60.0);
+                        let _ = writeln!(
+                            self.out,
+                            "G0 X{:.3} Y{:.3} {a}{:.3} {c}{:.3} F{:.0}",
+                            down_pose.x,
+                            down_pose.y,
+                            down_pose.tilt,
+                            down_pose.turn,
+                            travel_f * 60.0
+                        );
+                        // The turn at safe height, in part coordinates.
+                        let steps = 16;
+                        for s in 0..=steps {
+                            let t = s as Real / steps as Real;
+                            let q = Pose {
+                                x: up_pose.x + (down_pose.x - up_pose.x) * t,
+                                y: up_pose.y + (down_pose.y - up_pose.y) * t,
+                                z: up_pose.z,
+                                tilt: up_pose.tilt + (down_pose.tilt - up_pose.tilt) * t,
+                                turn: up_pose.turn + (down_pose.turn - up_pose.turn) * t,
+                            };
+                            let (tip, ax) = kin.forward(&q);
+                            travel.points.push(tip);
+                            travel.axes.push(ax);
+                        }
+                        self.time += ((up - from).length() + (start - above).length()) / z_f
+                            + (Vec3::new(down_pose.x, down_pose.y, 0.0)
+                                - Vec3::new(up_pose.x, up_pose.y, 0.0))
+                            .length()
+                                / travel_f;
+                        self.pose = Some(down_pose);
+                        self.pos = Some((above, n0));
+                        self.go(0, start, n0, None, z_f, (k, 0))?;
+                        travel.points.push(start);
+                        travel.axes.push(n0);
+                    }
+                }
+                self.travel += travel
+                    .points
+                    .windows(2)
+                    .map(|w| (w[1] - w[0]).length())
+                    .sum::<Real>();
+                travel.extruding = false;
+                self.moves.push(travel);
+                self.unretract();
+            } else {
+                // The first piece: straight down onto it from above.
+                match p.kinematics {
+                    None => {
+                        let _ = writeln!(
+                            self.out,
+                            "G0 X{:.3} Y{:.3} Z{:.3} F{:.0}",
+                            start.x,
+                            start.y,
+                            start.z + p.retraction.z_hop.max(0.2),
+                            travel_f * 60.0
+                        );
+                        self.pos = Some((start + Vec3::Z * p.retraction.z_hop.max(0.2), Vec3::Z));
+                    }
+                    Some(kin) => {
+                        let pose = kin.inverse(start, n0, None).map_err(|source| {
+                            NonPlanarError::Kinematics {
+                                piece: k,
+                                point: 0,
+                                source,
+                            }
+                        })?;
+                        let above = Pose {
+                            z: self.safe_z.max(pose.z),
+                            ..pose
+                        };
+                        let [a, c] = kin.rotary_names();
+                        let _ = writeln!(
+                            self.out,
+                            "G0 X{:.3} Y{:.3} Z{:.3} {a}{:.3} {c}{:.3} F{:.0}",
+                            above.x,
+                            above.y,
+                            above.z,
+                            above.tilt,
+                            above.turn,
+                            travel_f * 60.0
+                        );
+                        self.pose = Some(above);
+                        self.pos = Some((kin.forward(&above).0, n0));
+                    }
+                }
+                self.go(0, start, n0, None, z_f, (k, 0))?;
+            }
+            // The road: half-gaps, each with its sample's bead height.
+            let _ = writeln!(self.out, ";vdpg:piece {k} road {}", piece.road);
+            let _ = writeln!(self.toolpath, "# piece {k} road {}", piece.road);
+            let mut road = Move {
+                points: vec![start],
+                axes: vec![n0],
+                heights: Vec::new(),
+                extruding: true,
+            };
+            let line = |t: &mut String, q: Vec3, n: Vec3, h: Real| {
+                let _ = writeln!(
+                    t,
+                    "{:.4} {:.4} {:.4} {:.6} {:.6} {:.6} {:.4} {:.4}",
+                    q.x, q.y, q.z, n.x, n.y, n.z, w, h
+                );
+            };
+            line(&mut self.toolpath, start, n0, piece.heights[0]);
+            let feed = self.print_feed;
+            for i in 1..piece.points.len() {
+                let (a, b) = (piece.points[i - 1], piece.points[i]);
+                let (na, nb) = (piece.axes[i - 1], piece.axes[i]);
+                let (ha, hb) = (piece.heights[i - 1], piece.heights[i]);
+                let mid = (a + b) * 0.5;
+                let nm = (na + nb).try_normalize().unwrap_or(na);
+                for (q, n, hh) in [(mid, nm, ha), (b, nb, hb)] {
+                    let from = road.points.last().copied().unwrap_or(q);
+                    let len = (q - from).length();
+                    if len < 1e-9 {
+                        continue;
+                    }
+                    let de = bead_area(w, hh) * len / fil_area * p.extrusion.multiplier;
+                    self.go(1, q, n, Some(de), feed, (k, i))?;
+                    road.points.push(q);
+                    road.axes.push(n);
+                    road.heights.push(hh);
+                    self.heights = [self.heights[0].min(hh), self.heights[1].max(hh)];
+                }
+                line(&mut self.toolpath, b, nb, hb);
+            }
+            for &q in &road.points {
+                self.tops.insert(q);
+            }
+            self.moves.push(road);
+        }
+        self.retract();
+        let t = &p.temperature;
+        self.out.push_str("M107 ; fan off\nM104 S0 ; nozzle off\n");
+        if t.bed > 0 {
+            self.out.push_str("M140 S0 ; bed off\n");
+        }
+        let end = p.fill(&p.gcode.end).unwrap_or_else(|_| p.gcode.end.clone());
+        self.out.push_str(end.trim_matches('\n'));
+        self.out.push('\n');
+        Ok(())
+    }
+
+    fn finish(self, seq: &Sequence, offset: Vec3) -> NonPlanarEmitted {
+        let printed_m = seq.printed_length / 1000.0;
+        let report = NonPlanarReport {
+            machine: machine_name(self.o.printer.kinematics),
+            roads: seq.roads,
+            pieces: seq.pieces.len(),
+            length: seq.length,
+            printed_length: seq.printed_length,
+            refused_length: seq.refused_length,
+            refused: seq.refused.iter().take(100).cloned().collect(),
+            refused_stretches: seq.refused.len(),
+            starts_per_metre: if printed_m > 0.0 {
+                seq.pieces.len() as Real / printed_m
+            } else {
+                0.0
+            },
+            travel_length: self.travel,
+            filament: self.filament,
+            print_time: self.time,
+            max_tilt: seq
+                .pieces
+                .iter()
+                .flat_map(|p| &p.axes)
+                .map(|n| n.z.clamp(-1.0, 1.0).acos().to_degrees())
+                .fold(0.0, Real::max),
+            max_rotary_step: self.max_step,
+            untilted: seq.untilted,
+            band: seq.band,
+            bead_heights: if self.heights[0].is_finite() {
+                self.heights
+            } else {
+                [0.0, 0.0]
+            },
+            offset: offset.to_array(),
+        };
+        NonPlanarEmitted {
+            gcode: self.out,
+            toolpath: self.toolpath,
+            report,
+            moves: self.moves,
+        }
+    }
+}
+
+fn machine_name(k: Option<Kinematics>) -> String {
+    match k {
+        None => "3-axis".to_owned(),
+        Some(k) => {
+            let [a, c] = k.rotary_names();
+            format!("5-axis {a}/{c}")
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bead_height_inverts_bead_area() {
+        for h in [0.1, 0.2, 0.35, 0.4] {
+            let a = bead_area(0.4, h);
+            assert!((bead_height(0.4, a).unwrap() - h).abs() < 1e-12);
+        }
+        assert!(bead_height(0.4, 10.0).is_none());
+    }
+}
+
+#[cfg(test)]
+mod emitted_tests {
+    use super::*;
+    use crate::print::check::{check_moves, Bead, CheckSettings};
+
+    /// Four curved layers of eight roads 0.4 apart, fanning out along +x
+    /// (layer k at `0.35·(k+1)·(1 + 0.015x)`, so each rests on the one
+    /// below and the top one slopes by 1.2°): printed whole, with no
+    /// collision and fully supported by the independent checker.
+    #[test]
+    fn curved_layers_print_whole_and_the_checker_finds_no_collision() {
+        let mut paths = Vec::new();
+        for layer in 0..4 {
+            for k in 0..8 {
+                let y = 0.4 * k as Real + 0.2 * (layer % 2) as Real;
+                paths.push(
+                    (0..=20)
+                        .map(|i| {
+                            let x = i as Real;
+                            Vec3::new(x, y, 0.35 * (layer + 1) as Real * (1.0 + 0.015 * x))
+                        })
+                        .collect::<Vec<_>>(),
+                );
+            }
+        }
+        let printer = PrinterProfile::builtin("generic-175-04").unwrap();
+        let h = 0.4 * (std::f64::consts::PI / 3.0).sin();
+        let e = emit(&paths, &NonPlanarOptions::new(&printer, 0.4, h)).unwrap();
+        let r = &e.report;
+        assert!(r.refused_length < 1e-9, "{r:?}");
+        assert!((r.printed_length - r.length).abs() < 1e-6, "{r:?}");
+        assert!(e.gcode.contains(";vdpg:piece 0 road"));
+        let points: usize = e
+            .moves
+            .iter()
+            .filter(|m| m.extruding)
+            .map(|m| m.points.len())
+            .sum();
+        // One toolpath line per sample; the G-code has the half-gaps too.
+        let lines = e.toolpath.lines().filter(|l| !l.starts_with('#')).count();
+        assert_eq!(2 * lines - r.pieces, points, "{lines} {points}");
+        let c = check_moves(
+            &e.moves,
+            &printer.head,
+            Bead {
+                width: 0.4,
+                height: h,
+            },
+            &CheckSettings::default(),
+        );
+        assert_eq!(c.collisions, vec![], "{c:?}");
+        assert!(
+            (c.length - r.printed_length).abs() < 1e-6,
+            "{} {}",
+            c.length,
+            r.printed_length
+        );
+        assert!(c.supported_share() > 1.0 - 1e-9, "{c:?}");
+        assert_eq!(r.pieces, 32, "every road in one piece: {r:?}");
+    }
+}

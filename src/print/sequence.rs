@@ -1,0 +1,1122 @@
+//! Print order of a volumetric (non-planar) plan: a precedence graph
+//! between the samples of every road, and a tour through it that prints
+//! each road in as few pieces as the graph allows.
+//!
+//! # The precedence graph
+//!
+//! Every road is sampled at its vertices and at most [`SequenceSettings::step`]
+//! apart along it. Each sample `r` has a tool axis `n_r` ([`ToolAxis`]: +Z
+//! on a 3-axis printer; on a 5-axis one the most vertical direction in the
+//! plane normal to the road, tilted at most `max_tilt`). The head at `r` is
+//! the [`Head`] about `n_r`: a flat tip of radius `r_tip`, a cone of
+//! half-angle `α` and height `H`, above it a body of radius `R_b` reaching
+//! up without end. A printed sample is material `w/2` wide about its road
+//! (the bead's top edge). Then **`r` must be printed before `p`** when the
+//! head at `r` would meet `p`'s material: with `Δ = (p − r)·n_r` the
+//! height along `r`'s axis and `ρ` the distance from that axis,
+//!
+//! * cone: `press < Δ ≤ H` and `ρ < r_tip + w/2 + Δ·tan α`;
+//! * body: `Δ > H` and `ρ < R_b + w/2`.
+//!
+//! `press` ([`Head::press_depth`]) is how deep the flat tip may press into
+//! material beside it: on a sloped road the roads beside it rise across
+//! the tip's flat, which smooths their tops (every non-planar print on a
+//! flat-tipped nozzle does); 0 makes any material above the tip a
+//! conflict. Support follows from the same relation: material under the
+//! tip (`ρ ≤ 3w/4`, the groove between two roads of hexagonal packing)
+//! between half a bead and a bead below is inside the tip's reach, so it is
+//! printed first whenever it exists.
+//!
+//! The cone relation is tested exactly, sample against sample, with the
+//! cone half a step wider for the road between samples, and kept as a
+//! count per sample of the open samples it waits on. The body relation is
+//! enforced by a height band: a sample is printed only while it is at most
+//! `band = H·cos τ − R_b·sin τ` above the lowest sample not yet printed
+//! (`τ`: the largest tilt used), which holds every body conflict (a body
+//! point is at least `band` above its tip) and a little more: a part
+//! narrower than the body is printed in bands `band` tall.
+//!
+//! # The tour
+//!
+//! A sample is *ready* when every sample that must come before it is
+//! printed (or refused). Printing proceeds in runs along one road. A run
+//! starts at a ready, supported sample that can lay at least one segment
+//! (its next sample is ready too, or a printed sample behind it can be
+//! joined): the nearest such end of an unprinted stretch of road within
+//! [`SequenceSettings::search_radius`] of the nozzle, else the lowest such
+//! sample (among the lowest 512 ready ones). It follows its road while
+//! the next sample is ready and supported; where it stops, the road is
+//! split and its rest is a later piece. A piece is joined onto a piece
+//! printed before only where the head is clear of everything printed
+//! since. This is the graph's cycles being broken where they are: two
+//! sloped roads side by side each wait on the other's lower part, so they
+//! are printed alternately in pieces.
+//!
+//! When no run can start, the tour refuses the lowest ready sample with
+//! nothing under it (no printed sample within `3w/4` of its axis between
+//! `h_min/2` and `h_max + gap` below it along the axis, and the bed not
+//! within `h_max + gap`): what could support it would have to be printed
+//! first, so it never gets support ([`Refusal::Unsupported`]). Failing
+//! that, on a 5-axis machine, tilted heads wait on each other: the lowest
+//! sample's tilted blockers are set to +Z (the 3-axis relation has no
+//! cycles). Failing that, the lowest sample is refused as
+//! [`Refusal::Unordered`]. Tool axes near the bed are tilted back until
+//! the head clears it.
+//!
+//! # Bead height
+//!
+//! Each printed sample's bead height is its distance along the tool axis
+//! to the material under it (or the bed), within `[h_min, h_max]`: the
+//! flow follows the gap to the road below ([`Piece::heights`]).
+//!
+//! Everything is deterministic: ties broken by index.
+
+use crate::print::check::Head;
+use crate::{Real, Vec3};
+use rustc_hash::FxHashMap;
+use thiserror::Error;
+
+/// The tool axis per sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ToolAxis {
+    /// +Z everywhere: a 3-axis printer.
+    Vertical,
+    /// The most vertical direction in the plane normal to the road (the
+    /// road's slope is the tilt), tilted at most `max_tilt` degrees from
+    /// +Z: a 5-axis machine.
+    Normal {
+        /// Largest tilt from +Z (degrees).
+        max_tilt: Real,
+    },
+}
+
+/// Settings of [`sequence`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SequenceSettings {
+    /// Largest distance between samples along a road (mm).
+    pub step: Real,
+    /// Bead width (mm).
+    pub width: Real,
+    /// Nominal bead height (mm): the plan's layer pitch.
+    pub height: Real,
+    /// Thinnest bead (mm).
+    pub min_height: Real,
+    /// Thickest bead (mm).
+    pub max_height: Real,
+    /// How much more than `max_height` the gap under a bead may be and it
+    /// still counts as supported (mm; the bead sags onto it).
+    pub support_gap: Real,
+    /// How far from the nozzle to look for the next run's start (mm).
+    pub search_radius: Real,
+    /// The tool axis.
+    pub axis: ToolAxis,
+}
+
+impl SequenceSettings {
+    /// Settings for beads `width × height`: samples every 0.5 mm, beads
+    /// from half to one and a half times `height` (at most `max_height`),
+    /// a 0.1 mm support gap, next runs looked for within 20 mm.
+    pub fn new(width: Real, height: Real, max_height: Real, axis: ToolAxis) -> Self {
+        Self {
+            step: 0.5,
+            width,
+            height,
+            min_height: 0.5 * height,
+            max_height: (1.5 * height).min(max_height).max(height),
+            support_gap: 0.1,
+            search_radius: 20.0,
+            axis,
+        }
+    }
+}
+
+/// Why [`sequence`] refused its input.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SequenceError {
+    /// A setting out of its range.
+    #[error("sequence setting {name} must be {range}, got {value}")]
+    Setting {
+        /// Which.
+        name: &'static str,
+        /// Its range.
+        range: &'static str,
+        /// The value.
+        value: Real,
+    },
+    /// A road point that is not finite.
+    #[error("road {road} point {point} is not finite: {value:?}")]
+    BadPoint {
+        /// Road index.
+        road: usize,
+        /// Point index.
+        point: usize,
+        /// The value.
+        value: [Real; 3],
+    },
+    /// The head cannot tilt as far as asked without its body reaching
+    /// below the tip.
+    #[error(
+        "a tilt of {tilt}° puts the head's body below its tip (cone height {cone_height} mm, body radius {body_radius} mm): lower max_tilt"
+    )]
+    Tilt {
+        /// The tilt asked for.
+        tilt: Real,
+        /// The head's cone height.
+        cone_height: Real,
+        /// The head's body radius.
+        body_radius: Real,
+    },
+}
+
+/// A stretch of road printed in one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Piece {
+    /// The road it is part of (index in the input).
+    pub road: usize,
+    /// Its points, in printing order (the road's vertices and samples).
+    pub points: Vec<Vec3>,
+    /// The tool axis at each point (unit).
+    pub axes: Vec<Vec3>,
+    /// The bead height at each point (mm).
+    pub heights: Vec<Real>,
+}
+
+impl Piece {
+    /// Length along the points (mm).
+    pub fn length(&self) -> Real {
+        self.points.windows(2).map(|w| (w[1] - w[0]).length()).sum()
+    }
+}
+
+/// Why a stretch of road is not printed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Refusal {
+    /// Nothing under it when it could be printed: an overhang or a bridge
+    /// (or the road under it was refused).
+    Unsupported,
+    /// No order prints it: every way to it waits on something else.
+    Unordered,
+}
+
+/// A refused stretch of road.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Refused {
+    /// The road (index in the input).
+    pub road: usize,
+    /// Where it starts.
+    pub at: [Real; 3],
+    /// Its length (mm).
+    pub length: Real,
+    /// Why.
+    pub why: Refusal,
+}
+
+/// What [`sequence`] made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sequence {
+    /// The pieces in print order.
+    pub pieces: Vec<Piece>,
+    /// The refused stretches.
+    pub refused: Vec<Refused>,
+    /// Road length in (mm).
+    pub length: Real,
+    /// Road length printed (mm).
+    pub printed_length: Real,
+    /// Road length refused (mm).
+    pub refused_length: Real,
+    /// Roads given.
+    pub roads: usize,
+    /// Samples whose axis was set to +Z to break a cycle of tilted heads.
+    pub untilted: usize,
+    /// The height band (mm) the body's reach allows.
+    pub band: Real,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum State {
+    Open,
+    Printed,
+    Refused,
+}
+
+struct Sample {
+    at: Vec3,
+    axis: Vec3,
+    road: u32,
+    /// Length of road this sample stands for (half of each neighbour gap).
+    len: Real,
+}
+
+/// Cubic cells of sample ids.
+struct Cells {
+    size: Real,
+    map: FxHashMap<(i32, i32, i32), Vec<u32>>,
+}
+
+impl Cells {
+    fn key(&self, p: Vec3) -> (i32, i32, i32) {
+        let k = |v: Real| (v / self.size).floor() as i32;
+        (k(p.x), k(p.y), k(p.z))
+    }
+    fn insert(&mut self, p: Vec3, id: u32) {
+        let k = self.key(p);
+        self.map.entry(k).or_default().push(id);
+    }
+    fn remove(&mut self, p: Vec3, id: u32) {
+        let k = self.key(p);
+        if let Some(v) = self.map.get_mut(&k) {
+            if let Some(i) = v.iter().position(|&x| x == id) {
+                v.swap_remove(i);
+            }
+        }
+    }
+    /// Ids in the cells overlapping the box `lo..hi`; `f` returns true to stop.
+    fn any(&self, lo: Vec3, hi: Vec3, mut f: impl FnMut(u32) -> bool) -> bool {
+        let (a, b) = (self.key(lo), self.key(hi));
+        for i in a.0..=b.0 {
+            for j in a.1..=b.1 {
+                for k in a.2..=b.2 {
+                    if let Some(v) = self.map.get(&(i, j, k)) {
+                        for &id in v {
+                            if f(id) {
+                                return true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// The tool axis for a road with unit tangent `t`: the most vertical unit
+/// vector normal to `t`, tilted at most `max_tilt` (radians) from +Z.
+pub fn normal_axis(t: Vec3, max_tilt: Real) -> Vec3 {
+    let n = Vec3::Z - t * t.z;
+    let Some(n) = n.try_normalize() else {
+        // A vertical road: any horizontal axis is normal; +Z keeps it
+        // printable as a 3-axis road.
+        return Vec3::Z;
+    };
+    let tilt = n.z.clamp(-1.0, 1.0).acos();
+    if tilt <= max_tilt {
+        return n;
+    }
+    // Tilt towards n, only as far as allowed.
+    let h = Vec3::new(n.x, n.y, 0.0).normalize_or_zero();
+    Vec3::Z * max_tilt.cos() + h * max_tilt.sin()
+}
+
+/// The lowest point of the head (tip disk, cone top, body bottom) at tip
+/// `p` with tool axis `n`.
+fn head_bottom(head: &Head, p: Vec3, n: Vec3) -> Real {
+    let sin = (1.0 - n.z * n.z).max(0.0).sqrt();
+    let rim = |along: Real, radius: Real| p.z + along * n.z - radius * sin;
+    rim(0.0, head.tip_radius)
+        .min(rim(head.cone_height, head.cone_top_radius()))
+        .min(rim(head.cone_height, head.body_radius))
+}
+
+/// `n`, tilted back towards +Z (in 1° steps) until the head at `p` is
+/// clear of the bed.
+fn clear_of_bed(head: &Head, p: Vec3, n: Vec3) -> Vec3 {
+    if head_bottom(head, p, n) >= 0.0 {
+        return n;
+    }
+    let lean = Vec3::new(n.x, n.y, 0.0).normalize_or_zero();
+    let mut tilt = n.z.clamp(-1.0, 1.0).acos();
+    while tilt > 0.0 {
+        tilt = (tilt - 1f64.to_radians()).max(0.0);
+        let m = Vec3::Z * tilt.cos() + lean * tilt.sin();
+        if head_bottom(head, p, m) >= 0.0 {
+            return m;
+        }
+    }
+    Vec3::Z
+}
+
+/// Orders `roads` (each a polyline of the nozzle tip) for printing with
+/// `head` (see the [module docs](self)). Never panics.
+pub fn sequence(
+    roads: &[Vec<Vec3>],
+    head: &Head,
+    settings: &SequenceSettings,
+) -> Result<Sequence, SequenceError> {
+    let s = settings;
+    for (name, value, ok, range) in [
+        ("step", s.step, s.step > 1e-3, "> 0.001 mm"),
+        ("width", s.width, s.width > 0.0, "> 0"),
+        ("height", s.height, s.height > 0.0, "> 0"),
+        (
+            "min_height",
+            s.min_height,
+            s.min_height > 0.0 && s.min_height <= s.height,
+            "in (0, height]",
+        ),
+        (
+            "max_height",
+            s.max_height,
+            s.max_height >= s.height,
+            ">= height",
+        ),
+        ("support_gap", s.support_gap, s.support_gap >= 0.0, ">= 0"),
+        (
+            "search_radius",
+            s.search_radius,
+            s.search_radius >= 0.0,
+            ">= 0",
+        ),
+    ] {
+        if !(value.is_finite() && ok) {
+            return Err(SequenceError::Setting { name, range, value });
+        }
+    }
+    let max_tilt = match s.axis {
+        ToolAxis::Vertical => 0.0,
+        ToolAxis::Normal { max_tilt } => {
+            if !(max_tilt.is_finite() && (0.0..=89.0).contains(&max_tilt)) {
+                return Err(SequenceError::Setting {
+                    name: "max_tilt",
+                    range: "in [0, 89] degrees",
+                    value: max_tilt,
+                });
+            }
+            max_tilt.to_radians()
+        }
+    };
+    for (i, road) in roads.iter().enumerate() {
+        if let Some((j, q)) = road.iter().enumerate().find(|(_, q)| !q.is_finite()) {
+            return Err(SequenceError::BadPoint {
+                road: i,
+                point: j,
+                value: q.to_array(),
+            });
+        }
+    }
+
+    // Samples, with the tool axis from the tangent averaged over ±1 mm.
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut spans: Vec<std::ops::Range<usize>> = Vec::with_capacity(roads.len());
+    for (r, road) in roads.iter().enumerate() {
+        let first = samples.len();
+        let mut pts: Vec<Vec3> = Vec::new();
+        for w in road.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let n = ((b - a).length() / s.step).ceil().max(1.0) as usize;
+            for k in 0..n {
+                pts.push(a + (b - a) * (k as Real / n as Real));
+            }
+        }
+        if let Some(&last) = road.last() {
+            pts.push(last);
+        }
+        pts.dedup_by(|a, b| (*a - *b).length() < 1e-9);
+        let arc: Vec<Real> = std::iter::once(0.0)
+            .chain(pts.windows(2).scan(0.0, |acc, w| {
+                *acc += (w[1] - w[0]).length();
+                Some(*acc)
+            }))
+            .collect();
+        let at = |a: Real| -> Vec3 {
+            let i = arc.partition_point(|&x| x < a).min(pts.len() - 1);
+            if i == 0 {
+                return pts[0];
+            }
+            let (a0, a1) = (arc[i - 1], arc[i]);
+            let t = if a1 > a0 { (a - a0) / (a1 - a0) } else { 0.0 };
+            pts[i - 1] + (pts[i] - pts[i - 1]) * t.clamp(0.0, 1.0)
+        };
+        let total = arc.last().copied().unwrap_or(0.0);
+        for (k, &p) in pts.iter().enumerate() {
+            let axis = match s.axis {
+                ToolAxis::Vertical => Vec3::Z,
+                ToolAxis::Normal { .. } => {
+                    let (a0, a1) = ((arc[k] - 1.0).max(0.0), (arc[k] + 1.0).min(total));
+                    match (at(a1) - at(a0)).try_normalize() {
+                        Some(t) => clear_of_bed(head, p, normal_axis(t, max_tilt)),
+                        None => Vec3::Z,
+                    }
+                }
+            };
+            let prev = if k > 0 { arc[k] - arc[k - 1] } else { 0.0 };
+            let next = if k + 1 < pts.len() {
+                arc[k + 1] - arc[k]
+            } else {
+                0.0
+            };
+            samples.push(Sample {
+                at: p,
+                axis,
+                road: r as u32,
+                len: 0.5 * (prev + next),
+            });
+        }
+        spans.push(first..samples.len());
+    }
+    let tilt_used = samples
+        .iter()
+        .map(|q| q.axis.z.clamp(-1.0, 1.0).acos())
+        .fold(0.0, Real::max);
+    let band = head.cone_height * tilt_used.cos() - head.body_radius * tilt_used.sin();
+    if band <= 0.0 {
+        return Err(SequenceError::Tilt {
+            tilt: tilt_used.to_degrees(),
+            cone_height: head.cone_height,
+            body_radius: head.body_radius,
+        });
+    }
+    // Strictly inside: a body point is at least `band` above its tip.
+    let band = band - 1e-6;
+
+    let n = samples.len();
+    let mut state = vec![State::Open; n];
+    let mut heights = vec![0.0; n];
+    let road_of: Vec<usize> = samples.iter().map(|q| q.road as usize).collect();
+    let mut open = Cells {
+        size: 1.0,
+        map: FxHashMap::default(),
+    };
+    let mut printed = Cells {
+        size: 1.0,
+        map: FxHashMap::default(),
+    };
+    for (i, q) in samples.iter().enumerate() {
+        open.insert(q.at, i as u32);
+    }
+    // Open samples by height, for the lowest one (lazily skipping done).
+    let mut by_z: Vec<u32> = (0..n as u32).collect();
+    by_z.sort_by(|&a, &b| {
+        samples[a as usize]
+            .at
+            .z
+            .total_cmp(&samples[b as usize].at.z)
+            .then(a.cmp(&b))
+    });
+    let mut low = 0usize;
+
+    let tan_a = head.cone_half_angle.to_radians().tan();
+    let r0 = head.tip_radius + s.width / 2.0;
+    let press = head.press_depth;
+    // Open samples more than the band below are held by the band rule, so
+    // the cone need only be looked for that far down.
+    let depth = head.cone_height.min(band);
+    let reach = r0
+        + 0.5 * s.step
+        + depth
+            * (head.cone_half_angle.to_radians() + max_tilt)
+                .tan()
+                .min(1e3);
+    let reach = reach.min(head.body_radius + s.width / 2.0);
+    let tol = 1e-6;
+    // How far above a sample a tilted head's cone may start.
+    let rise = reach * max_tilt.sin() + tol;
+
+    // Does open sample r's head meet p (r before p)?
+    let blocks = |samples: &[Sample], r: usize, p: Vec3| -> bool {
+        let q = &samples[r];
+        let d = p - q.at;
+        let dz = d.dot(q.axis);
+        if dz <= press + tol || dz > head.cone_height {
+            return false;
+        }
+        let rho2 = (d.length_squared() - dz * dz).max(0.0);
+        // Half a step wider: the road between samples is material too.
+        let lim = r0 + 0.5 * s.step + dz * tan_a;
+        rho2 < lim * lim
+    };
+
+    // The precedence graph: for every sample, the samples its head would
+    // meet (within the band; beyond it the band rule holds them), and for
+    // every sample the number of open samples that must come first.
+    let mut all = Cells {
+        size: 1.0,
+        map: FxHashMap::default(),
+    };
+    for (i, q) in samples.iter().enumerate() {
+        all.insert(q.at, i as u32);
+    }
+    let depth = depth + tol;
+    let targets = |samples: &[Sample], r: usize| -> Vec<u32> {
+        let q = samples[r].at;
+        let lo = Vec3::new(q.x - reach, q.y - reach, q.z - rise);
+        let hi = Vec3::new(q.x + reach, q.y + reach, q.z + depth);
+        let mut out = Vec::new();
+        all.any(lo, hi, |id| {
+            if id as usize != r && blocks(samples, r, samples[id as usize].at) {
+                out.push(id);
+            }
+            false
+        });
+        out
+    };
+    let mut lists: Vec<Vec<u32>> = (0..n).map(|r| targets(&samples, r)).collect();
+    let mut need = vec![0u32; n];
+    for l in &lists {
+        for &p in l {
+            need[p as usize] += 1;
+        }
+    }
+
+    let mut seq = Sequence {
+        pieces: Vec::new(),
+        refused: Vec::new(),
+        length: samples.iter().map(|q| q.len).sum(),
+        printed_length: 0.0,
+        refused_length: 0.0,
+        roads: roads.len(),
+        untilted: 0,
+        band,
+    };
+    let mut pos: Option<Vec3> = None;
+    let mut top = Real::NEG_INFINITY;
+    // Unprinted stretch ends by 2-D cell, for the nearest start.
+    let mut ends: FxHashMap<(i32, i32), Vec<u32>> = FxHashMap::default();
+    let end_key = |p: Vec3| ((p.x / 2.0).floor() as i32, (p.y / 2.0).floor() as i32);
+    for span in &spans {
+        if !span.is_empty() {
+            for i in [span.start, span.end - 1] {
+                ends.entry(end_key(samples[i].at))
+                    .or_default()
+                    .push(i as u32);
+            }
+        }
+    }
+
+    // The view of the state the decisions read (rebuilt after each change).
+    macro_rules! ctx {
+        ($zmin:expr) => {
+            Ctx {
+                samples: &samples,
+                state: &state,
+                open: &open,
+                printed: &printed,
+                spans: &spans,
+                road_of: &road_of,
+                settings: s,
+                zmin: $zmin,
+                band,
+                reach,
+                rise,
+                cone_height: head.cone_height,
+                head,
+                blocks: &blocks,
+                need: &need,
+                top,
+            }
+        };
+    }
+    loop {
+        while low < n && state[by_z[low] as usize] != State::Open {
+            low += 1;
+        }
+        if low == n {
+            break;
+        }
+        let zmin = samples[by_z[low] as usize].at.z;
+        let ctx = ctx!(zmin);
+        // The next run's start: the nearest ready stretch end.
+        let mut start: Option<(usize, i32)> = None;
+        if let Some(at) = pos {
+            let cells = (s.search_radius / 2.0).ceil() as i32;
+            let (cx, cy) = end_key(at);
+            let mut best: Option<(Real, usize)> = None;
+            for ring in 0..=cells {
+                if let Some((d, _)) = best {
+                    // Every end in a further ring is at least this far.
+                    if d < 2.0 * (ring as Real - 1.0).max(0.0) {
+                        break;
+                    }
+                }
+                let mut cand: Vec<(Real, usize)> = Vec::new();
+                for ix in (cx - ring)..=(cx + ring) {
+                    for iy in (cy - ring)..=(cy + ring) {
+                        if (ix - cx).abs() != ring && (iy - cy).abs() != ring {
+                            continue;
+                        }
+                        if let Some(v) = ends.get_mut(&(ix, iy)) {
+                            // Drop what is no longer an open stretch end.
+                            v.retain(|&e| {
+                                let e = e as usize;
+                                state[e] == State::Open && ctx.is_end(e)
+                            });
+                            v.sort_unstable();
+                            v.dedup();
+                            for &e in v.iter() {
+                                let e = e as usize;
+                                cand.push(((samples[e].at - at).length(), e));
+                            }
+                        }
+                    }
+                }
+                cand.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                for (d, e) in cand {
+                    if best.is_some_and(|(bd, _)| bd <= d) || d > s.search_radius {
+                        break;
+                    }
+                    if ctx.can_start(e) {
+                        best = Some((d, e));
+                        break;
+                    }
+                }
+            }
+            if let Some((_, e)) = best {
+                start = Some((e, ctx.direction(e)));
+            }
+        }
+        let start = match start {
+            Some(s) => s,
+            None => {
+                // The lowest open samples, in order, that can start a run.
+                let mut found = None;
+                let mut k = low;
+                let mut looked = 0;
+                // The lowest sample that could be printed but for support.
+                let mut unsupported: Option<usize> = None;
+                // Ready samples are few and cheap to find; looking at the
+                // lowest 512 of them bounds the support queries.
+                while k < n && looked < 512 {
+                    let e = by_z[k] as usize;
+                    k += 1;
+                    if samples[e].at.z > zmin + band {
+                        break;
+                    }
+                    if state[e] != State::Open || !ctx.ready(e) {
+                        continue;
+                    }
+                    looked += 1;
+                    if ctx.can_start(e) {
+                        found = Some(e);
+                        break;
+                    }
+                    if unsupported.is_none() && ctx.support(e).is_none() {
+                        unsupported = Some(e);
+                    }
+                }
+                match found {
+                    Some(e) => (e, ctx.direction(e)),
+                    None => {
+                        // Nothing can start: refuse what will never have
+                        // support (the lowest such), else break a cycle of
+                        // tilted heads, else refuse the lowest sample.
+                        let e = unsupported.unwrap_or(by_z[low] as usize);
+                        let blockers =
+                            if unsupported.is_none() && matches!(s.axis, ToolAxis::Normal { .. }) {
+                                ctx.blockers(e)
+                                    .into_iter()
+                                    .filter(|&b| samples[b].axis != Vec3::Z)
+                                    .collect()
+                            } else {
+                                Vec::new()
+                            };
+                        let why = if ctx.ready(e) && ctx.support(e).is_none() {
+                            Refusal::Unsupported
+                        } else {
+                            Refusal::Unordered
+                        };
+                        if !blockers.is_empty() {
+                            // Tilted heads waiting on each other: the
+                            // 3-axis relation has no cycles.
+                            for b in blockers {
+                                for &q in &lists[b] {
+                                    need[q as usize] -= 1;
+                                }
+                                samples[b].axis = Vec3::Z;
+                                lists[b] = targets(&samples, b);
+                                for &q in &lists[b] {
+                                    need[q as usize] += 1;
+                                }
+                                seq.untilted += 1;
+                            }
+                            continue;
+                        }
+                        refuse(&mut seq, &mut state, &samples, &mut open, e, why);
+                        for &q in &lists[e] {
+                            need[q as usize] -= 1;
+                        }
+                        for j in [e.wrapping_sub(1), e + 1] {
+                            if spans[road_of[e]].contains(&j) && state[j] == State::Open {
+                                ends.entry(end_key(samples[j].at))
+                                    .or_default()
+                                    .push(j as u32);
+                            }
+                        }
+                        continue;
+                    }
+                }
+            }
+        };
+        // The run: from the printed sample behind the start (if any, so
+        // the road is joined), then while the next sample is ready and
+        // supported.
+        let (mut i, dir) = start;
+        let road = road_of[i];
+        let span = spans[road].clone();
+        let mut run: Vec<usize> = Vec::new();
+        let behind = i as i64 - dir as i64;
+        if behind >= 0
+            && span.contains(&(behind as usize))
+            && state[behind as usize] == State::Printed
+            && clear(&ctx, behind as usize)
+        {
+            run.push(behind as usize);
+        }
+        loop {
+            let ctx = ctx!(zmin);
+            let h = if ctx.ready(i) { ctx.support(i) } else { None };
+            let Some(h) = h else { break };
+            state[i] = State::Printed;
+            top = top.max(samples[i].at.z);
+            for &q in &lists[i] {
+                need[q as usize] -= 1;
+            }
+            heights[i] = h;
+            open.remove(samples[i].at, i as u32);
+            printed.insert(samples[i].at, i as u32);
+            run.push(i);
+            let next = i as i64 + dir as i64;
+            if next < 0 || !span.contains(&(next as usize)) {
+                break;
+            }
+            i = next as usize;
+            if state[i] != State::Open {
+                // Joined to a piece printed before, if the head is clear
+                // there now.
+                if state[i] == State::Printed {
+                    let ctx = ctx!(zmin);
+                    if clear(&ctx, i) {
+                        run.push(i);
+                    }
+                }
+                break;
+            }
+        }
+        if let (Some(&first), Some(&last)) = (run.first(), run.last()) {
+            for j in [first as i64 - dir as i64, last as i64 + dir as i64] {
+                if j >= 0 && span.contains(&(j as usize)) && state[j as usize] == State::Open {
+                    let j = j as usize;
+                    ends.entry(end_key(samples[j].at))
+                        .or_default()
+                        .push(j as u32);
+                }
+            }
+        }
+        if run.len() >= 2 {
+            let piece = Piece {
+                road,
+                points: run.iter().map(|&k| samples[k].at).collect(),
+                axes: run.iter().map(|&k| samples[k].axis).collect(),
+                heights: run.iter().map(|&k| heights[k]).collect(),
+            };
+            seq.printed_length += piece.length();
+            pos = piece.points.last().copied();
+            seq.pieces.push(piece);
+        } else if let Some(&k) = run.first() {
+            // can_start promised a segment; should it not come, the
+            // sample stays material (it was checked as such) and the
+            // next run from beside it joins it.
+            pos = Some(samples[k].at);
+        }
+    }
+    merge_refused(&mut seq);
+    Ok(seq)
+}
+
+/// Is the head clear of everything printed at printed sample `k` (to
+/// come back to it and join a road on)? The cone about its axis, and the
+/// body by the band: nothing printed more than `band` above it within the
+/// body's reach.
+fn clear(ctx: &Ctx<'_>, k: usize) -> bool {
+    let (samples, head, s) = (ctx.samples, ctx.head, ctx.settings);
+    let (p, n) = (samples[k].at, samples[k].axis);
+    let tan_a = head.cone_half_angle.to_radians().tan();
+    let r0 = head.tip_radius + s.width / 2.0 + 0.5 * s.step;
+    let rb = head.body_radius + s.width / 2.0;
+    let meets_cone = |id: u32| {
+        let id = id as usize;
+        if id == k {
+            return false;
+        }
+        let d = samples[id].at - p;
+        let dz = d.dot(n);
+        if dz <= head.press_depth + 1e-6 || dz > head.cone_height {
+            return false;
+        }
+        let rho2 = (d.length_squared() - dz * dz).max(0.0);
+        let lim = r0 + dz * tan_a;
+        rho2 < lim * lim
+    };
+    let r = ctx.reach;
+    let cone_lo = Vec3::new(p.x - r, p.y - r, p.z - ctx.rise);
+    let cone_hi = Vec3::new(p.x + r, p.y + r, p.z + head.cone_height);
+    if ctx.printed.any(cone_lo, cone_hi, meets_cone) {
+        return false;
+    }
+    // The body: only material more than the band above can meet it.
+    if ctx.top <= p.z + ctx.band {
+        return true;
+    }
+    let lo = Vec3::new(p.x - rb, p.y - rb, p.z + ctx.band);
+    let hi = Vec3::new(p.x + rb, p.y + rb, ctx.top + 1.0);
+    !ctx.printed.any(lo, hi, |id| {
+        let d = samples[id as usize].at - p;
+        d.z > ctx.band && d.x * d.x + d.y * d.y < rb * rb
+    })
+}
+
+fn refuse(
+    seq: &mut Sequence,
+    state: &mut [State],
+    samples: &[Sample],
+    open: &mut Cells,
+    e: usize,
+    why: Refusal,
+) {
+    state[e] = State::Refused;
+    open.remove(samples[e].at, e as u32);
+    seq.refused_length += samples[e].len;
+    seq.refused.push(Refused {
+        road: samples[e].road as usize,
+        at: samples[e].at.to_array(),
+        length: samples[e].len,
+        why,
+    });
+}
+
+/// Joins refused samples of one road that follow each other in the list.
+fn merge_refused(seq: &mut Sequence) {
+    let mut out: Vec<Refused> = Vec::with_capacity(seq.refused.len());
+    for r in seq.refused.drain(..) {
+        match out.last_mut() {
+            Some(last) if last.road == r.road && last.why == r.why => last.length += r.length,
+            _ => out.push(r),
+        }
+    }
+    seq.refused = out;
+}
+
+type Blocks<'a> = dyn Fn(&[Sample], usize, Vec3) -> bool + 'a;
+
+struct Ctx<'a> {
+    samples: &'a [Sample],
+    state: &'a [State],
+    open: &'a Cells,
+    printed: &'a Cells,
+    spans: &'a [std::ops::Range<usize>],
+    road_of: &'a [usize],
+    settings: &'a SequenceSettings,
+    zmin: Real,
+    band: Real,
+    reach: Real,
+    rise: Real,
+    cone_height: Real,
+    head: &'a Head,
+    blocks: &'a Blocks<'a>,
+    need: &'a [u32],
+    /// Highest printed sample.
+    top: Real,
+}
+
+impl Ctx<'_> {
+    /// Open neighbours along the road: is `e` an end of an open stretch?
+    fn is_end(&self, e: usize) -> bool {
+        let span = &self.spans[self.road_of[e]];
+        e == span.start
+            || e + 1 == span.end
+            || self.state[e - 1] != State::Open
+            || self.state[e + 1] != State::Open
+    }
+
+    /// The direction a run from `e` goes: away from the done side (at an
+    /// end), else up the road.
+    fn direction(&self, e: usize) -> i32 {
+        let span = &self.spans[self.road_of[e]];
+        let open = |j: i64| {
+            j >= span.start as i64 && j < span.end as i64 && self.state[j as usize] == State::Open
+        };
+        match (open(e as i64 - 1), open(e as i64 + 1)) {
+            (false, true) => 1,
+            (true, false) => -1,
+            (false, false) => 1,
+            (true, true) => {
+                if self.samples[e + 1].at.z >= self.samples[e - 1].at.z {
+                    1
+                } else {
+                    -1
+                }
+            }
+        }
+    }
+
+    fn candidates(&self, p: Vec3, mut f: impl FnMut(usize) -> bool) -> bool {
+        let r = self.reach;
+        let lo = Vec3::new(
+            p.x - r,
+            p.y - r,
+            p.z - self.cone_height.min(self.band + 1e-6),
+        );
+        let hi = Vec3::new(p.x + r, p.y + r, p.z + self.rise);
+        self.open.any(lo, hi, |id| f(id as usize))
+    }
+
+    /// Every open sample that must be printed before `e` is done, and the
+    /// band allows it.
+    fn ready(&self, e: usize) -> bool {
+        let p = self.samples[e].at;
+        p.z <= self.zmin + self.band && self.need[e] == 0
+    }
+
+    /// Is `e` ready with `except` taken as printed?
+    fn ready_except(&self, e: usize, except: usize) -> bool {
+        let p = self.samples[e].at;
+        let own =
+            (self.state[except] == State::Open && (self.blocks)(self.samples, except, p)) as u32;
+        p.z <= self.zmin + self.band && self.need[e] == own
+    }
+
+    /// Can a run start at `e` and lay at least one segment: `e` ready and
+    /// supported, and joined to a printed sample behind it or followed by
+    /// a ready one?
+    fn can_start(&self, e: usize) -> bool {
+        if !(self.ready(e) && self.support(e).is_some()) {
+            return false;
+        }
+        let span = &self.spans[self.road_of[e]];
+        let dir = self.direction(e) as i64;
+        let (behind, next) = (e as i64 - dir, e as i64 + dir);
+        let inside = |j: i64| j >= 0 && span.contains(&(j as usize));
+        (inside(behind)
+            && self.state[behind as usize] == State::Printed
+            && clear(self, behind as usize))
+            || (inside(next)
+                && self.state[next as usize] == State::Open
+                && self.ready_except(next as usize, e)
+                && self.support(next as usize).is_some())
+    }
+
+    fn blockers(&self, e: usize) -> Vec<usize> {
+        let p = self.samples[e].at;
+        let mut out = Vec::new();
+        self.candidates(p, |r| {
+            if r != e && (self.blocks)(self.samples, r, p) {
+                out.push(r);
+            }
+            false
+        });
+        out
+    }
+
+    /// The bead height at `e` if something printed (or the bed) is under it.
+    fn support(&self, e: usize) -> Option<Real> {
+        let s = self.settings;
+        let q = &self.samples[e];
+        let (p, n) = (q.at, q.axis);
+        let lo_d = s.min_height / 2.0;
+        let hi_d = s.max_height + s.support_gap;
+        let radial = 0.75 * s.width;
+        let mut best: Option<Real> = None;
+        if n.z > 1e-9 {
+            let bed = p.z / n.z;
+            if bed <= hi_d {
+                best = Some(bed);
+            }
+        }
+        let r = hi_d + radial;
+        self.printed
+            .any(p - Vec3::splat(r), p + Vec3::splat(r), |id| {
+                let m = &self.samples[id as usize];
+                let d = p - m.at;
+                let dz = d.dot(n);
+                if dz < lo_d || dz > hi_d {
+                    return false;
+                }
+                let rho2 = (d.length_squared() - dz * dz).max(0.0);
+                if rho2 <= radial * radial && best.is_none_or(|b| dz < b) {
+                    best = Some(dz);
+                }
+                false
+            });
+        best.map(|d| d.clamp(s.min_height, s.max_height))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(a: [Real; 3], b: [Real; 3]) -> Vec<Vec3> {
+        vec![Vec3::from(a), Vec3::from(b)]
+    }
+
+    fn settings(axis: ToolAxis) -> SequenceSettings {
+        SequenceSettings::new(0.4, 0.35, 0.4, axis)
+    }
+
+    #[test]
+    fn planar_layers_come_out_layer_by_layer_each_road_whole() {
+        // Two layers of three roads, given top layer first.
+        let mut roads = Vec::new();
+        for k in 0..3 {
+            roads.push(line(
+                [0.0, 0.4 * k as Real, 0.7],
+                [10.0, 0.4 * k as Real, 0.7],
+            ));
+        }
+        for k in 0..3 {
+            roads.push(line(
+                [0.0, 0.4 * k as Real, 0.35],
+                [10.0, 0.4 * k as Real, 0.35],
+            ));
+        }
+        let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
+        assert_eq!(
+            s.pieces.len(),
+            6,
+            "{:?}",
+            s.pieces.iter().map(|p| p.road).collect::<Vec<_>>()
+        );
+        assert!(s.refused.is_empty());
+        let order: Vec<usize> = s.pieces.iter().map(|p| p.road).collect();
+        assert!(order[..3].iter().all(|&r| r >= 3), "{order:?}");
+        assert!((s.printed_length - 60.0).abs() < 1e-9);
+        for p in &s.pieces {
+            assert!(
+                p.heights.iter().all(|&h| (h - 0.35).abs() < 1e-9),
+                "{:?}",
+                p.heights
+            );
+        }
+    }
+
+    #[test]
+    fn a_road_over_nothing_is_refused() {
+        let roads = vec![
+            line([0.0, 0.0, 0.35], [5.0, 0.0, 0.35]),
+            line([20.0, 0.0, 3.0], [25.0, 0.0, 3.0]),
+        ];
+        let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
+        assert_eq!(s.pieces.len(), 1);
+        assert!((s.refused_length - 5.0).abs() < 1e-9, "{:?}", s.refused);
+        assert_eq!(s.refused[0].road, 1);
+    }
+
+    #[test]
+    fn a_descending_road_is_printed_uphill() {
+        // One ramp on the bed's first layer, given top first.
+        let roads = vec![line([0.0, 0.0, 0.9], [10.0, 0.0, 0.35])];
+        let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
+        let p = &s.pieces[0];
+        assert!(p.points[0].z < p.points.last().unwrap().z, "{:?}", p.points);
+    }
+
+    #[test]
+    fn tilted_axes_are_normal_to_the_road() {
+        let t = Vec3::new(1.0, 0.0, 1.0).normalize();
+        let n = normal_axis(t, 60f64.to_radians());
+        assert!(n.dot(t).abs() < 1e-12);
+        assert!((n.z - 45f64.to_radians().cos()).abs() < 1e-12);
+        let n = normal_axis(t, 30f64.to_radians());
+        assert!((n.z - 30f64.to_radians().cos()).abs() < 1e-12);
+        assert!(n.x < 0.0, "leans against the climb: {n}");
+    }
+}
