@@ -129,6 +129,7 @@ pub const CASE_NAMES: &[&str] = &[
     "mbb-plate",
     "block",
     "bench3d",
+    "ramp",
 ];
 
 /// Elements of the MBB beam along x, y and z (the paper's mesh).
@@ -148,6 +149,14 @@ pub const BENCH3D_DIMS: [usize; 3] = [120, 60, 20];
 /// Default size of [`block`] used by [`by_name`] (element size 1,
 /// orientation +x).
 pub const BLOCK_DIMS: [usize; 3] = [20, 10, 2];
+
+/// Size of the `ramp` case of [`by_name`]: a solid block (element size 1)
+/// whose every orientation climbs along +x at [`RAMP_SLOPE_DEGREES`], a
+/// volumetric case with steep roads throughout.
+pub const RAMP_DIMS: [usize; 3] = [16, 8, 6];
+
+/// Slope of the `ramp` case's orientations from the XY plane (degrees).
+pub const RAMP_SLOPE_DEGREES: Real = 35.0;
 
 /// Why [`by_name`] could not produce a case.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -172,8 +181,9 @@ pub enum CaseError {
 
 /// A built-in case by name, for the command line: `mbb` ([`mbb`], the
 /// optimiser's beam), `mbb-beam` ([`mbb_beam`]), `block` ([`block`] of
-/// [`BLOCK_DIMS`], element size 1, orientation +x) or `bench3d`
-/// ([`bench3d`] of [`BENCH3D_DIMS`], element size 1). Names are matched
+/// [`BLOCK_DIMS`], element size 1, orientation +x), `bench3d`
+/// ([`bench3d`] of [`BENCH3D_DIMS`], element size 1) or `ramp` (a block of
+/// [`RAMP_DIMS`] oriented at [`RAMP_SLOPE_DEGREES`] up along +x). Names are matched
 /// exactly. Every case is built with `solid_threshold`.
 pub fn by_name(name: &str, solid_threshold: Real) -> Result<OrientationField, CaseError> {
     let (case, result): (&'static str, _) = match name {
@@ -186,6 +196,21 @@ pub fn by_name(name: &str, solid_threshold: Real) -> Result<OrientationField, Ca
             (
                 "block",
                 block_with(nx, ny, nz, 1.0, Vec3::X, solid_threshold),
+            )
+        }
+        "ramp" => {
+            let [nx, ny, nz] = RAMP_DIMS;
+            let a = RAMP_SLOPE_DEGREES.to_radians();
+            (
+                "ramp",
+                block_with(
+                    nx,
+                    ny,
+                    nz,
+                    1.0,
+                    Vec3::new(a.cos(), 0.0, a.sin()),
+                    solid_threshold,
+                ),
             )
         }
         "bench3d" => {

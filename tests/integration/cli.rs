@@ -790,3 +790,162 @@ fn check_reports_collisions_and_support_of_gcode_and_paths() {
         assert_eq!(out.status.code(), Some(3), "{args:?}: {}", text(&out));
     }
 }
+
+/// `vdpg check --gcode` on 5-axis G-code: the non-planar writer's, on
+/// `generic-5axis-ac`, for five layers of six concentric arcs thickening
+/// along the arc (the upper roads climb to 17° and turn, so A and C move
+/// along them). Replayed through the A/C kinematics (machine coordinates
+/// and rotary words back to part coordinates), it gives the writer's own
+/// figures: roads, length, largest tilt and largest rotary step; the
+/// checker finds no collision on roads or travels, every rotary value
+/// within its limits and no reversal. An A beyond its limit and a half
+/// turn of C within a road, written into the file, are reported with their
+/// lines.
+#[test]
+fn check_replays_5axis_gcode_through_the_kinematics() {
+    use vdpg::print::nonplanar::{emit, NonPlanarOptions};
+    use vdpg::printer::PrinterProfile;
+    use vdpg::Vec3;
+    let dir = scratch!();
+    let printer = PrinterProfile::builtin("generic-5axis-ac").unwrap();
+    let mut paths = Vec::new();
+    for layer in 0..5 {
+        for k in 0..6 {
+            let r = 10.0 + 0.35 * k as f64;
+            paths.push(
+                (0..=24)
+                    .map(|i| {
+                        let t = i as f64 / 24.0;
+                        let z = 0.3 + layer as f64 * (0.15 + 0.25 * t * t);
+                        Vec3::new(r * (0.6 * t).cos(), r * (0.6 * t).sin(), z)
+                    })
+                    .collect::<Vec<_>>(),
+            );
+        }
+    }
+    let e = emit(&paths, &NonPlanarOptions::new(&printer, 0.35, 0.3)).unwrap();
+    let rep = &e.report;
+    assert!(rep.refused_length < 1e-9, "{rep:?}");
+    let check = |name: &str, gcode: &str| {
+        std::fs::write(dir.join(name), gcode).unwrap();
+        let summary = format!("{name}.json");
+        let out = vdpg(
+            &dir,
+            &[
+                "check",
+                "--gcode",
+                name,
+                "--printer",
+                "generic-5axis-ac",
+                "--bead-width",
+                "0.35",
+                "--summary",
+                &summary,
+            ],
+        );
+        assert!(out.status.success(), "{}", text(&out));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(&summary)).unwrap()).unwrap();
+        (text(&out), s)
+    };
+    let (out, s) = check("5x.gcode", &e.gcode);
+    let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"));
+    assert_eq!(s["machine"], "5-axis A/C", "{s}");
+    assert_eq!(s["roads"], rep.pieces, "{s}");
+    // Measured: 30 roads, 196.9 mm, 17.05° tilt, 0.40° largest step; the
+    // G-code's 3 decimals move the figures in the last places only.
+    assert!(
+        (f("length") - rep.printed_length).abs() < 1e-3 * rep.printed_length,
+        "{s}"
+    );
+    assert!((f("max_tilt") - rep.max_tilt).abs() < 1e-2, "{s}");
+    assert!(rep.max_tilt > 15.0, "{rep:?}");
+    assert!(
+        (f("max_rotary_step") - rep.max_rotary_step).abs() < 2e-3,
+        "{s}"
+    );
+    assert!(f("max_rotary_step") > 0.1, "{s}");
+    assert_eq!(s["collisions"].as_array().map(Vec::len), Some(0), "{s}");
+    assert_eq!(s["travel_collisions"], 0, "{s}");
+    assert_eq!(
+        s["travels"],
+        rep.pieces + 1,
+        "one before each road, one after: {s}"
+    );
+    assert!(f("supported_share") > 1.0 - 1e-9, "{s}");
+    assert_eq!(
+        (&s["axis_limit_violation_count"], &s["reversal_count"]),
+        (&0.into(), &0.into()),
+        "{s}"
+    );
+    let [lo, hi] = rep.bead_heights;
+    let from_e = &s["bead_heights_from_e"];
+    assert!(
+        (from_e[0].as_f64().unwrap() - lo).abs() < 0.02 * lo
+            && (from_e[1].as_f64().unwrap() - hi).abs() < 0.02 * hi,
+        "{s} vs {lo}..{hi}"
+    );
+    assert!(out.contains("replayed (5-axis A/C)"), "{out}");
+
+    // The 20th road move: its A beyond the ±90° limit; the 40th: C half
+    // a turn on (each a flip there and back, within the road).
+    let road_lines: Vec<usize> = e
+        .gcode
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| l.starts_with("G1 X") && l.contains(" E"))
+        .map(|(i, _)| i)
+        .collect();
+    let (la, lc) = (road_lines[20], road_lines[40]);
+    assert_eq!(road_lines[41], lc + 1, "two road moves in a row");
+    let edited: Vec<String> = e
+        .gcode
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let words: Vec<String> = l
+                .split(' ')
+                .map(|w| match (i, w.chars().next()) {
+                    (i, Some('A')) if i == la => "A95.000".to_owned(),
+                    (i, Some('C')) if i == lc => {
+                        let c: f64 = w[1..].parse().unwrap();
+                        format!("C{:.3}", c + 180.0)
+                    }
+                    _ => w.to_owned(),
+                })
+                .collect();
+            words.join(" ")
+        })
+        .collect();
+    let (out, s) = check("edited.gcode", &(edited.join("\n") + "\n"));
+    let v = &s["axis_limit_violations"];
+    assert_eq!(s["axis_limit_violation_count"], 1, "{s}");
+    assert_eq!(
+        (&v[0]["line"], &v[0]["axis"], &v[0]["value"]),
+        (&(la + 1).into(), &"A".into(), &95.0.into()),
+        "{s}"
+    );
+    // A swings out and back (road 0 is flat, A 0 there), C flips and
+    // back: four jumps within roads.
+    let r = &s["reversals"];
+    assert_eq!(s["reversal_count"], 4, "{s}");
+    let flips = [(la + 1, "A", 95.0), (la + 2, "A", 95.0)]
+        .into_iter()
+        .chain([(lc + 1, "C", 180.0), (lc + 2, "C", 180.0)]);
+    for (k, (line, axis, jump)) in flips.enumerate() {
+        assert_eq!(
+            (&r[k]["line"], &r[k]["axis"]),
+            (&line.into(), &axis.into()),
+            "{s}"
+        );
+        assert!((r[k]["jump"].as_f64().unwrap() - jump).abs() < 1.0, "{s}");
+    }
+    assert!(
+        out.contains(&format!("line {}: A 95.000° outside [-90, 90]", la + 1)),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!("line {}: C turns 180", lc + 1)),
+        "{out}"
+    );
+}

@@ -295,8 +295,11 @@ print(json.dumps({"zs": sorted(g.all_zs), "filament": g.filament_length,
     }
 }
 
+/// `--planar-only`: a volumetric plan's G-code (and toolpath) is refused
+/// as before non-planar G-code was written (`nonplanar_gcode.rs`), with
+/// the reason; the other outputs are written.
 #[test]
-fn non_planar_plans_are_refused_but_other_outputs_written() {
+fn planar_only_refuses_non_planar_plans_but_writes_other_outputs() {
     let dir = scratch!();
     std::fs::create_dir(dir.join("out")).unwrap();
     // A solid block whose orientation climbs at 45° in XZ: paths change Z.
@@ -307,8 +310,11 @@ fn non_planar_plans_are_refused_but_other_outputs_written() {
             "plan",
             "--field",
             "tilted.json",
+            "--planar-only",
             "-o",
             "out/t.gcode",
+            "--toolpath",
+            "out/t.txt",
             "--paths",
             "out/t.json",
             "--svg",
@@ -324,7 +330,7 @@ fn non_planar_plans_are_refused_but_other_outputs_written() {
         "{err}"
     );
     assert!(dir.join("out/t.json").exists() && dir.join("out/t.svg").exists());
-    assert!(!dir.join("out/t.gcode").exists());
+    assert!(!dir.join("out/t.gcode").exists() && !dir.join("out/t.txt").exists());
 }
 
 #[test]

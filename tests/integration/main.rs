@@ -19,6 +19,7 @@ mod golden;
 mod invariance;
 mod ipc_version;
 mod mechanics;
+mod nonplanar_gcode;
 mod overload;
 mod pipeline;
 mod printer_road;

@@ -43,6 +43,13 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Plan deposition paths through an orientation field.
+    ///
+    /// Writes the plan's paths, previews, VTK, summary and G-code as the
+    /// flags ask. G-code (`-o`) is planar for a plan in flat layers; a
+    /// volumetric plan is written as non-planar G-code for the printer's
+    /// machine (3-axis, or 5-axis with a `[kinematics]` profile), printing
+    /// what it can and reporting what it cannot (`--planar-only` refuses
+    /// it instead).
     Plan(cmd::plan::PlanArgs),
     /// Quality figures of a plan (paths JSON) or of a G-code file.
     Metrics(cmd::metrics::MetricsArgs),

@@ -95,8 +95,11 @@ pub struct Pipeline {
     procs: Procs,
     prefix: IpcPrefix,
     /// Further prefixes of the test ([`Pipeline::add_prefix`]).
+    // Only the bridge tests (feature `bridge`) use the further prefixes.
+    #[cfg_attr(not(feature = "bridge"), allow(dead_code))]
     others: Vec<IpcPrefix>,
     /// The test's name, for the further prefixes.
+    #[cfg_attr(not(feature = "bridge"), allow(dead_code))]
     name: String,
     /// Children spawned for status queries (their names must be unique).
     queries: usize,
@@ -117,6 +120,7 @@ impl Pipeline {
         }
     }
 
+    #[cfg_attr(not(feature = "bridge"), allow(dead_code))]
     /// A further prefix of this test, standing in for another host (its
     /// files removed now and when the rig drops), as `--prefix` takes it.
     pub fn add_prefix(&mut self, tag: &str) -> String {
@@ -130,6 +134,7 @@ impl Pipeline {
         s
     }
 
+    #[cfg_attr(not(feature = "bridge"), allow(dead_code))]
     /// Starts `vdpg ARGS --prefix PREFIX` as the child `name`.
     pub fn spawn_on(&mut self, prefix: &str, name: &str, args: &[&str]) {
         let mut cmd = super::proc::vdpg_command();
@@ -137,6 +142,7 @@ impl Pipeline {
         self.procs.spawn(name, cmd);
     }
 
+    #[cfg_attr(not(feature = "bridge"), allow(dead_code))]
     /// Runs `vdpg ARGS --prefix PREFIX` to completion as the child `name`.
     pub fn run_on(&mut self, prefix: &str, name: &str, args: &[&str]) -> ExitStatus {
         self.spawn_on(prefix, name, args);

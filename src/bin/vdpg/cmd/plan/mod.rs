@@ -3,9 +3,12 @@
 //! [`run`] computes once (plan, metrics, G-code, baseline, summary) and
 //! hands the result to one small writer per output. The G-code is written
 //! last: when the emitter refuses the plan, every other output is written
-//! first.
+//! first. A volumetric plan, which the planar emitter refuses, is written
+//! as non-planar G-code for the printer's machine ([`nonplanar`]) unless
+//! `--planar-only` is given.
 
 mod baseline;
+mod nonplanar;
 pub(crate) mod png;
 
 use crate::args::FieldArgs;
@@ -20,7 +23,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 use vdpg::gcode::emit::{self, EmitError, EmitOptions, Emitted};
 use vdpg::metrics::{self, PlanMetrics, Spacing};
+use vdpg::order::OrderError;
 use vdpg::plan::Plan as PlanResult;
+use vdpg::print::nonplanar::{NonPlanarEmitted, NonPlanarError, DEFAULT_MAX_TILT};
 use vdpg::printer::PrinterProfile;
 use vdpg::{io, plan, preview};
 
@@ -48,8 +53,32 @@ pub(crate) struct PlanArgs {
     colour_by: String,
     /// Write the G-code (Marlin/RepRap flavour, Klipper-compatible): paths
     /// ordered by layer with short travels, placed on the printer's bed.
+    /// A volumetric plan (roads that climb) is written as non-planar G-code
+    /// for the printer's machine instead: 3-axis (Z varies along a road)
+    /// or, with a `[kinematics]` profile such as generic-5axis-ac, 5-axis
+    /// (A/C words); what that machine can print is printed, in an order
+    /// where the head meets nothing printed, and what it cannot (nothing
+    /// under it, or no order reaches it) is left out and reported, on
+    /// stdout and in --summary under "nonplanar" (docs/3d.md). Ordering a
+    /// volumetric plan takes from a second to minutes, by part and printer.
     #[arg(long, short = 'o', visible_alias = "gcode", value_name = "FILE")]
     output: Option<PathBuf>,
+    /// Refuse G-code for a volumetric plan (flat layers only) instead of
+    /// writing non-planar G-code: the plan's other outputs are written,
+    /// and the command exits 3.
+    #[arg(long)]
+    planar_only: bool,
+    /// Write the toolpath in the neutral per-point format robot toolchains
+    /// read: a line `x y z i j k width height` per point (mm; `i j k` the
+    /// unit tool axis from the tip into the nozzle), `#` comments before
+    /// each piece, part coordinates as placed on the bed. The same moves
+    /// as the G-code: a planar plan's are its G-code's roads with the
+    /// vertical axis and the layer height.
+    #[arg(long, value_name = "FILE")]
+    toolpath: Option<PathBuf>,
+    #[arg(long, value_name = "DEG", value_parser = parse_tilt, conflicts_with = "planar_only",
+          help = max_tilt_help())]
+    max_tilt: Option<f64>,
     /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
     /// file (docs/gcode.md). Given, it also sets the road: d_sep, d_term,
     /// seed_clearance and d_lin are Table 1's scaled by nozzle / 0.8,
@@ -108,6 +137,11 @@ struct Planned {
     figures: Option<Figures>,
     printer: PrinterProfile,
     emitted: Result<Emitted, EmitError>,
+    /// The beads the G-code is written with: width and height (mm).
+    bead: (f64, f64),
+    /// The non-planar G-code, when the planar emitter refused a volumetric
+    /// plan and G-code or a toolpath was asked for.
+    nonplanar: Option<Result<NonPlanarEmitted, NonPlanarError>>,
     compared: Option<anyhow::Result<baseline::Compared>>,
     /// Why an empty plan is empty, when the part is smaller than a road.
     empty_hint: Option<String>,
@@ -120,7 +154,7 @@ pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
         .build_global()
         .context("starting the worker threads")
         .code(EXIT_FAILURE)?;
-    let p = compute(&args)?;
+    let mut p = compute(&args)?;
     if let Some(path) = &args.paths {
         write_paths(&p, path)?;
     }
@@ -134,25 +168,91 @@ pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
         write_summary(&p, path)?;
     }
     if !args.quiet {
-        print_report(&p);
+        print_report(&p, args.planar_only);
     }
     if let Some(path) = &args.baseline_gcode {
-        write_baseline_gcode(p.compared, path)?;
+        write_baseline_gcode(p.compared.take(), path)?;
     }
     // The G-code last: when it is refused, every other output is written.
-    if let Some(path) = &args.output {
-        let hint = p.empty_hint;
-        let e = p
-            .emitted
-            .map_err(|e| match hint {
-                Some(h) => anyhow::Error::new(e).context(h),
-                None => anyhow::Error::new(e),
-            })
-            .with_context(|| format!("not writing {}", path.display()))
-            .code(EXIT_INPUT)?;
-        write_atomic(path, e.text.as_bytes()).code(EXIT_OUTPUT)?;
+    if args.output.is_some() || args.toolpath.is_some() {
+        write_gcode(&p, &args)?;
     }
     Ok(())
+}
+
+/// `--max-tilt`: degrees in 0–89.
+fn parse_tilt(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if (0.0..=89.0).contains(&t) => Ok(t),
+        _ => Err(format!("{s:?} is not a tilt in degrees from 0 to 89")),
+    }
+}
+
+/// `--max-tilt`'s help, with the library's default.
+fn max_tilt_help() -> String {
+    format!(
+        "Largest tilt of the tool from vertical (degrees, 0-89) in non-planar G-code for a \
+         5-axis printer (a profile with [kinematics]); refused for a 3-axis one. Default \
+         {DEFAULT_MAX_TILT}°"
+    )
+}
+
+/// `-o` / `--toolpath`: the G-code and the neutral toolpath, planar or
+/// non-planar, or the refusal (exit 3) when neither emitter wrote any.
+fn write_gcode(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
+    let targets = [&args.toolpath, &args.output]
+        .into_iter()
+        .flatten()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(" and ");
+    let not_writing = || format!("not writing {targets}");
+    let (gcode, toolpath) = match (&p.emitted, &p.nonplanar) {
+        (_, Some(Ok(n))) => (n.gcode.clone(), n.toolpath.clone()),
+        (_, Some(Err(e))) => {
+            // Its message names its source already (a pose the kinematics
+            // refused): as a chain, the source would be printed twice.
+            return Err(anyhow::Error::msg(e.to_string()))
+                .with_context(|| nonplanar_refusal(p))
+                .with_context(not_writing)
+                .code(EXIT_INPUT);
+        }
+        (Ok(e), None) => {
+            let toolpath = match args.toolpath {
+                Some(_) => {
+                    nonplanar::planar_toolpath(e, &p.printer.name, p.bead).code(EXIT_FAILURE)?
+                }
+                None => String::new(),
+            };
+            (e.text.clone(), toolpath)
+        }
+        (Err(e), None) => {
+            let e = anyhow::Error::new(e.clone());
+            let e = match &p.empty_hint {
+                Some(h) => e.context(h.clone()),
+                None => e,
+            };
+            return Err(e).with_context(not_writing).code(EXIT_INPUT);
+        }
+    };
+    if let Some(path) = &args.toolpath {
+        write_atomic(path, toolpath.as_bytes()).code(EXIT_OUTPUT)?;
+    }
+    if let Some(path) = &args.output {
+        write_atomic(path, gcode.as_bytes()).code(EXIT_OUTPUT)?;
+    }
+    Ok(())
+}
+
+/// What the refusal of non-planar G-code is about: the plan, the printer
+/// and its machine.
+fn nonplanar_refusal(p: &Planned) -> String {
+    format!(
+        "the plan is volumetric and no non-planar G-code could be written for printer {:?} \
+         ({})",
+        p.printer.name,
+        nonplanar::machine(&p.printer)
+    )
 }
 
 /// Loads the field, plans it (with a progress bar), measures, emits the
@@ -167,6 +267,7 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     // Every output is checked before the plan is made for it.
     for path in [
         &args.output,
+        &args.toolpath,
         &args.paths,
         &args.svg,
         &args.png,
@@ -185,8 +286,19 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         .map_err(anyhow::Error::new)
         .with_context(|| format!("not planning {}", loaded.source))
         .code(EXIT_INPUT)?;
+    if let (Some(_), None) = (args.max_tilt, &printer.profile.kinematics) {
+        return Err(anyhow!(
+            "--max-tilt is for a 5-axis printer (a profile with [kinematics], such as \
+             generic-5axis-ac); printer {} is 3-axis, its tool always vertical",
+            printer
+                .chosen
+                .as_deref()
+                .unwrap_or(vdpg::printer::DEFAULT_PRINTER)
+        ))
+        .code(EXIT_INPUT);
+    }
     // A G-code the emitter would refuse is refused before planning.
-    if args.output.is_some() || args.baseline_gcode.is_some() {
+    if args.output.is_some() || args.toolpath.is_some() || args.baseline_gcode.is_some() {
         // The height the plan will have: its layer lattice's.
         let h = vdpg::layers::lattice(field, params).map_or(params.layer_height(), |l| l.height);
         check_road(params, h, &printer.profile).code(EXIT_INPUT)?;
@@ -238,6 +350,22 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     let emit_options =
         EmitOptions::for_plan(params, &printer).with_layer_height(result.layer_height(params));
     let emitted = emit::emit(&result.paths, &emit_options);
+    let bead = (emit_options.road_width, emit_options.layer_height);
+    // A plan whose roads climb: written for the printer's machine as it is.
+    let nonplanar = match &emitted {
+        Err(EmitError::NonPlanar(OrderError::NonPlanar { .. }))
+            if !args.planar_only && (args.output.is_some() || args.toolpath.is_some()) =>
+        {
+            Some(nonplanar::emit(
+                &result.paths,
+                &printer,
+                bead,
+                args.max_tilt,
+                args.quiet,
+            ))
+        }
+        _ => None,
+    };
     let compared = (args.compare || args.baseline_gcode.is_some()).then(|| {
         baseline::build(
             field,
@@ -261,6 +389,8 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         figures,
         printer,
         emitted,
+        bead,
+        nonplanar,
         compared,
         empty_hint,
     })
@@ -395,6 +525,9 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
             Err(e) => json!({ "refused": format!("{e:#}") }),
         },
     });
+    if let Some(n) = &p.nonplanar {
+        summary["nonplanar"] = nonplanar::summary_json(n).code(EXIT_FAILURE)?;
+    }
     if let Some(Ok(c)) = &p.compared {
         summary["baseline"] = baseline::summary_json(c);
     }
@@ -478,7 +611,7 @@ fn layout_line(plan: &plan::Plan, params: &vdpg::PlanParams) -> String {
         None if !params.layered() => "  volumetric (layered = false)".to_owned(),
         None => format!(
             "  volumetric: orientations leave the layer plane by up to {:.1}° \
-             (mean {:.1}°), more than max_layer_tilt {}°; G-code needs a planar plan",
+             (mean {:.1}°), more than max_layer_tilt {}°: no flat layers",
             tilt.max_deg,
             tilt.mean_deg,
             params.max_layer_tilt()
@@ -487,7 +620,7 @@ fn layout_line(plan: &plan::Plan, params: &vdpg::PlanParams) -> String {
 }
 
 /// The report on standard output.
-fn print_report(p: &Planned) {
+fn print_report(p: &Planned, planar_only: bool) {
     let paths = &p.result.paths;
     println!(
         "{}: {} paths planned in {:.2} s",
@@ -510,12 +643,19 @@ fn print_report(p: &Planned) {
     if let Some(f) = &p.figures {
         print_metrics(&f.after, Some(&f.before), f.seconds);
     }
-    match &p.emitted {
-        Ok(e) => print_gcode_report(&e.report, &p.printer.name),
-        Err(e) => {
+    match (&p.emitted, &p.nonplanar) {
+        (Err(EmitError::NonPlanar(why)), Some(Ok(n))) => {
+            nonplanar::print_report(n, &p.printer.name, &why.to_string())
+        }
+        (_, Some(Err(e))) => println!("  no G-code: {}: {e}", nonplanar_refusal(p)),
+        (Ok(e), _) => print_gcode_report(&e.report, &p.printer.name),
+        (Err(e), _) => {
             println!("  no G-code: {e}");
             if let Some(h) = &p.empty_hint {
                 println!("  {h}");
+            }
+            if matches!(e, EmitError::NonPlanar(OrderError::NonPlanar { .. })) && !planar_only {
+                println!("  (-o writes it as non-planar G-code for the printer's machine)");
             }
         }
     }
