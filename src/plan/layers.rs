@@ -68,6 +68,16 @@ pub enum Layout {
         /// The out-of-plane angle the projection gave up.
         tilt: Tilt,
     },
+    /// On curved layers ([`crate::plan::curved`]): a layered plan of the
+    /// flattened field lifted onto a height map.
+    Curved {
+        /// The lattice in the flattened space (local z there).
+        lattice: LayerLattice,
+        /// The angle between the field and the layer surface.
+        tilt: Tilt,
+        /// The layers' steepest slope (degrees).
+        max_slope_deg: Real,
+    },
     /// Volumetrically, the paper's hexagon seeds (a field tilted more than
     /// [`PlanParams::max_layer_tilt`], or `layered = false`).
     Volumetric {
@@ -77,18 +87,21 @@ pub enum Layout {
 }
 
 impl Layout {
-    /// The lattice of a layered plan.
+    /// The lattice of a (flat) layered plan; `None` for curved and
+    /// volumetric plans.
     pub fn lattice(&self) -> Option<&LayerLattice> {
         match self {
             Layout::Layered { lattice, .. } => Some(lattice),
-            Layout::Volumetric { .. } => None,
+            Layout::Volumetric { .. } | Layout::Curved { .. } => None,
         }
     }
 
     /// The field's tilt.
     pub fn tilt(&self) -> Tilt {
         match self {
-            Layout::Layered { tilt, .. } | Layout::Volumetric { tilt } => *tilt,
+            Layout::Layered { tilt, .. }
+            | Layout::Curved { tilt, .. }
+            | Layout::Volumetric { tilt } => *tilt,
         }
     }
 }

@@ -7,6 +7,7 @@
 
 pub mod cancel;
 pub mod contour;
+pub mod curved;
 pub mod integrate;
 pub mod interpolate;
 pub mod layers;
@@ -61,9 +62,10 @@ impl Plan {
     /// for a volumetric plan the hexagon's row pitch
     /// ([`PlanParams::layer_height`]).
     pub fn layer_height(&self, params: &PlanParams) -> crate::Real {
-        self.layout
-            .lattice()
-            .map_or(params.layer_height(), |l| l.height)
+        match &self.layout {
+            Layout::Layered { lattice, .. } | Layout::Curved { lattice, .. } => lattice.height,
+            Layout::Volumetric { .. } => params.layer_height(),
+        }
     }
 }
 

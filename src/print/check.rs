@@ -145,6 +145,22 @@ impl Head {
     pub fn cone_top_radius(&self) -> Real {
         self.tip_radius + self.cone_height * self.cone_half_angle.to_radians().tan()
     }
+
+    /// The steepest slope (degrees) of curved layers this head, held
+    /// vertical, prints with beads `width` wide, when roads climb side by
+    /// side: a road laid before rises uphill of the tip by `ρ·tan s`, and
+    /// the cone (widened by `margin`) must stay clear of it wherever it
+    /// rises more than [`Self::press_depth`]:
+    /// `tan s ≤ press / (r_tip + w/2 + margin + press·tan α)`. (The layer
+    /// below, `h` lower, allows more: `press + h` in the numerator.) A flat
+    /// tip on a slope presses into the road beside it uphill by
+    /// `r_tip·tan s`, so this is a few degrees for a usual nozzle.
+    pub fn max_layer_slope(&self, width: Real, margin: Real) -> Real {
+        let reach = self.tip_radius + 0.5 * width + margin;
+        let press = self.press_depth;
+        let tan_a = self.cone_half_angle.to_radians().tan();
+        (press / (reach + press * tan_a)).atan().to_degrees()
+    }
 }
 
 /// The bead a road lays.
@@ -701,6 +717,35 @@ pub fn check_moves(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_layer_slope_limit_keeps_the_road_beside_out_of_the_cone() {
+        let head = Head {
+            tip_radius: 0.5,
+            cone_half_angle: 40.0,
+            press_depth: 0.1,
+            ..Head::default()
+        };
+        let w = 0.4;
+        let s = head.max_layer_slope(w, 0.0);
+        // Hand-computed: atan(0.1 / (0.7 + 0.1·tan 40°)) = atan(0.12756) = 7.27°.
+        assert!((s - 7.27).abs() < 0.01, "{s}");
+        // At that slope the road beside, rising uphill, touches the cone
+        // exactly where it has risen the press depth above the tip; a
+        // degree steeper it is inside the cone there.
+        let inside = |deg: Real| {
+            let t = deg.to_radians().tan();
+            (0..4000).any(|i| {
+                let rho = i as Real * 0.001;
+                let rise = rho * t;
+                rise > head.press_depth + 1e-9
+                    && rho < head.tip_radius + w / 2.0 + rise * 40f64.to_radians().tan() - 1e-9
+            })
+        };
+        assert!(!inside(s - 0.01));
+        assert!(inside(s + 1.0));
+        assert!(head.max_layer_slope(w, 0.25) < s);
+    }
 
     const BEAD: Bead = Bead {
         width: 0.7,

@@ -4,7 +4,7 @@
 //! (`x y z i j k width height`) that robot toolchains read.
 //!
 //! The plan is placed as the planar emitter places it (centred on the bed,
-//! its lowest point a thinnest bead above it, a full one on 5-axis), ordered by [`sequence`] (supported
+//! its lowest point a thinnest bead above it, a full one on 5-axis), ordered by [`sequence`](crate::print::sequence) (supported
 //! and collision-free pieces, the rest refused and reported), and written:
 //!
 //! * **Roads**: one `G1` per half-gap between samples, so that every
@@ -19,7 +19,7 @@
 //!   height, whichever is higher, plus the Z-hop), move across, go
 //!   straight down to the next piece and unretract. Straight up from a
 //!   piece's end and straight down onto a piece's start meet nothing the
-//!   order allowed (see [`sequence`]).
+//!   order allowed (see [`sequence`](crate::print::sequence)).
 //! * **5-axis**: every point's pose from [`Kinematics::inverse`]
 //!   (continuous with the previous one); `G1 X Y Z A|B C E F` in machine
 //!   coordinates. A travel lifts along the tool axis to `safe_z` (machine
@@ -34,7 +34,7 @@ use crate::print::check::Move;
 use crate::print::kinematics::{Kinematics, KinematicsError, Pose};
 use crate::print::printer::PrinterProfile;
 use crate::print::sequence::{
-    sequence, Refused, Sequence, SequenceError, SequenceSettings, ToolAxis,
+    sequence_ranked, Refused, Sequence, SequenceError, SequenceSettings, ToolAxis,
 };
 use crate::{DepositionPath, Real, Vec3};
 use std::fmt::Write as _;
@@ -56,6 +56,10 @@ pub struct NonPlanarOptions<'a> {
     pub max_tilt: Real,
     /// Sample spacing along roads (mm).
     pub step: Real,
+    /// A rank per path, the layer of a curved-layer plan: the order prints
+    /// the lowest rank first where the precedence graph allows
+    /// ([`crate::print::sequence::sequence_ranked`]).
+    pub ranks: Option<&'a [u32]>,
 }
 
 impl<'a> NonPlanarOptions<'a> {
@@ -67,7 +71,8 @@ impl<'a> NonPlanarOptions<'a> {
             road_width,
             layer_height,
             max_tilt: DEFAULT_MAX_TILT,
-            step: 0.5,
+            step: crate::print::sequence::DEFAULT_STEP,
+            ranks: None,
         }
     }
 }
@@ -247,7 +252,7 @@ pub fn emit(
         .iter()
         .map(|r| r.iter().map(|&q| q + offset).collect())
         .collect();
-    let seq = sequence(&placed, &p.head, &settings)?;
+    let seq = sequence_ranked(&placed, opts.ranks, &p.head, &settings)?;
     if seq.pieces.is_empty() {
         return Err(NonPlanarError::Nothing {
             refused: seq.refused_length,

@@ -112,13 +112,16 @@ pub struct SequenceSettings {
     pub axis: ToolAxis,
 }
 
+/// The default largest distance between samples along a road (mm).
+pub const DEFAULT_STEP: Real = 0.5;
+
 impl SequenceSettings {
     /// Settings for beads `width × height`: samples every 0.5 mm, beads
     /// from half to one and a half times `height` (at most `max_height`),
     /// a 0.1 mm support gap, next runs looked for within 20 mm.
     pub fn new(width: Real, height: Real, max_height: Real, axis: ToolAxis) -> Self {
         Self {
-            step: 0.5,
+            step: DEFAULT_STEP,
             width,
             height,
             min_height: 0.5 * height,
@@ -142,6 +145,14 @@ pub enum SequenceError {
         range: &'static str,
         /// The value.
         value: Real,
+    },
+    /// Not one rank per road.
+    #[error("{ranks} ranks for {roads} roads")]
+    Ranks {
+        /// Ranks given.
+        ranks: usize,
+        /// Roads given.
+        roads: usize,
     },
     /// A road point that is not finite.
     #[error("road {road} point {point} is not finite: {value:?}")]
@@ -343,7 +354,28 @@ pub fn sequence(
     head: &Head,
     settings: &SequenceSettings,
 ) -> Result<Sequence, SequenceError> {
+    sequence_ranked(roads, None, head, settings)
+}
+
+/// [`sequence`] with a rank per road (the layer of a curved-layer plan):
+/// runs start on the lowest rank with a road that can start, nearest
+/// first, before any other rule; the precedence graph is the same, so a
+/// road of a higher rank still goes first where it must.
+pub fn sequence_ranked(
+    roads: &[Vec<Vec3>],
+    ranks: Option<&[u32]>,
+    head: &Head,
+    settings: &SequenceSettings,
+) -> Result<Sequence, SequenceError> {
     let s = settings;
+    if let Some(r) = ranks {
+        if r.len() != roads.len() {
+            return Err(SequenceError::Ranks {
+                ranks: r.len(),
+                roads: roads.len(),
+            });
+        }
+    }
     for (name, value, ok, range) in [
         ("step", s.step, s.step > 1e-3, "> 0.001 mm"),
         ("width", s.width, s.width > 0.0, "> 0"),
@@ -494,6 +526,18 @@ pub fn sequence(
             .then(a.cmp(&b))
     });
     let mut low = 0usize;
+    // With ranks: open samples by rank, then height.
+    let sample_rank: Vec<u32> = match ranks {
+        Some(r) => samples.iter().map(|q| r[q.road as usize]).collect(),
+        None => Vec::new(),
+    };
+    let rank = |e: usize| sample_rank.get(e).copied().unwrap_or(0);
+    let mut by_rank: Vec<u32> = Vec::new();
+    if ranks.is_some() {
+        by_rank = by_z.clone();
+        by_rank.sort_by_key(|&a| rank(a as usize));
+    }
+    let mut low_rank = 0usize;
 
     let tan_a = head.cone_half_angle.to_radians().tan();
     let r0 = head.tip_radius + s.width / 2.0;
@@ -615,6 +659,10 @@ pub fn sequence(
         }
         let zmin = samples[by_z[low] as usize].at.z;
         let ctx = ctx!(zmin);
+        while low_rank < by_rank.len() && state[by_rank[low_rank] as usize] != State::Open {
+            low_rank += 1;
+        }
+        let rmin = by_rank.get(low_rank).map(|&e| rank(e as usize));
         // The next run's start: the nearest ready stretch end.
         let mut start: Option<(usize, i32)> = None;
         if let Some(at) = pos {
@@ -654,7 +702,7 @@ pub fn sequence(
                     if best.is_some_and(|(bd, _)| bd <= d) || d > s.search_radius {
                         break;
                     }
-                    if ctx.can_start(e) {
+                    if rmin.is_none_or(|r| rank(e) == r) && ctx.can_start(e) {
                         best = Some((d, e));
                         break;
                     }
@@ -662,6 +710,23 @@ pub fn sequence(
             }
             if let Some((_, e)) = best {
                 start = Some((e, ctx.direction(e)));
+            }
+        }
+        if let (None, Some(r)) = (start, rmin) {
+            // The lowest rank's samples, lowest first, that can start.
+            for &e in &by_rank[low_rank..] {
+                let e = e as usize;
+                if rank(e) != r {
+                    break;
+                }
+                if state[e] == State::Open
+                    && samples[e].at.z <= zmin + band
+                    && ctx.ready(e)
+                    && ctx.can_start(e)
+                {
+                    start = Some((e, ctx.direction(e)));
+                    break;
+                }
             }
         }
         let start = match start {
@@ -1050,6 +1115,42 @@ mod tests {
 
     fn settings(axis: ToolAxis) -> SequenceSettings {
         SequenceSettings::new(0.4, 0.35, 0.4, axis)
+    }
+
+    #[test]
+    fn ranks_order_the_starts_and_support_still_comes_first() {
+        let head = Head::default();
+        let set = settings(ToolAxis::Vertical);
+        // Three roads on the bed, 30 mm apart: nothing orders them but
+        // the ranks.
+        let roads: Vec<Vec<Vec3>> = (0..3)
+            .map(|k| {
+                let y = 30.0 * k as Real;
+                line([0.0, y, 0.35], [10.0, y, 0.35])
+            })
+            .collect();
+        let order = |ranks: Option<&[u32]>| -> Vec<usize> {
+            sequence_ranked(&roads, ranks, &head, &set)
+                .unwrap()
+                .pieces
+                .iter()
+                .map(|p| p.road)
+                .collect()
+        };
+        assert_eq!(order(Some(&[2, 0, 1])), vec![1, 2, 0]);
+        assert_eq!(order(Some(&[0, 1, 2])), vec![0, 1, 2]);
+        // A road resting on another waits for it whatever its rank.
+        let stacked = vec![
+            line([0.0, 0.0, 0.7], [10.0, 0.0, 0.7]),
+            line([0.0, 0.0, 0.35], [10.0, 0.0, 0.35]),
+        ];
+        let s = sequence_ranked(&stacked, Some(&[0, 1]), &head, &set).unwrap();
+        let first: Vec<usize> = s.pieces.iter().map(|p| p.road).collect();
+        assert_eq!(first, vec![1, 0], "{:?}", s.refused);
+        assert!(matches!(
+            sequence_ranked(&stacked, Some(&[0]), &head, &set),
+            Err(SequenceError::Ranks { ranks: 1, roads: 2 })
+        ));
     }
 
     #[test]

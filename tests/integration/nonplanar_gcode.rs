@@ -360,3 +360,71 @@ fn max_tilt_is_refused_on_a_3_axis_printer_and_out_of_range() {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("from 0 to 89"));
 }
+
+/// `--curved-layers` on the `ramp` case (35° throughout) and a 3-axis
+/// printer: the layers tilt as far as the flat tip allows beside a road
+/// laid before (7.3° less half a sample step: 5.7°), giving up 29.3° of the
+/// field instead of 35°; every road is printed, one piece each, and the
+/// independent checker, replaying the G-code, finds no collision and the
+/// road supported. (Measured 2026-12-24: 148 roads, 7265.0 mm, 100 %
+/// printed in 148 pieces; the checker 0 collisions, 99.90 % supported.)
+#[test]
+fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "ramp",
+            "--printer",
+            "generic-175-04",
+            "--curved-layers",
+            "--no-metrics",
+            "-o",
+            "c.gcode",
+            "--summary",
+            "s.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("curved layers:"), "{stdout}");
+    let s = summary(&dir, "s.json");
+    assert_eq!(s["layout"]["kind"], "curved", "{s}");
+    let slope = s["curved"]["max_slope_deg"].as_f64().unwrap();
+    assert!((slope - 5.7).abs() < 0.05, "{s}");
+    let given_up = s["curved"]["tilt_mean_deg"].as_f64().unwrap();
+    assert!((given_up - (35.0 - slope)).abs() < 0.05, "{s}");
+    let n = &s["nonplanar"];
+    let f = |k: &str| n[k].as_f64().unwrap_or_else(|| panic!("{k} in {n}"));
+    assert_eq!(n["machine"], "3-axis", "{n}");
+    assert!(f("printed_length") > 0.999 * f("length"), "{n}");
+    assert_eq!(f("refused_length"), 0.0, "{n}");
+    assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
+    let gcode = std::fs::read_to_string(dir.join("c.gcode")).unwrap();
+    assert_safe(&gcode, volume_of_builtin("generic-175-04"));
+    let out = vdpg(
+        &dir,
+        &[
+            "check",
+            "--gcode",
+            "c.gcode",
+            "--printer",
+            "generic-175-04",
+            "--bead-width",
+            "0.35",
+            "--summary",
+            "check.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let c = summary(&dir, "check.json");
+    assert_eq!(c["collisions"].as_array().map(Vec::len), Some(0), "{c}");
+    assert_eq!(c["travel_collisions"], 0, "{c}");
+    assert!(c["supported_share"].as_f64().unwrap() > 0.99, "{c}");
+    assert!(
+        (c["length"].as_f64().unwrap() - f("printed_length")).abs() < 1e-3 * f("length"),
+        "{c}"
+    );
+}

@@ -79,6 +79,17 @@ pub(crate) struct PlanArgs {
     #[arg(long, value_name = "DEG", value_parser = parse_tilt, conflicts_with = "planar_only",
           help = max_tilt_help())]
     max_tilt: Option<f64>,
+    /// Plan on curved layers (vdpg::plan::curved): one height map fitted
+    /// so the layers follow the field's climb, the field planned layered
+    /// on it and the roads lifted onto it. Each road is one layer height
+    /// above the layer below, so a 3-axis printer can print it as
+    /// non-planar G-code; what is given up is the field's angle to the
+    /// surface (printed as "given up").
+    #[arg(long)]
+    curved_layers: bool,
+    /// Steepest slope of the curved layers (degrees, 0-60; default 35).
+    #[arg(long, value_name = "DEG", requires = "curved_layers")]
+    max_slope: Option<f64>,
     /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
     /// file (docs/gcode.md). Given, it also sets the road: d_sep, d_term,
     /// seed_clearance and d_lin are Table 1's scaled by nozzle / 0.8,
@@ -145,6 +156,8 @@ struct Planned {
     compared: Option<anyhow::Result<baseline::Compared>>,
     /// Why an empty plan is empty, when the part is smaller than a road.
     empty_hint: Option<String>,
+    /// The layer surface of a curved-layer plan.
+    curved: Option<plan::curved::CurvedInfo>,
 }
 
 /// `vdpg plan`.
@@ -322,11 +335,33 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         )
     };
     let started = Instant::now();
-    let result = plan::plan_with(field, params, None, &mut |p| {
+    let mut progress = |p: vdpg::place::Progress| {
         bar.set_length(p.initial_total as u64);
         bar.set_position(p.initial_done as u64);
         bar.set_message(format!("{} paths", p.paths));
-    });
+    };
+    let (result, curved) = if args.curved_layers {
+        // By default, on a 3-axis printer, no steeper than its flat tip
+        // lays roads side by side (the order's cone is half a sample step
+        // wider); a 5-axis head tilts with the layer.
+        let settings = plan::curved::CurvedSettings {
+            max_slope_deg: args.max_slope.unwrap_or_else(|| match printer.kinematics {
+                Some(_) => plan::curved::DEFAULT_MAX_SLOPE,
+                None => printer
+                    .head
+                    .max_layer_slope(params.d_sep(), 0.5 * vdpg::print::sequence::DEFAULT_STEP)
+                    .min(plan::curved::DEFAULT_MAX_SLOPE),
+            }),
+            ..plan::curved::CurvedSettings::default()
+        };
+        let (plan, info) = plan::curved::plan_curved(field, params, &settings, &mut progress)
+            .map_err(anyhow::Error::new)
+            .with_context(|| format!("not planning {} on curved layers", loaded.source))
+            .code(EXIT_INPUT)?;
+        (plan, Some(info))
+    } else {
+        (plan::plan_with(field, params, None, &mut progress), None)
+    };
     bar.finish_and_clear();
     let plan_seconds = started.elapsed().as_secs_f64();
 
@@ -356,11 +391,13 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         Err(EmitError::NonPlanar(OrderError::NonPlanar { .. }))
             if !args.planar_only && (args.output.is_some() || args.toolpath.is_some()) =>
         {
+            let ranks = curved.as_ref().map(|c| c.ranks(&result.paths));
             Some(nonplanar::emit(
                 &result.paths,
                 &printer,
                 bead,
                 args.max_tilt,
+                ranks.as_deref(),
                 args.quiet,
             ))
         }
@@ -393,6 +430,7 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         nonplanar,
         compared,
         empty_hint,
+        curved,
     })
 }
 
@@ -528,6 +566,18 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
     if let Some(n) = &p.nonplanar {
         summary["nonplanar"] = nonplanar::summary_json(n).code(EXIT_FAILURE)?;
     }
+    if let Some(c) = &p.curved {
+        summary["curved"] = json!({
+            "max_slope_deg": c.max_slope_deg,
+            "scale": c.scale,
+            "tilt_mean_deg": c.tilt.mean_deg,
+            "tilt_max_deg": c.tilt.max_deg,
+            "flat_tilt_mean_deg": c.flat_tilt.mean_deg,
+            "flat_tilt_max_deg": c.flat_tilt.max_deg,
+            "vertical_elements": c.vertical,
+            "spacing_factor": c.spacing_factor,
+        });
+    }
     if let Some(Ok(c)) = &p.compared {
         summary["baseline"] = baseline::summary_json(c);
     }
@@ -541,6 +591,21 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
 /// and the field's tilt.
 fn layout_json(plan: &plan::Plan, params: &vdpg::PlanParams) -> serde_json::Value {
     let tilt = plan.layout.tilt();
+    if let vdpg::layers::Layout::Curved {
+        lattice,
+        max_slope_deg,
+        ..
+    } = &plan.layout
+    {
+        return json!({
+            "kind": "curved",
+            "layers": lattice.count,
+            "layer_height": lattice.height,
+            "max_slope_deg": max_slope_deg,
+            "tilt_mean_deg": tilt.mean_deg,
+            "tilt_max_deg": tilt.max_deg,
+        });
+    }
     match plan.layout.lattice() {
         Some(l) => json!({
             "kind": "layered",
@@ -601,6 +666,18 @@ fn link_line(plan: &plan::Plan) -> String {
 /// One line on how the plan was laid out.
 fn layout_line(plan: &plan::Plan, params: &vdpg::PlanParams) -> String {
     let tilt = plan.layout.tilt();
+    if let vdpg::layers::Layout::Curved {
+        lattice,
+        max_slope_deg,
+        ..
+    } = &plan.layout
+    {
+        return format!(
+            "  curved layers: {} layers of {:.3} mm, steepest slope {:.1}°; the field's \
+             angle to the layers given up: mean {:.2}°, max {:.2}°",
+            lattice.count, lattice.height, max_slope_deg, tilt.mean_deg, tilt.max_deg
+        );
+    }
     match plan.layout.lattice() {
         Some(l) if tilt.max_deg > 0.0 => format!(
             "  layered: {} layers of {:.3} mm; orientations projected onto the layers \
@@ -629,6 +706,14 @@ fn print_report(p: &Planned, planar_only: bool) {
         p.plan_seconds
     );
     println!("{}", layout_line(&p.result, &p.loaded.params));
+    if let Some(c) = &p.curved {
+        println!(
+            "  (flat layers would give up mean {:.2}°, max {:.2}°; surface scaled by {:.3} \
+             to the slope limit; {} vertical elements; spacing across layers holds to \
+             {:.3} of d_term)",
+            c.flat_tilt.mean_deg, c.flat_tilt.max_deg, c.scale, c.vertical, c.spacing_factor
+        );
+    }
     if p.result.layout.lattice().is_some() {
         println!("{}", link_line(&p.result));
     }

@@ -34,16 +34,19 @@ pub(crate) fn machine(printer: &PrinterProfile) -> String {
 
 /// Orders and writes `paths` for `printer`'s machine with beads
 /// `width × height` (the planar emitter's), the tool tilting at most
-/// `max_tilt` degrees on 5-axis, with a spinner on stderr unless `quiet`
+/// `max_tilt` degrees on 5-axis, lowest `ranks` first (a curved plan's
+/// layers), with a spinner on stderr unless `quiet`
 /// (ordering a large part takes a while).
 pub(crate) fn emit(
     paths: &[DepositionPath],
     printer: &PrinterProfile,
     (width, height): (f64, f64),
     max_tilt: Option<f64>,
+    ranks: Option<&[u32]>,
     quiet: bool,
 ) -> Result<NonPlanarEmitted, NonPlanarError> {
     let mut opts = NonPlanarOptions::new(printer, width, height);
+    opts.ranks = ranks;
     if let Some(t) = max_tilt {
         opts.max_tilt = t;
     }
