@@ -436,6 +436,10 @@ fn fit_scaled(
     for v in &mut values {
         *v = (*v - low) * scale;
     }
+    // A field with no climb solves to rounding noise: flat layers.
+    if values.iter().all(|v| v.abs() < 1e-9 * e) {
+        values.iter_mut().for_each(|v| *v = 0.0);
+    }
     map.values = values;
     Ok((map, scale, solid))
 }
@@ -484,8 +488,14 @@ pub fn flatten(
             .fold((Real::INFINITY, Real::NEG_INFINITY), |(l, h), f| {
                 (l.min(f), h.max(f))
             });
-        lo = lo.min(iz as Real * e - fmax - 0.5 * e);
-        hi = hi.max((iz + 1) as Real * e - fmin + 0.5 * e);
+        lo = lo.min(iz as Real * e - fmax);
+        hi = hi.max((iz + 1) as Real * e - fmin);
+    }
+    // Room for the elements that overlap the part's sloped faces; a flat
+    // map keeps the rows on the original ones, so nothing changes.
+    if map.values.iter().any(|&v| v != 0.0) {
+        lo -= 0.5 * e;
+        hi += 0.5 * e;
     }
     let rows = ((hi - lo) / e - 1e-9).ceil().max(1.0) as usize;
     let origin = grid.origin() + Vec3::new(0.0, 0.0, lo);
@@ -500,15 +510,16 @@ pub fn flatten(
             for ix in 0..nx {
                 let (x, y) = ((ix as Real + 0.5) * e, (iy as Real + 0.5) * e);
                 let z = lo + (k as Real + 0.5) * e + map.at(x, y);
-                // The element at the centre, or, if that is not solid, one
-                // half an element above or below it: the solid grows by
-                // the resampling's rounding, and the lifted roads are cut
+                // The element at the centre, or, if that is not solid, the
+                // one a little less than half an element above or below:
+                // every flattened element that overlaps the part is solid
+                // (none more on a flat map), and the lifted roads are cut
                 // back to the part's own faces ([`clip`]).
                 let at = |z: Real| {
                     let iz = (z / e).floor();
                     (iz >= 0.0 && iz < nz as Real).then(|| grid.element_index(ix, iy, iz as usize))
                 };
-                let Some(src) = [0.0, 0.5 * e, -0.5 * e]
+                let Some(src) = [0.0, 0.49 * e, -0.49 * e]
                     .iter()
                     .filter_map(|&dz| at(z + dz))
                     .find(|&i| field.is_solid(i))
@@ -520,7 +531,10 @@ pub fn flatten(
                 densities[out] = field.densities()[src];
                 let d = field.orientations()[src];
                 let xy = Vec3::new(d.x, d.y, 0.0);
-                orientations[out] = if xy.length() > 1e-6 {
+                orientations[out] = if d.z == 0.0 {
+                    // Already in the layer plane: kept bit for bit.
+                    d
+                } else if xy.length() > 1e-6 {
                     xy.normalize()
                 } else if field.is_solid(src) {
                     vertical += 1;
@@ -555,7 +569,7 @@ pub fn lift(paths: &[Vec<Vec3>], grid: &Grid, map: &HeightMap, step: Real) -> Ve
                 if k > 0 {
                     let a = path[k - 1];
                     let len = (p - a).length();
-                    let n = (len / step).ceil() as usize;
+                    let n = (len / step).ceil().max(1.0) as usize;
                     for s in 1..n {
                         out.push(up(a.lerp(p, s as Real / n as Real)));
                     }
@@ -645,7 +659,13 @@ pub fn plan_curved(
         // A flattened field is planar, so it is always layered.
         _ => return Err(CurvedError::NotLayered),
     };
-    let step = 0.25 * field.grid().element_size();
+    // A flat map lifts nothing: the roads keep their points.
+    let flat_map = map.values.iter().all(|&v| v == 0.0);
+    let step = if flat_map {
+        Real::INFINITY
+    } else {
+        0.25 * field.grid().element_size()
+    };
     let grid = field.grid();
     plan.streamlines = lift(&plan.streamlines, grid, &map, step);
     plan.pieces = lift(&plan.pieces, grid, &map, step);
@@ -723,6 +743,19 @@ mod tests {
         let f = block(8, 8, 3, Vec3::new(1.0, 1.0, 0.0));
         let map = fit(&f, &CurvedSettings::default()).unwrap();
         assert!(map.values.iter().all(|v| v.abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_planar_field_plans_as_the_layered_planner_plans_it() {
+        let f = block(10, 6, 3, Vec3::new(1.0, 0.5, 0.0));
+        let params = PlanParams::default();
+        let (curved, info) =
+            plan_curved(&f, &params, &CurvedSettings::default(), &mut |_| {}).unwrap();
+        let flat = crate::plan::plan(&f, &params);
+        assert!(info.map.values.iter().all(|&v| v == 0.0));
+        assert_eq!(info.max_slope_deg, 0.0);
+        assert_eq!(curved.paths, flat.paths);
+        assert_eq!(Some(&info.lattice), flat.layout.lattice());
     }
 
     #[test]

@@ -341,16 +341,16 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         bar.set_message(format!("{} paths", p.paths));
     };
     let (result, curved) = if args.curved_layers {
-        // By default, on a 3-axis printer, no steeper than its flat tip
-        // lays roads side by side (the order's cone is half a sample step
-        // wider); a 5-axis head tilts with the layer.
+        // By default no steeper than the printer's flat tip lays roads side
+        // by side (the order's cone is half a sample step wider). On
+        // 5-axis too: where a sloped layer meets the flat bed the head
+        // cannot tilt with it (docs/3d.md).
         let settings = plan::curved::CurvedSettings {
-            max_slope_deg: args.max_slope.unwrap_or_else(|| match printer.kinematics {
-                Some(_) => plan::curved::DEFAULT_MAX_SLOPE,
-                None => printer
+            max_slope_deg: args.max_slope.unwrap_or_else(|| {
+                printer
                     .head
                     .max_layer_slope(params.d_sep(), 0.5 * vdpg::print::sequence::DEFAULT_STEP)
-                    .min(plan::curved::DEFAULT_MAX_SLOPE),
+                    .min(plan::curved::DEFAULT_MAX_SLOPE)
             }),
             ..plan::curved::CurvedSettings::default()
         };

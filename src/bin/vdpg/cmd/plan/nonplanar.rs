@@ -173,6 +173,18 @@ pub(crate) fn print_report(e: &NonPlanarEmitted, printer: &str, planar: &str) {
         );
     }
     println!("{last}");
+    if r.max_rotary_step > vdpg::print::replay::DEFAULT_JUMP_LIMIT_DEG {
+        // Known: near a vertical tool the turn axis swings, and G-code
+        // interpolates it linearly, so the table sweeps the part under
+        // the nozzle within that move (docs/3d.md).
+        println!(
+            "  warning: a rotary axis turns {:.1}° between two samples of a road (more than \
+             {}°): the part sweeps under the nozzle there; replay the G-code with `vdpg \
+             check --gcode` before printing it",
+            r.max_rotary_step,
+            vdpg::print::replay::DEFAULT_JUMP_LIMIT_DEG
+        );
+    }
 }
 
 /// The summary's `nonplanar`: the report with `"written": true`, or
