@@ -162,18 +162,23 @@ impl HeightMap {
         self.values[i + self.nodes[0] * j]
     }
 
+    /// `f` at cell `(i, j)`'s corners 00, 10, 01, 11.
+    fn corners(&self, i: usize, j: usize) -> (Real, Real, Real, Real) {
+        (
+            self.node(i, j),
+            self.node(i + 1, j),
+            self.node(i, j + 1),
+            self.node(i + 1, j + 1),
+        )
+    }
+
     /// `f` at local `(x, y)` (outside the map, at the nearest edge point).
     pub fn at(&self, x: Real, y: Real) -> Real {
         if !(x.is_finite() && y.is_finite()) {
             return 0.0;
         }
         let ([i, j], [u, v]) = self.cell(x, y);
-        let (f00, f10, f01, f11) = (
-            self.node(i, j),
-            self.node(i + 1, j),
-            self.node(i, j + 1),
-            self.node(i + 1, j + 1),
-        );
+        let (f00, f10, f01, f11) = self.corners(i, j);
         f00 * (1.0 - u) * (1.0 - v) + f10 * u * (1.0 - v) + f01 * (1.0 - u) * v + f11 * u * v
     }
 
@@ -183,12 +188,7 @@ impl HeightMap {
             return [0.0; 2];
         }
         let ([i, j], [u, v]) = self.cell(x, y);
-        let (f00, f10, f01, f11) = (
-            self.node(i, j),
-            self.node(i + 1, j),
-            self.node(i, j + 1),
-            self.node(i + 1, j + 1),
-        );
+        let (f00, f10, f01, f11) = self.corners(i, j);
         let e = self.spacing;
         [
             ((f10 - f00) * (1.0 - v) + (f11 - f01) * v) / e,
@@ -205,12 +205,7 @@ impl HeightMap {
         let mut steepest: Real = 0.0;
         for (c, _) in columns.iter().enumerate().filter(|(_, &s)| s) {
             let (i, j) = (c % cx, c / cx);
-            let (f00, f10, f01, f11) = (
-                self.node(i, j),
-                self.node(i + 1, j),
-                self.node(i, j + 1),
-                self.node(i + 1, j + 1),
-            );
+            let (f00, f10, f01, f11) = self.corners(i, j);
             for (gx, gy) in [
                 (f10 - f00, f01 - f00),
                 (f10 - f00, f11 - f10),
