@@ -17,7 +17,8 @@
 //!   transparency so overlaps show, lowest first, each coloured by its mean z
 //!   on the viridis ramp over the range of all paths' mean z — or, with
 //!   [`PathColour::Alignment`], each segment by its angle to the field
-//!   (0°–90°, grey outside the solid);
+//!   (0°–90°, grey outside the solid), or, with [`PathColour::Order`],
+//!   each path by its place in the list, drawn first to last;
 //! * a title line gives the grid, the solid count and the path counts (plus
 //!   [`PreviewOptions::title`]), and a legend below the drawing maps z (or
 //!   the angle) to colour.
@@ -69,6 +70,10 @@ pub enum PathColour {
     /// in 1° steps; segments whose midpoint is not in a solid element are
     /// grey.
     Alignment,
+    /// The path's place in the list, first to last on the viridis ramp,
+    /// drawn in that order (later ones on top): the print order when the
+    /// paths are given as printed.
+    Order,
 }
 
 impl Default for PreviewOptions {
@@ -309,16 +314,29 @@ pub fn svg(field: &OrientationField, paths: &[DepositionPath], opts: &PreviewOpt
             (a.min(z), b.max(z))
         });
     let has_z = zmin <= zmax;
+    let order = opts.colour == PathColour::Order;
+    // Each drawn path with its key: mean z, or its index by order.
     let mut drawn: Vec<(Real, &[Vec3])> = paths
         .iter()
         .zip(&means)
-        .filter_map(|(p, m)| Some((m.as_ref().copied()?, p.as_slice())))
-        .filter(|&(z, _)| {
+        .enumerate()
+        .filter_map(|(i, (p, m))| {
+            let z = m.as_ref().copied()?;
+            let key = if order { i as Real } else { z };
+            Some((z, key, p.as_slice()))
+        })
+        .filter(|&(z, _, _)| {
             opts.layer
                 .is_none_or(|l| (z - l).abs() <= opts.layer_height / 2.0)
         })
+        .map(|(_, key, p)| (key, p))
         .collect();
     drawn.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (zmin, zmax) = if order {
+        (0.0, paths.len().saturating_sub(1) as Real)
+    } else {
+        (zmin, zmax)
+    };
     let colour_of = |z: Real| {
         if zmax > zmin {
             viridis((z - zmin) / (zmax - zmin))
@@ -524,7 +542,13 @@ pub fn svg(field: &OrientationField, paths: &[DepositionPath], opts: &PreviewOpt
             r#"<text x="{}" y="{}">{}</text>"#,
             f2(label_x),
             f2(y + 14.0),
-            if aligned { "angle \u{b0}" } else { "path z" }
+            if aligned {
+                "angle \u{b0}"
+            } else if order {
+                "order"
+            } else {
+                "path z"
+            }
         );
         if aligned {
             let _ = writeln!(
@@ -550,7 +574,12 @@ pub fn svg(field: &OrientationField, paths: &[DepositionPath], opts: &PreviewOpt
                     r#"<text x="{}" y="{}" text-anchor="{anchor}">{}</text>"#,
                     f2(bar_x + t * bar_w),
                     f2(y + 36.0),
-                    f2(zmin + t * (zmax - zmin))
+                    if order {
+                        // 1-based: the first path printed is path 1.
+                        format!("{}", (zmin + t * (zmax - zmin)).round() as usize + 1)
+                    } else {
+                        f2(zmin + t * (zmax - zmin))
+                    }
                 );
             }
         } else {
@@ -737,6 +766,38 @@ mod tests {
             let digits = chunk.chars().take_while(char::is_ascii_digit).count();
             assert!(digits <= 2, "...{}", &chunk[..chunk.len().min(10)]);
         }
+    }
+
+    #[test]
+    fn order_colours_paths_first_to_last_whatever_their_z() {
+        let f = cases::block(10, 5, 1, 1.0, Vec3::X).unwrap();
+        // Given top first: by order the top one is first (dark) and is
+        // drawn first; by layer it would be last (yellow).
+        let paths = vec![
+            vec![Vec3::new(2.0, 3.0, 1.5), Vec3::new(9.0, 3.0, 1.5)],
+            vec![Vec3::new(2.0, 1.0, 0.9), Vec3::new(9.0, 1.0, 0.9)],
+            vec![Vec3::new(1.0, 1.0, 0.3), Vec3::new(1.0, 4.0, 0.3)],
+        ];
+        let opts = PreviewOptions {
+            colour: PathColour::Order,
+            ..PreviewOptions::default()
+        };
+        let s = svg(&f, &paths, &opts);
+        let lines = polylines(&s);
+        assert_eq!(lines.len(), 3);
+        assert!(lines[0].contains(&viridis(0.0)), "{}", lines[0]);
+        assert!(lines[1].contains(&viridis(0.5)));
+        assert!(lines[2].contains(&viridis(1.0)));
+        let (_, text) = parse(&s);
+        assert!(text.contains("order"), "{text}");
+        // The legend's ends are the first and the last path, 1-based.
+        assert!(s.contains(">1</text>") && s.contains(">3</text>"), "{s}");
+        // By layer the same path is drawn last, in the ramp's other end.
+        let layered = svg(&f, &paths, &PreviewOptions::default());
+        let by_layer = polylines(&layered);
+        let points = |l: &str| l.split("points=").nth(1).unwrap().to_owned();
+        assert_eq!(points(lines[0]), points(by_layer[2]));
+        assert!(by_layer[2].contains(&viridis(1.0)));
     }
 
     #[test]

@@ -366,8 +366,9 @@ fn max_tilt_is_refused_on_a_3_axis_printer_and_out_of_range() {
 /// laid before (7.3° less half a sample step: 5.7°), giving up 29.3° of the
 /// field instead of 35°; every road is printed, one piece each, and the
 /// independent checker, replaying the G-code, finds no collision and the
-/// road supported. (Measured 2026-12-24: 148 roads, 7265.0 mm, 100 %
-/// printed in 148 pieces; the checker 0 collisions, 99.90 % supported.)
+/// road supported; `--colour-by order` draws the pieces in print order.
+/// (Measured 2026-12-24: 148 roads, 7265.0 mm, 100 % printed in 148
+/// pieces; the checker 0 collisions, 99.90 % supported.)
 #[test]
 fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     let dir = scratch!();
@@ -385,6 +386,10 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
             "c.gcode",
             "--summary",
             "s.json",
+            "--svg",
+            "order.svg",
+            "--colour-by",
+            "order",
         ],
     );
     assert!(out.status.success(), "{}", text(&out));
@@ -404,6 +409,15 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
     let gcode = std::fs::read_to_string(dir.join("c.gcode")).unwrap();
     assert_safe(&gcode, volume_of_builtin("generic-175-04"));
+    // The preview by print order: one polyline per printed piece, the
+    // legend's ends the first and the last.
+    let svg = std::fs::read_to_string(dir.join("order.svg")).unwrap();
+    assert_eq!(
+        svg.matches("<polyline").count() as u64,
+        n["pieces"].as_u64().unwrap(),
+        "{n}"
+    );
+    assert!(svg.contains(">order</text>") && svg.contains(">148</text>"));
     let out = vdpg(
         &dir,
         &[

@@ -47,9 +47,12 @@ pub(crate) struct PlanArgs {
     /// Z lies within half a layer of it).
     #[arg(long, value_name = "Z")]
     layer: Option<f64>,
-    /// Colour the preview's paths by layer (mean Z) or, per segment, by the
-    /// alignment error against the field (0-90°).
-    #[arg(long, value_name = "BY", default_value = "layer", value_parser = ["layer", "alignment"])]
+    /// Colour the preview's paths by layer (mean Z), per segment by the
+    /// alignment error against the field (0-90°), or by print order: the
+    /// G-code's pieces first to last (a volumetric plan's non-planar
+    /// pieces when -o or --toolpath is given), later ones drawn on top.
+    #[arg(long, value_name = "BY", default_value = "layer",
+          value_parser = ["layer", "alignment", "order"])]
     colour_by: String,
     /// Write the G-code (Marlin/RepRap flavour, Klipper-compatible): paths
     /// ordered by layer with short travels, placed on the printer's bed.
@@ -482,7 +485,13 @@ fn write_paths(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
 
 /// `--svg` / `--png`: the preview.
 fn write_previews(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
-    let (loaded, paths) = (&p.loaded, &p.result.paths);
+    let loaded = &p.loaded;
+    let ordered = if args.colour_by == "order" {
+        printed_order(p, args.quiet)?
+    } else {
+        None
+    };
+    let paths = ordered.as_ref().unwrap_or(&p.result.paths);
     let title = match &p.figures {
         Some(f) => format!(
             "{} - {} paths, coverage {:.2} %, over-deposition {:.2} %",
@@ -498,10 +507,10 @@ fn write_previews(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
         road_width: loaded.params.d_sep(),
         layer: args.layer,
         layer_height: p.result.layer_height(&loaded.params),
-        colour: if args.colour_by == "alignment" {
-            preview::PathColour::Alignment
-        } else {
-            preview::PathColour::Layer
+        colour: match args.colour_by.as_str() {
+            "alignment" => preview::PathColour::Alignment,
+            "order" => preview::PathColour::Order,
+            _ => preview::PathColour::Layer,
         },
         ..Default::default()
     };
@@ -516,6 +525,44 @@ fn write_previews(p: &Planned, args: &PlanArgs) -> Result<(), Failure> {
         write_atomic(path, &png).code(EXIT_OUTPUT)?;
     }
     Ok(())
+}
+
+/// The roads as the G-code prints them, in plan coordinates: the
+/// non-planar writer's pieces, else the planar G-code's paths read back and
+/// unplaced; `None` (plan order) when no G-code was made.
+fn printed_order(p: &Planned, quiet: bool) -> Result<Option<Vec<vdpg::DepositionPath>>, Failure> {
+    if let Some(Ok(e)) = &p.nonplanar {
+        let offset = vdpg::Vec3::from(e.report.offset);
+        return Ok(Some(
+            e.moves
+                .iter()
+                .filter(|m| m.extruding)
+                .map(|m| m.points.iter().map(|&q| q - offset).collect())
+                .collect(),
+        ));
+    }
+    let Ok(e) = &p.emitted else {
+        if !quiet {
+            eprintln!(
+                "note: no G-code to take the order from (pass -o): the preview is in plan order"
+            );
+        }
+        return Ok(None);
+    };
+    let placement = emit::Placement {
+        offset: e.report.offset,
+        rotation_deg: e.report.rotation_deg,
+    };
+    let roads = vdpg::gcode::read_toolpath(&e.text)
+        .context("reading back the G-code for the preview's order")
+        .code(EXIT_FAILURE)?
+        .paths;
+    Ok(Some(
+        roads
+            .iter()
+            .map(|r| r.iter().map(|&q| placement.undo(q)).collect())
+            .collect(),
+    ))
 }
 
 /// `--vtk`: the paths as VTK PolyData with their layers.
