@@ -76,7 +76,14 @@
 //! [`SINGULAR_ANGLE_RAD`] of the turn axis (`±ẑ` in part coordinates for
 //! both machines) the turn is free: the previous turn is kept (0 without a
 //! previous pose), brought into the turn limits, and the tilt is 0 (or
-//! ±180° for `−ẑ`).
+//! ±180° for `−ẑ`). Near it, within [`NEAR_SINGULAR_DEG`] of `+ẑ` and with
+//! a previous pose, the previous turn is kept too and the tilt is the
+//! axis's projection onto that turn's plane, `atan2(ρ·cos(φ − φ_prev), nz)`:
+//! there the heading `φ` of a nearly vertical axis is rounding noise (two
+//! axes tilted a little either way average to one), and following it would
+//! swing the turn axis through tens of degrees for a tilt of hundredths,
+//! sweeping the part under the tip. The pose's axis is then off the asked
+//! one by at most that angle.
 //!
 //! Machines differ in which way they count an axis (ISO 841 counts a rotary
 //! table's positive direction opposite to a head's): a consumer whose
@@ -90,6 +97,11 @@ use thiserror::Error;
 /// Angle (radians) between the tool axis and the turn axis within which the
 /// turn is free (the kinematic singularity): the previous turn is kept.
 pub const SINGULAR_ANGLE_RAD: Real = 1e-9;
+
+/// Angle (degrees) from `+ẑ` within which, given a previous pose, the
+/// previous turn is kept and the tilt projected onto its plane (see the
+/// module docs): the axis is off by at most this.
+pub const NEAR_SINGULAR_DEG: Real = 0.25;
 
 /// Tolerance (degrees) on the rotary limits and in comparing candidate
 /// poses: a solution this close to a limit counts as within it (and is
@@ -353,6 +365,18 @@ impl Kinematics {
             } else {
                 vec![(180.0, target_turn, true), (-180.0, target_turn, true)]
             }
+        } else if let (Some(p), true) = (
+            previous,
+            n.z > 0.0 && rho < NEAR_SINGULAR_DEG.to_radians().sin(),
+        ) {
+            let phi = n.y.atan2(n.x);
+            let phi_prev = match self {
+                Self::TableTableAc { .. } => 90.0 - p.turn,
+                Self::HeadHeadBc { .. } => p.turn,
+            }
+            .to_radians();
+            let tilt = (rho * (phi - phi_prev).cos()).atan2(n.z).to_degrees();
+            vec![(tilt, p.turn, true)]
         } else {
             let tilt = rho.atan2(n.z).to_degrees();
             let phi = n.y.atan2(n.x).to_degrees();
@@ -574,8 +598,15 @@ mod tests {
                 assert!((t_lo..=t_hi).contains(&pose.tilt), "{pose:?}");
                 assert!((c_lo..=c_hi).contains(&pose.turn), "{pose:?}");
                 let (p, a) = k.forward(&pose);
+                // Exact, but near vertical with a previous pose, where the
+                // turn is held and the axis off by at most its tilt.
+                let axis_ok = if prev.is_some() && tilt < NEAR_SINGULAR_DEG {
+                    a.angle_between(n).to_degrees() <= tilt + 1e-9
+                } else {
+                    close(a, n, 1e-9)
+                };
                 assert!(
-                    close(p, tip, 1e-9) && close(a, n, 1e-9),
+                    close(p, tip, 1e-9) && axis_ok,
                     "{k:?} seed {seed}: {tip} {n} -> {pose:?} -> {p} {a}"
                 );
                 previous = Some(pose);
@@ -691,6 +722,43 @@ mod tests {
                 assert!(rotary_jump(&p, &q) <= 2.0 + 1e-9, "{q:?} -> {p:?}");
             }
             prev = Some(p);
+        }
+    }
+
+    /// Two axes tilted 0.01° either way of vertical average to an axis
+    /// whose heading is noise: near the singularity the previous turn is
+    /// kept and the tilt projected onto its plane, so the turn does not
+    /// follow the noise and the pose's axis stays within the tolerance of
+    /// the asked one; further out the exact solution stands.
+    #[test]
+    fn a_nearly_vertical_axis_keeps_the_previous_turn() {
+        for k in [trunnion(), head(10.0)] {
+            let prev = Pose {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                tilt: 0.2,
+                turn: 40.0,
+            };
+            for heading in [0.0f64, 55.0, 90.0, 170.0, 260.0] {
+                for tilt in [0.01f64, 0.2] {
+                    let (h, t) = (heading.to_radians(), tilt.to_radians());
+                    let n = Vec3::new(t.sin() * h.cos(), t.sin() * h.sin(), t.cos());
+                    let p = k.inverse(Vec3::ONE, n, Some(&prev)).unwrap();
+                    assert_eq!(p.turn, 40.0, "{k:?} {heading} {tilt}");
+                    let (tip, a) = k.forward(&p);
+                    assert!(close(tip, Vec3::ONE, 1e-9));
+                    assert!(a.angle_between(n).to_degrees() <= tilt + 1e-9, "{a} {n}");
+                    // The tilt is the projection: exact along the turn's plane.
+                    assert!(p.tilt.abs() <= tilt + 1e-12);
+                }
+            }
+            let n = Vec3::new(0.3f64.to_radians().sin(), 0.0, 0.3f64.to_radians().cos());
+            let p = k.inverse(Vec3::ONE, n, Some(&prev)).unwrap();
+            assert!(
+                close(k.forward(&p).1, n, 1e-9),
+                "outside the tolerance: exact"
+            );
         }
     }
 

@@ -31,10 +31,10 @@
 //! planar one.
 
 use crate::print::check::Move;
-use crate::print::kinematics::{Kinematics, KinematicsError, Pose};
+use crate::print::kinematics::{Kinematics, KinematicsError, Pose, NEAR_SINGULAR_DEG};
 use crate::print::printer::PrinterProfile;
 use crate::print::sequence::{
-    sequence_ranked, Refused, Sequence, SequenceError, SequenceSettings, ToolAxis,
+    sequence_ranked, Piece, Refused, Sequence, SequenceError, SequenceSettings, ToolAxis,
 };
 use crate::{DepositionPath, Real, Vec3};
 use std::fmt::Write as _;
@@ -225,15 +225,10 @@ pub fn emit(
     };
     let mut settings = SequenceSettings::new(w, h, m.nozzle_diameter, axis);
     settings.step = opts.step;
-    // A tilted tool's flat dips `r_tip·sin τ` below the tip: on a 5-axis
-    // machine the first bead is a full one, which clears the bed at tilts
-    // up to asin(h / r_tip).
-    let first = if kin.is_some() {
-        h
-    } else {
-        settings.min_height
-    };
-    let offset = Vec3::new(cx - centre.x, cy - centre.y, first - lo.z);
+    // The lowest point a thinnest bead up, on either machine: a tilted
+    // tool's flat dips `r_tip·sin τ` below the tip, and the order tilts the
+    // axes back near the bed until the head clears it.
+    let offset = Vec3::new(cx - centre.x, cy - centre.y, settings.min_height - lo.z);
     for (axis, needed, available) in [
         ('X', hi.x - lo.x + w, m.bed_x),
         ('Y', hi.y - lo.y + w, m.bed_y),
@@ -525,6 +520,30 @@ impl<'a, 'b> Writer<'a, 'b> {
         let _ = writeln!(self.toolpath, "# printer: {}; {machine}", p.name);
     }
 
+    /// The tool axis halfway from the last pose (axis `na`) to tip `b`
+    /// with axis `nb`: on a 5-axis machine the one at the rotary axes'
+    /// mean, where the machine's joint interpolation passes anyway (the
+    /// mean of two axes tilted a little either way of vertical has a
+    /// heading that is rounding noise, which the turn axis would swing
+    /// to); on 3 axes, or without a pose for `b`, the normalised sum.
+    fn mid_axis(&self, b: Vec3, na: Vec3, nb: Vec3) -> Vec3 {
+        let sum = (na + nb).try_normalize().unwrap_or(na);
+        let (Some(kin), Some(pa)) = (self.o.printer.kinematics, self.pose) else {
+            return sum;
+        };
+        match kin.inverse(b, nb, Some(&pa)) {
+            Ok(pb) => {
+                let mean = Pose {
+                    tilt: 0.5 * (pa.tilt + pb.tilt),
+                    turn: 0.5 * (pa.turn + pb.turn),
+                    ..pa
+                };
+                kin.forward(&mean).1
+            }
+            Err(_) => sum,
+        }
+    }
+
     fn write(&mut self, seq: &Sequence) -> Result<(), NonPlanarError> {
         self.header(seq);
         let p = self.o.printer;
@@ -567,13 +586,14 @@ impl<'a, 'b> Writer<'a, 'b> {
                             ..prev
                         };
                         let (up, _) = kin.forward(&up_pose);
-                        let target = kin.inverse(start, n0, Some(&prev)).map_err(|source| {
-                            NonPlanarError::Kinematics {
+                        let lead = lead_pose(kin, piece, Some(&prev));
+                        let target = kin
+                            .inverse(start, n0, Some(lead.as_ref().unwrap_or(&prev)))
+                            .map_err(|source| NonPlanarError::Kinematics {
                                 piece: k,
                                 point: 0,
                                 source,
-                            }
-                        })?;
+                            })?;
                         let down_pose = Pose {
                             z: up_pose.z.max(target.z),
                             ..target
@@ -640,7 +660,8 @@ impl<'a, 'b> Writer<'a, 'b> {
                         self.pos = Some((start + Vec3::Z * p.retraction.z_hop.max(0.2), Vec3::Z));
                     }
                     Some(kin) => {
-                        let pose = kin.inverse(start, n0, None).map_err(|source| {
+                        let lead = lead_pose(kin, piece, None);
+                        let pose = kin.inverse(start, n0, lead.as_ref()).map_err(|source| {
                             NonPlanarError::Kinematics {
                                 piece: k,
                                 point: 0,
@@ -691,7 +712,7 @@ impl<'a, 'b> Writer<'a, 'b> {
                 let (na, nb) = (piece.axes[i - 1], piece.axes[i]);
                 let (ha, hb) = (piece.heights[i - 1], piece.heights[i]);
                 let mid = (a + b) * 0.5;
-                let nm = (na + nb).try_normalize().unwrap_or(na);
+                let nm = self.mid_axis(b, na, nb);
                 for (q, n, hh) in [(mid, nm, ha), (b, nb, hb)] {
                     let from = road.points.last().copied().unwrap_or(q);
                     let len = (q - from).length();
@@ -766,6 +787,21 @@ impl<'a, 'b> Writer<'a, 'b> {
             moves: self.moves,
         }
     }
+}
+
+/// The pose of the first axis of `piece` tilted beyond
+/// [`NEAR_SINGULAR_DEG`] (nearest `previous`), as the reference for the
+/// piece's first pose: where a piece starts nearly vertical the inverse
+/// keeps the reference's turn, so the turn is made on the travel, at safe
+/// height, not on the road where its heading sets in.
+fn lead_pose(kin: Kinematics, piece: &Piece, previous: Option<&Pose>) -> Option<Pose> {
+    let cos = NEAR_SINGULAR_DEG.to_radians().cos();
+    piece
+        .points
+        .iter()
+        .zip(&piece.axes)
+        .find(|(_, n)| n.normalize_or_zero().z < cos)
+        .and_then(|(&q, &n)| kin.inverse(q, n, previous).ok())
 }
 
 fn machine_name(k: Option<Kinematics>) -> String {

@@ -98,6 +98,14 @@ pub const LIMIT_SLACK_DEG: Real = 1e-3;
 /// A tip that moves less than this (mm) has not moved.
 pub const MIN_MOVE_MM: Real = 1e-9;
 
+/// Half the last place of an `E` word written to 5 decimals (mm of
+/// filament): what rounding may have added to a move's extrusion.
+const E_ROUNDING: Real = 5e-6;
+
+/// What rounding each of X, Y, Z to 3 decimals may have taken from a
+/// move's length (mm): half the last place, along the diagonal.
+const XYZ_ROUNDING: Real = 0.5e-3 * 1.732_050_807_568_877_2;
+
 /// Largest linear position (mm, either sign) a file may command: a
 /// kilometre, far beyond any printer, so that no length overflows.
 pub const MAX_POSITION_MM: Real = 1e6;
@@ -976,7 +984,12 @@ impl<'k> Machine<'k> {
         }
         let height = if extruding && length > MIN_MOVE_MM {
             let area = de * self.filament_area / (self.multiplier * length);
-            match bead_height(self.width, area) {
+            // The same move as rounded by the file's words (5 decimals of
+            // E, 3 of each coordinate), read the most favourable way: a
+            // short move's cross-section is mostly rounding.
+            let rounded = (de - E_ROUNDING).max(0.0) * self.filament_area
+                / (self.multiplier * (length + XYZ_ROUNDING));
+            match bead_height(self.width, area).or_else(|| bead_height(self.width, rounded)) {
                 Some(h) if h.is_finite() => Some(h),
                 _ => {
                     let k = 1.0 - std::f64::consts::FRAC_PI_4;
@@ -1413,6 +1426,27 @@ mod tests {
         );
         let r = replay(text, Some(&k), W, FILAMENT, 1.0, 200.0).unwrap();
         assert!(r.reversals.is_empty());
+    }
+
+    /// A move of a few microns carries an E that, rounded to 5 decimals,
+    /// reads as more than a bead can hold: what the rounding of its words
+    /// explains is accepted (at the height the most favourable reading
+    /// gives); a real over-extrusion on the same move is not.
+    #[test]
+    fn a_short_moves_rounded_e_is_read_within_its_rounding() {
+        let max = bead_area(W, W / (2.0 * (1.0 - std::f64::consts::FRAC_PI_4)));
+        let len = 0.002;
+        let fil = std::f64::consts::FRAC_PI_4 * FILAMENT * FILAMENT;
+        // The largest bead's E, plus less than rounding to 5 decimals adds.
+        let e = max * len / fil + 4e-6;
+        assert!(e * fil / len > max, "the words read over the bound");
+        let text = format!("G90\nM83\nG0 X0 Y0 Z0.3\nG1 X{len} E{e:.6}\n");
+        let r = three_axis(&text).unwrap();
+        let h = r.moves[0].heights[0];
+        assert!(h > 0.0 && h <= W / (2.0 * (1.0 - std::f64::consts::FRAC_PI_4)));
+        let text = format!("G90\nM83\nG0 X0 Y0 Z0.3\nG1 X{len} E{:.5}\n", 2.0 * e);
+        let msg = three_axis(&text).unwrap_err().to_string();
+        assert!(msg.contains("cross-section"), "{msg}");
     }
 
     #[test]

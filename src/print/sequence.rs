@@ -61,7 +61,10 @@
 //! sample's tilted blockers are set to +Z (the 3-axis relation has no
 //! cycles). Failing that, the lowest sample is refused as
 //! [`Refusal::Unordered`]. Tool axes near the bed are tilted back until
-//! the head clears it.
+//! the head clears it, and along each road an axis's heading turns at most
+//! [`MAX_HEADING_STEP_DEG`] per sample (held where the axis is near
+//! vertical), so the machine's turn axis never sweeps the tip off the
+//! road between two samples.
 //!
 //! # Bead height
 //!
@@ -319,6 +322,60 @@ pub fn normal_axis(t: Vec3, max_tilt: Real) -> Vec3 {
     Vec3::Z * max_tilt.cos() + h * max_tilt.sin()
 }
 
+/// The largest change of a tilted axis's heading from one sample to the
+/// next (degrees).
+///
+/// A machine interpolates its joints linearly between two poses, so a
+/// turn of `ΔC` sweeps a tip `r` from the turn axis up to
+/// `r·(1 − cos(ΔC/2))` off the road: 0.017 mm at `r` = 50 mm for 3°, but
+/// 8.8 mm at 30 mm for the 90° a heading can swing through where the axis
+/// passes near vertical (the kinematic singularity). Holding the heading
+/// there costs little: the axis leaves the road's normal plane by at most
+/// its own (small) tilt.
+pub const MAX_HEADING_STEP_DEG: Real = 3.0;
+
+/// Below this tilt (degrees) an axis's heading is free: the previous one is
+/// kept.
+pub const FREE_TILT_DEG: Real = 1.0;
+
+/// Rate-limits the headings of the axes along one road: each heading
+/// (a line: a tilt of `−τ` about heading `ψ` is `τ` about `ψ + 180°`)
+/// turns at most [`MAX_HEADING_STEP_DEG`] per sample towards the wanted
+/// one, and is held where the wanted tilt is below [`FREE_TILT_DEG`]; the
+/// tilt is the wanted one projected onto the heading, `τ·cos(ψ − ψ_w)`, so
+/// it never grows (the head stays as clear of the bed) and passes through
+/// 0 where the road's heading swings fastest. The first heading is the
+/// first one with a tilt above [`FREE_TILT_DEG`].
+fn steady_headings(axes: &mut [Vec3]) {
+    let free = FREE_TILT_DEG.to_radians();
+    let max_step = MAX_HEADING_STEP_DEG.to_radians();
+    let polar = |n: Vec3| {
+        let tilt = n.z.clamp(-1.0, 1.0).acos();
+        (tilt, n.y.atan2(n.x))
+    };
+    let Some(mut held) = axes
+        .iter()
+        .map(|&n| polar(n))
+        .find(|&(tilt, _)| tilt > free)
+        .map(|(_, psi)| psi)
+    else {
+        // Nowhere tilted enough to have a heading: vertical throughout.
+        axes.iter_mut().for_each(|n| *n = Vec3::Z);
+        return;
+    };
+    let pi = std::f64::consts::PI;
+    for n in axes.iter_mut() {
+        let (tilt, psi) = polar(*n);
+        if tilt > free {
+            // The wanted heading's line nearest the held one.
+            let d = (psi - held + 0.5 * pi).rem_euclid(pi) - 0.5 * pi;
+            held += d.clamp(-max_step, max_step);
+        }
+        let a = tilt * (psi - held).cos();
+        *n = Vec3::new(a.sin() * held.cos(), a.sin() * held.sin(), a.cos());
+    }
+}
+
 /// The lowest point of the head (tip disk, cone top, body bottom) at tip
 /// `p` with tool axis `n`.
 fn head_bottom(head: &Head, p: Vec3, n: Vec3) -> Real {
@@ -483,6 +540,13 @@ pub fn sequence_ranked(
                 road: r as u32,
                 len: 0.5 * (prev + next),
             });
+        }
+        if matches!(s.axis, ToolAxis::Normal { .. }) {
+            let mut axes: Vec<Vec3> = samples[first..].iter().map(|q| q.axis).collect();
+            steady_headings(&mut axes);
+            for (q, a) in samples[first..].iter_mut().zip(axes) {
+                q.axis = a;
+            }
         }
         spans.push(first..samples.len());
     }
@@ -1208,6 +1272,61 @@ mod tests {
         let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
         let p = &s.pieces[0];
         assert!(p.points[0].z < p.points.last().unwrap().z, "{:?}", p.points);
+    }
+
+    /// A road climbing a 10° slope and turning back on it (a U-turn of
+    /// radius 2 mm, sampled every 0.1 mm): the wanted heading swings 180°
+    /// through the vertical at the turn's apex. The steadied headings turn
+    /// at most the limit per sample, the tilt never exceeds the wanted one,
+    /// and the axis stays within the wanted tilt of the wanted axis.
+    #[test]
+    fn headings_turn_at_most_the_limit_through_a_u_turn_on_a_slope() {
+        let slope = 10f64.to_radians().tan();
+        let road: Vec<Vec3> = (0..=200)
+            .map(|i| {
+                let s = i as Real * 0.1 - 10.0;
+                let (x, y) = if s < 0.0 {
+                    (s, -2.0)
+                } else if s < 2.0 * std::f64::consts::PI {
+                    let a = s / 2.0 - 0.5 * std::f64::consts::PI;
+                    (2.0 * a.cos(), 2.0 * a.sin())
+                } else {
+                    (-(s - 2.0 * std::f64::consts::PI), 2.0)
+                };
+                Vec3::new(x, y, 5.0 + slope * x)
+            })
+            .collect();
+        let wanted: Vec<Vec3> = road
+            .windows(2)
+            .map(|w| normal_axis((w[1] - w[0]).normalize(), 60f64.to_radians()))
+            .collect();
+        let mut axes = wanted.clone();
+        steady_headings(&mut axes);
+        let tilt = |n: Vec3| n.z.clamp(-1.0, 1.0).acos();
+        let mut prev: Option<Real> = None;
+        let mut swing: Real = 0.0;
+        for (w, a) in wanted.iter().zip(&axes) {
+            assert!(tilt(*a) <= tilt(*w) + 1e-12, "{a} against {w}");
+            assert!(a.angle_between(*w) <= tilt(*w) + 1e-9, "{a} against {w}");
+            if tilt(*a) > 1e-6 {
+                // The heading as a line, through the signed tilt.
+                let psi = a.y.atan2(a.x).rem_euclid(std::f64::consts::PI);
+                if let Some(p) = prev {
+                    let d = (psi - p + 0.5 * std::f64::consts::PI).rem_euclid(std::f64::consts::PI)
+                        - 0.5 * std::f64::consts::PI;
+                    assert!(d.abs().to_degrees() <= MAX_HEADING_STEP_DEG + 1e-9, "{d}");
+                }
+                prev = Some(psi);
+            }
+        }
+        for w in wanted.windows(2) {
+            let h = |n: Vec3| n.y.atan2(n.x);
+            swing = swing.max((h(w[1]) - h(w[0])).abs().to_degrees());
+        }
+        assert!(swing > 10.0, "the wanted heading swings: {swing}°");
+        // On the straight legs the axis is the wanted one.
+        assert!(axes[20].angle_between(wanted[20]) < 1e-9);
+        assert!(axes[190].angle_between(wanted[190]) < 1e-9);
     }
 
     #[test]

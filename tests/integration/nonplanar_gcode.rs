@@ -442,3 +442,68 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
         "{c}"
     );
 }
+
+/// The same curved ramp on the 5-axis A/C machine: the tool axis normal to
+/// each road (tilts up to the layers' 5.8°), its heading turning at most
+/// 3° per sample, so where a road turns at a layer's edge the table does
+/// not swing the part under the nozzle; every road printed in one piece,
+/// and the checker, replaying the G-code through the kinematics, finds no
+/// collision on roads or travels, every rotary value within its limits
+/// and no reversal. (Measured 2026-12-24: 148 pieces, 7266.8 mm, 100 %;
+/// largest rotary step 3.0°; the checker 0 collisions, 99.94 % supported.
+/// Before the heading limit: 59 % printed in 10056 pieces, 1573
+/// collisions.)
+#[test]
+fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "ramp",
+            "--printer",
+            "generic-5axis-ac",
+            "--curved-layers",
+            "--no-metrics",
+            "-o",
+            "c.gcode",
+            "--summary",
+            "s.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let s = summary(&dir, "s.json");
+    let n = &s["nonplanar"];
+    let f = |k: &str| n[k].as_f64().unwrap_or_else(|| panic!("{k} in {n}"));
+    assert_eq!(n["machine"], "5-axis A/C", "{n}");
+    assert!(f("printed_length") > 0.999 * f("length"), "{n}");
+    assert_eq!(f("refused_length"), 0.0, "{n}");
+    assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
+    assert!(f("max_tilt") > 5.0, "the tool tilts with the layers: {n}");
+    assert!(f("max_rotary_step") < 5.0, "{n}");
+    let out = vdpg(
+        &dir,
+        &[
+            "check",
+            "--gcode",
+            "c.gcode",
+            "--printer",
+            "generic-5axis-ac",
+            "--bead-width",
+            "0.35",
+            "--summary",
+            "check.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let c = summary(&dir, "check.json");
+    assert_eq!(c["collisions"].as_array().map(Vec::len), Some(0), "{c}");
+    assert_eq!(c["travel_collisions"], 0, "{c}");
+    assert_eq!(
+        (&c["axis_limit_violation_count"], &c["reversal_count"]),
+        (&0.into(), &0.into()),
+        "{c}"
+    );
+    assert!(c["supported_share"].as_f64().unwrap() > 0.99, "{c}");
+}
