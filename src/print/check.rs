@@ -222,6 +222,18 @@ pub struct Collision {
     pub travel: bool,
 }
 
+/// A stretch of road with nothing under it: consecutive unsupported
+/// samples of one road.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Unsupported {
+    /// The road (its index in print order).
+    pub road: usize,
+    /// Where the stretch starts.
+    pub at: [Real; 3],
+    /// Its length (mm).
+    pub length: Real,
+}
+
 /// The checker's findings.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CheckReport {
@@ -233,6 +245,8 @@ pub struct CheckReport {
     pub supported_length: Real,
     /// Collisions, at most one per road and part, in print order.
     pub collisions: Vec<Collision>,
+    /// The unsupported stretches, in print order.
+    pub unsupported: Vec<Unsupported>,
     /// Sampled points at which the head met something.
     pub colliding_samples: usize,
     /// Roads (and travels) with at least one collision.
@@ -562,6 +576,7 @@ pub fn check_moves(
         clear_length: 0.0,
         supported_length: 0.0,
         collisions: Vec::new(),
+        unsupported: Vec::new(),
         colliding_samples: 0,
         colliding_roads: 0,
         travel_collisions: 0,
@@ -576,6 +591,9 @@ pub fn check_moves(
         let r = road_index;
         let pts = samples(m, settings.step.max(1e-3), bead.height);
         let mut parts_seen = [false; 3];
+        // Whether the last sample of this road was unsupported (its
+        // stretch is the last one in the list).
+        let mut in_gap = false;
         // This road's samples join the columns once it is done: the body
         // is above the cone, which its own road never reaches but by
         // descending (the cone test sees that).
@@ -662,7 +680,18 @@ pub fn check_moves(
                 }
                 if supported {
                     report.supported_length += len;
+                } else if in_gap {
+                    if let Some(u) = report.unsupported.last_mut() {
+                        u.length += len;
+                    }
+                } else {
+                    report.unsupported.push(Unsupported {
+                        road: r,
+                        at: p.to_array(),
+                        length: len,
+                    });
                 }
+                in_gap = !supported;
             }
             match met {
                 None => {
@@ -819,6 +848,27 @@ mod tests {
         let mut roads = tower;
         roads.push(line([-10.0, 0.0, 0.5], [-9.0, 0.0, 0.5]));
         assert!(run(&roads).collisions.iter().all(|c| c.road != 20));
+    }
+
+    /// A road on the bed and one a bead above it reaching 3 mm past its
+    /// end: the overhang is one stretch, listed with its road, where it
+    /// starts (within a quarter bead of the end below) and its length.
+    #[test]
+    fn an_overhang_is_listed_as_one_stretch_with_its_place_and_length() {
+        let h = BEAD.height;
+        let r = run(&[
+            line([0.0, 0.0, h], [5.0, 0.0, h]),
+            line([3.0, 0.0, 2.0 * h], [8.0, 0.0, 2.0 * h]),
+        ]);
+        assert_eq!(r.unsupported.len(), 1, "{:?}", r.unsupported);
+        let u = r.unsupported[0];
+        assert_eq!(u.road, 1);
+        assert!(
+            (5.0..=5.0 + BEAD.width / 4.0 + 0.1).contains(&u.at[0]),
+            "{u:?}"
+        );
+        assert!((u.length - (8.0 - u.at[0])).abs() < 0.1, "{u:?}");
+        assert!((r.length - r.supported_length - u.length).abs() < 1e-9);
     }
 
     #[test]

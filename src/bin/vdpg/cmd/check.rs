@@ -178,6 +178,8 @@ pub(crate) fn run(args: CheckArgs) -> Result<(), Failure> {
             "travel_collisions": r.travel_collisions,
             "max_tilt": r.max_tilt,
             "collisions": r.collisions,
+            "unsupported_count": r.unsupported.len(),
+            "unsupported": &r.unsupported[..r.unsupported.len().min(SUMMARY_LIST)],
             "head": head,
             "bead": { "width": width, "height": height },
         });
@@ -256,6 +258,15 @@ fn print_report(
         share(r.supported_length),
         r.length - r.supported_length
     );
+    if !r.unsupported.is_empty() {
+        println!("  in {} stretches:", r.unsupported.len());
+    }
+    for u in r.unsupported.iter().take(args.list) {
+        println!(
+            "    road {} at ({:.3}, {:.3}, {:.3}): {:.2} mm",
+            u.road, u.at[0], u.at[1], u.at[2], u.length
+        );
+    }
     for c in r.collisions.iter().take(args.list) {
         let with = c
             .with_road
