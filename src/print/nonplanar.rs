@@ -134,6 +134,11 @@ pub struct NonPlanarReport {
     pub printed_length: Real,
     /// Road refused (mm).
     pub refused_length: Real,
+    /// Road left out in gaps between pieces of one road that could not be
+    /// joined (mm; [`Sequence::unjoined_length`]).
+    pub unjoined_length: Real,
+    /// Those gaps.
+    pub unjoined_gaps: usize,
     /// The refused stretches (road, place, length, why), at most 100.
     pub refused: Vec<Refused>,
     /// Refused stretches in all.
@@ -483,8 +488,12 @@ impl<'a, 'b> Writer<'a, 'b> {
         );
         let _ = writeln!(
             self.out,
-            "; road printed {:.1} mm of {:.1} mm; refused {:.1} mm (nothing under it)",
-            seq.printed_length, seq.length, seq.refused_length
+            "; road printed {:.1} mm of {:.1} mm; refused {:.1} mm; {:.1} mm in {} unjoined gaps",
+            seq.printed_length,
+            seq.length,
+            seq.refused_length,
+            seq.unjoined_length,
+            seq.unjoined_gaps
         );
         if t.bed > 0 {
             let _ = writeln!(self.out, "M140 S{} ; bed", t.bed);
@@ -754,6 +763,8 @@ impl<'a, 'b> Writer<'a, 'b> {
             length: seq.length,
             printed_length: seq.printed_length,
             refused_length: seq.refused_length,
+            unjoined_length: seq.unjoined_length,
+            unjoined_gaps: seq.unjoined_gaps,
             refused: seq.refused.iter().take(100).cloned().collect(),
             refused_stretches: seq.refused.len(),
             starts_per_metre: if printed_m > 0.0 {

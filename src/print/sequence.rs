@@ -25,7 +25,9 @@
 //! conflict. Support follows from the same relation: material under the
 //! tip (`ρ ≤ 3w/4`, the groove between two roads of hexagonal packing)
 //! between half a bead and a bead below is inside the tip's reach, so it is
-//! printed first whenever it exists.
+//! printed first whenever it exists. Support is looked for in the printed
+//! road as laid: its samples and the segments pieces laid between them
+//! (a road crossing another between its samples rests on it).
 //!
 //! The cone relation is tested exactly, sample against sample, with the
 //! cone half a step wider for the road between samples, and kept as a
@@ -48,9 +50,11 @@
 //! the next sample is ready and supported; where it stops, the road is
 //! split and its rest is a later piece. A piece is joined onto a piece
 //! printed before only where the head is clear of everything printed
-//! since. This is the graph's cycles being broken where they are: two
-//! sloped roads side by side each wait on the other's lower part, so they
-//! are printed alternately in pieces.
+//! since; where it cannot be, the segment between the two pieces is left
+//! out and counted ([`Sequence::unjoined_length`]: road in = printed +
+//! refused + unjoined). This is the graph's cycles being broken where they
+//! are: two sloped roads side by side each wait on the other's lower part,
+//! so they are printed alternately in pieces.
 //!
 //! When no run can start, the tour refuses the lowest ready sample with
 //! nothing under it (no printed sample within `3w/4` of its axis between
@@ -238,6 +242,13 @@ pub struct Sequence {
     pub printed_length: Real,
     /// Road length refused (mm).
     pub refused_length: Real,
+    /// Road length left out where a piece meets one printed before and
+    /// the head, back there, would meet what was printed since (mm): the
+    /// gaps between pieces of one road that are not joined. `length =
+    /// printed + refused + unjoined`.
+    pub unjoined_length: Real,
+    /// Those gaps: road segments between two printed samples, not printed.
+    pub unjoined_gaps: usize,
     /// Roads given.
     pub roads: usize,
     /// Samples whose axis was set to +Z to break a cycle of tilted heads.
@@ -672,12 +683,16 @@ pub fn sequence_ranked(
         length: samples.iter().map(|q| q.len).sum(),
         printed_length: 0.0,
         refused_length: 0.0,
+        unjoined_length: 0.0,
+        unjoined_gaps: 0,
         roads: roads.len(),
         untilted: 0,
         band,
     };
     let mut pos: Option<Vec3> = None;
     let mut top = Real::NEG_INFINITY;
+    // Per sample: whether a piece laid the segment to the next sample.
+    let mut laid = vec![false; n];
     // Unprinted stretch ends by 2-D cell, for the nearest start.
     let mut ends: FxHashMap<(i32, i32), Vec<u32>> = FxHashMap::default();
     let end_key = |p: Vec3| ((p.x / 2.0).floor() as i32, (p.y / 2.0).floor() as i32);
@@ -710,6 +725,7 @@ pub fn sequence_ranked(
                 head,
                 blocks: &blocks,
                 need: &need,
+                laid: &laid,
                 top,
             }
         };
@@ -930,6 +946,9 @@ pub fn sequence_ranked(
                 }
             }
         }
+        for w in run.windows(2) {
+            laid[w[0].min(w[1])] = true;
+        }
         if run.len() >= 2 {
             let piece = Piece {
                 road,
@@ -945,6 +964,19 @@ pub fn sequence_ranked(
             // sample stays material (it was checked as such) and the
             // next run from beside it joins it.
             pos = Some(samples[k].at);
+        }
+    }
+    // What no piece laid between two samples: half of it at each printed
+    // end (a refused end's half is in its sample's refused length).
+    for span in &spans {
+        for k in span.start..span.end.saturating_sub(1) {
+            if laid[k] {
+                continue;
+            }
+            let half = 0.5 * (samples[k + 1].at - samples[k].at).length();
+            let ends = [k, k + 1].map(|j| state[j] == State::Printed);
+            seq.unjoined_length += half * ends.iter().filter(|&&e| e).count() as Real;
+            seq.unjoined_gaps += usize::from(ends[0] && ends[1]);
         }
     }
     merge_refused(&mut seq);
@@ -1042,6 +1074,8 @@ struct Ctx<'a> {
     head: &'a Head,
     blocks: &'a Blocks<'a>,
     need: &'a [u32],
+    /// Per sample: whether a piece laid the segment to the next sample.
+    laid: &'a [bool],
     /// Highest printed sample.
     top: Real,
 }
@@ -1150,18 +1184,31 @@ impl Ctx<'_> {
                 best = Some(bed);
             }
         }
-        let r = hi_d + radial;
+        // The printed road as laid: each printed sample and the segments
+        // pieces laid from it (a segment reaches at most a step from its
+        // sample), its point nearest the tip.
+        let r = hi_d + radial + s.step;
+        let mut consider = |c: Vec3| {
+            let d = p - c;
+            let dz = d.dot(n);
+            if dz < lo_d || dz > hi_d {
+                return;
+            }
+            let rho2 = (d.length_squared() - dz * dz).max(0.0);
+            if rho2 <= radial * radial && best.is_none_or(|b| dz < b) {
+                best = Some(dz);
+            }
+        };
         self.printed
             .any(p - Vec3::splat(r), p + Vec3::splat(r), |id| {
-                let m = &self.samples[id as usize];
-                let d = p - m.at;
-                let dz = d.dot(n);
-                if dz < lo_d || dz > hi_d {
-                    return false;
-                }
-                let rho2 = (d.length_squared() - dz * dz).max(0.0);
-                if rho2 <= radial * radial && best.is_none_or(|b| dz < b) {
-                    best = Some(dz);
+                let k = id as usize;
+                let a = self.samples[k].at;
+                consider(a);
+                if self.laid[k] {
+                    let b = self.samples[k + 1].at;
+                    let ab = b - a;
+                    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
+                    consider(a + ab * t);
                 }
                 false
             });
@@ -1263,6 +1310,27 @@ mod tests {
         assert_eq!(s.pieces.len(), 1);
         assert!((s.refused_length - 5.0).abs() < 1e-9, "{:?}", s.refused);
         assert_eq!(s.refused[0].road, 1);
+        assert_eq!((s.unjoined_length, s.unjoined_gaps), (0.0, 0));
+    }
+
+    /// A road crossing two below it over their groove, between their
+    /// samples (0.32 mm from the nearest, more than the 0.3 mm the tip
+    /// reaches): the roads below as laid, segments and all, hold it up, and
+    /// it is printed whole. Road in = printed + refused + unjoined.
+    #[test]
+    fn a_road_over_the_groove_between_samples_is_supported() {
+        let roads = vec![
+            line([0.0, -0.2, 0.35], [10.0, -0.2, 0.35]),
+            line([0.0, 0.2, 0.35], [10.0, 0.2, 0.35]),
+            line([0.25, -0.35, 0.7], [0.25, 0.35, 0.7]),
+        ];
+        let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
+        assert!(s.refused.is_empty(), "{:?}", s.refused);
+        assert_eq!(s.pieces.len(), 3);
+        assert_eq!(s.pieces[2].road, 2);
+        assert!((s.pieces[2].heights[1] - 0.35).abs() < 1e-9);
+        let sum = s.printed_length + s.refused_length + s.unjoined_length;
+        assert!((sum - s.length).abs() < 1e-9, "{s:?}");
     }
 
     #[test]

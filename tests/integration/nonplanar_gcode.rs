@@ -407,6 +407,8 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     assert!(f("printed_length") > 0.999 * f("length"), "{n}");
     assert_eq!(f("refused_length"), 0.0, "{n}");
     assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
+    let accounted = f("printed_length") + f("refused_length") + f("unjoined_length");
+    assert!((accounted - f("length")).abs() < 1e-6 * f("length"), "{n}");
     let gcode = std::fs::read_to_string(dir.join("c.gcode")).unwrap();
     assert_safe(&gcode, volume_of_builtin("generic-175-04"));
     // The preview by print order: one polyline per printed piece, the
@@ -480,6 +482,8 @@ fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
     assert!(f("printed_length") > 0.999 * f("length"), "{n}");
     assert_eq!(f("refused_length"), 0.0, "{n}");
     assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
+    let accounted = f("printed_length") + f("refused_length") + f("unjoined_length");
+    assert!((accounted - f("length")).abs() < 1e-6 * f("length"), "{n}");
     assert!(f("max_tilt") > 5.0, "the tool tilts with the layers: {n}");
     assert!(f("max_rotary_step") < 5.0, "{n}");
     let out = vdpg(

@@ -118,14 +118,18 @@ pub(crate) fn print_report(e: &NonPlanarEmitted, printer: &str, planar: &str) {
     );
     println!(
         "  non-planar G-code ({printer}, {}): road printed {:.1} mm of {:.1} mm ({:.2} %), \
-         refused {:.1} mm ({:.2} %) in {} stretches",
+         refused {:.1} mm ({:.2} %) in {} stretches, {:.1} mm ({:.2} %) left in {} gaps \
+         between pieces of a road the head could not come back to join",
         r.machine,
         r.printed_length,
         r.length,
         percent(r.printed_length, r.length),
         r.refused_length,
         percent(r.refused_length, r.length),
-        r.refused_stretches
+        r.refused_stretches,
+        r.unjoined_length,
+        percent(r.unjoined_length, r.length),
+        r.unjoined_gaps
     );
     println!(
         "  {} pieces from {} roads ({:.1} starts per metre printed); travel {:.1} mm; \
