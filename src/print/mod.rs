@@ -5,7 +5,8 @@
 //! [`kinematics`], the rotary axes of a 5-axis machine (tip and tool axis
 //! to machine pose and back); [`sequence`], the print order of a
 //! volumetric plan (a precedence graph and a tour through it); [`replay`],
-//! G-code text through the kinematics into the checker's moves.
+//! G-code text through the kinematics into the checker's moves;
+//! [`orient`], the build direction (which of the field's axes points up).
 
 pub mod check;
 pub mod gcode;
@@ -13,6 +14,7 @@ pub mod host;
 pub mod kinematics;
 pub mod nonplanar;
 pub mod order;
+pub mod orient;
 pub mod printer;
 pub mod replay;
 pub mod sequence;

@@ -511,3 +511,103 @@ fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
     );
     assert!(c["supported_share"].as_f64().unwrap() > 0.99, "{c}");
 }
+
+/// An L standing in the x-z plane (a column two elements wide, an arm
+/// along its top; 2 mm elements, two deep in y), its roads along x.
+/// Upright (+z) the arm's 8 elements overhang; `--build-direction auto`
+/// lays it flat (+y: nothing overhangs, nothing climbs, 4 mm tall) and
+/// plans it turned, every road within the turned part's 4 mm; `+z` is the
+/// field as given, byte for byte the same G-code as without the flag; a
+/// direction that is not one is refused by name.
+#[test]
+fn build_direction_auto_lays_an_overhanging_l_flat() {
+    let dir = scratch!();
+    let (nx, ny, nz) = (6, 2, 4);
+    let mut dens = Vec::new();
+    for z in 0..nz {
+        for _y in 0..ny {
+            for x in 0..nx {
+                dens.push(if x < 2 || z == nz - 1 { "1" } else { "0" });
+            }
+        }
+    }
+    let ori = vec!["[1,0,0]"; nx * ny * nz];
+    std::fs::write(
+        dir.join("l.json"),
+        format!(
+            r#"{{"nx":{nx},"ny":{ny},"nz":{nz},"element_size":2.0,"origin":[0,0,0],"densities":[{}],"orientations":[{}]}}"#,
+            dens.join(","),
+            ori.join(",")
+        ),
+    )
+    .unwrap();
+    let plan = |extra: &[&str], name: &str| {
+        let summary = format!("{name}.json");
+        let gcode = format!("{name}.gcode");
+        let paths = format!("{name}-paths.json");
+        let mut args = vec![
+            "plan",
+            "--field",
+            "l.json",
+            "--no-metrics",
+            "-o",
+            &gcode,
+            "--summary",
+            &summary,
+            "--paths",
+            &paths,
+        ];
+        args.extend_from_slice(extra);
+        let out = vdpg(&dir, &args);
+        assert!(out.status.success(), "{}", text(&out));
+        (out, summary)
+    };
+    let (out, s) = plan(&["--build-direction", "auto"], "auto");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("build direction: +y up (chosen of six"),
+        "{stdout}"
+    );
+    let s = summary(&dir, &s);
+    let b = &s["build_direction"];
+    assert_eq!((&b["up"], &b["auto"]), (&"+y".into(), &true.into()), "{b}");
+    let score = |up: &str| {
+        b["scores"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["up"] == up)
+            .cloned()
+            .unwrap()
+    };
+    assert_eq!(score("+z")["overhanging_elements"], 8, "{b}");
+    assert_eq!(score("+y")["overhanging_elements"], 0, "{b}");
+    assert_eq!(score("+y")["height"], 4.0, "{b}");
+    assert!(
+        score("+x")["climb_mean_deg"].as_f64().unwrap() > 89.9,
+        "{b}"
+    );
+    let paths: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("auto-paths.json")).unwrap())
+            .unwrap();
+    let top = paths["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|p| p.as_array().unwrap())
+        .map(|q| q[2].as_f64().unwrap())
+        .fold(f64::MIN, f64::max);
+    assert!(top > 0.0 && top <= 4.0 + 1e-9, "roads up to {top} mm");
+    plan(&["--build-direction", "+z"], "z");
+    plan(&[], "given");
+    assert_eq!(
+        std::fs::read(dir.join("z.gcode")).unwrap(),
+        std::fs::read(dir.join("given.gcode")).unwrap()
+    );
+    let out = vdpg(
+        &dir,
+        &["plan", "--field", "l.json", "--build-direction", "up"],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is not a build direction"));
+}

@@ -26,6 +26,7 @@ use vdpg::metrics::{self, PlanMetrics, Spacing};
 use vdpg::order::OrderError;
 use vdpg::plan::Plan as PlanResult;
 use vdpg::print::nonplanar::{NonPlanarEmitted, NonPlanarError, DEFAULT_MAX_TILT};
+use vdpg::print::orient::{self, BuildDirection, BuildScore};
 use vdpg::printer::PrinterProfile;
 use vdpg::{io, plan, preview};
 
@@ -90,6 +91,15 @@ pub(crate) struct PlanArgs {
     /// surface (printed as "given up").
     #[arg(long)]
     curved_layers: bool,
+    /// Which of the field's axes points up on the bed: `auto` picks, of
+    /// the six, the one with the fewest overhanging elements (solid over
+    /// void), then the least climb of the field out of the layers, then
+    /// the lowest part (vdpg::print::orient); or one of +x, -x, +y, -y,
+    /// +z, -z. The part is turned by a proper rotation before planning,
+    /// and every output is in the turned frame, as printed. Default: +z,
+    /// the field as given.
+    #[arg(long, value_name = "DIR", value_parser = parse_build_direction)]
+    build_direction: Option<BuildChoice>,
     /// Steepest slope of the curved layers (degrees, 0-60; default 35).
     #[arg(long, value_name = "DEG", requires = "curved_layers")]
     max_slope: Option<f64>,
@@ -161,6 +171,8 @@ struct Planned {
     empty_hint: Option<String>,
     /// The layer surface of a curved-layer plan.
     curved: Option<plan::curved::CurvedInfo>,
+    /// `--build-direction`'s choice.
+    build: Option<Build>,
 }
 
 /// `vdpg plan`.
@@ -194,6 +206,46 @@ pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
         write_gcode(&p, &args)?;
     }
     Ok(())
+}
+
+/// `--build-direction`: `auto` or one axis direction.
+#[derive(Debug, Clone, Copy)]
+enum BuildChoice {
+    Auto,
+    Up(BuildDirection),
+}
+
+fn parse_build_direction(s: &str) -> Result<BuildChoice, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(BuildChoice::Auto);
+    }
+    s.parse()
+        .map(BuildChoice::Up)
+        .map_err(|e: vdpg::print::orient::ParseBuildDirectionError| format!("{e}, or auto"))
+}
+
+/// The build direction in force and the six scored.
+struct Build {
+    up: BuildDirection,
+    auto: bool,
+    scores: Vec<BuildScore>,
+}
+
+/// Turns the loaded field to `--build-direction`.
+fn turn_field(loaded: &mut Loaded, choice: BuildChoice) -> Result<Build, Failure> {
+    let (up, auto) = match choice {
+        BuildChoice::Auto => (orient::choose(&loaded.field).0, true),
+        BuildChoice::Up(d) => (d, false),
+    };
+    let scores = BuildDirection::ALL
+        .iter()
+        .map(|&d| orient::score(&loaded.field, d))
+        .collect();
+    loaded.field = orient::reorient(&loaded.field, up)
+        .map_err(anyhow::Error::new)
+        .with_context(|| format!("turning {} to {up} up", loaded.source))
+        .code(EXIT_INPUT)?;
+    Ok(Build { up, auto, scores })
 }
 
 /// `--max-tilt`: degrees in 0–89.
@@ -275,7 +327,11 @@ fn nonplanar_refusal(p: &Planned) -> String {
 /// G-code and, when asked, the baseline.
 fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
     let printer = Printer::of(args.printer.as_deref()).code(EXIT_INPUT)?;
-    let loaded = load_for(&args.input, &printer).code(EXIT_INPUT)?;
+    let mut loaded = load_for(&args.input, &printer).code(EXIT_INPUT)?;
+    let build = args
+        .build_direction
+        .map(|c| turn_field(&mut loaded, c))
+        .transpose()?;
     let Loaded { params, field, .. } = &loaded;
     if let (Some(line), false) = (loaded.road.describe(params), args.quiet) {
         eprintln!("{line}");
@@ -434,6 +490,7 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         compared,
         empty_hint,
         curved,
+        build,
     })
 }
 
@@ -613,6 +670,19 @@ fn write_summary(p: &Planned, path: &std::path::Path) -> Result<(), Failure> {
     if let Some(n) = &p.nonplanar {
         summary["nonplanar"] = nonplanar::summary_json(n).code(EXIT_FAILURE)?;
     }
+    if let Some(b) = &p.build {
+        summary["build_direction"] = json!({
+            "up": b.up.name(),
+            "auto": b.auto,
+            "scores": b.scores.iter().map(|s| json!({
+                "up": s.direction.name(),
+                "overhanging_elements": s.overhangs,
+                "overhang_share": s.overhang_share,
+                "climb_mean_deg": s.climb_mean_deg,
+                "height": s.height,
+            })).collect::<Vec<_>>(),
+        });
+    }
     if let Some(c) = &p.curved {
         summary["curved"] = json!({
             "max_slope_deg": c.max_slope_deg,
@@ -744,6 +814,32 @@ fn layout_line(plan: &plan::Plan, params: &vdpg::PlanParams) -> String {
 }
 
 /// The report on standard output.
+/// "build direction: +y up (…)" with the figures of the chosen direction
+/// and of the field as given.
+fn build_line(b: &Build, solid: usize) -> String {
+    let of = |d: BuildDirection| b.scores.iter().find(|s| s.direction == d);
+    let fig = |s: &BuildScore| {
+        format!(
+            "{} of {solid} elements overhang, the field climbs {:.2}° out of the layers \
+             (mean), {:.1} mm tall",
+            s.overhangs, s.climb_mean_deg, s.height
+        )
+    };
+    let how = if b.auto {
+        "chosen of six by --build-direction auto"
+    } else {
+        "--build-direction"
+    };
+    let mut line = format!("  build direction: {} up ({how})", b.up);
+    if let Some(s) = of(b.up) {
+        line += &format!(": {}", fig(s));
+    }
+    if let (Some(s), false) = (of(BuildDirection::PosZ), b.up == BuildDirection::PosZ) {
+        line += &format!("; as given (+z up): {}", fig(s));
+    }
+    line
+}
+
 fn print_report(p: &Planned, planar_only: bool) {
     let paths = &p.result.paths;
     println!(
@@ -752,6 +848,9 @@ fn print_report(p: &Planned, planar_only: bool) {
         paths.len(),
         p.plan_seconds
     );
+    if let Some(b) = &p.build {
+        println!("{}", build_line(b, p.loaded.field.solid_count()));
+    }
     println!("{}", layout_line(&p.result, &p.loaded.params));
     if let Some(c) = &p.curved {
         println!(
