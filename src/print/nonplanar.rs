@@ -134,8 +134,9 @@ pub struct NonPlanarReport {
     pub printed_length: Real,
     /// Road refused (mm).
     pub refused_length: Real,
-    /// Road left out in gaps between pieces of one road that could not be
-    /// joined (mm; [`Sequence::unjoined_length`]).
+    /// Road not laid between printed samples (mm;
+    /// [`Sequence::unjoined_length`]): beside refused stretches, and in
+    /// gaps between pieces of one road that could not be joined.
     pub unjoined_length: Real,
     /// Those gaps.
     pub unjoined_gaps: usize,
@@ -488,7 +489,7 @@ impl<'a, 'b> Writer<'a, 'b> {
         );
         let _ = writeln!(
             self.out,
-            "; road printed {:.1} mm of {:.1} mm; refused {:.1} mm; {:.1} mm in {} unjoined gaps",
+            "; road printed {:.1} mm of {:.1} mm; refused {:.1} mm; not laid {:.1} mm ({} unjoined gaps)",
             seq.printed_length,
             seq.length,
             seq.refused_length,

@@ -43,8 +43,7 @@
 //! A sample is *ready* when every sample that must come before it is
 //! printed (or refused). Printing proceeds in runs along one road. A run
 //! starts at a ready, supported sample that can lay at least one segment
-//! (its next sample is ready too, or a printed sample behind it can be
-//! joined): the nearest such end of an unprinted stretch of road within
+//! (its next sample is ready too, or a printed neighbour can be joined): the nearest such end of an unprinted stretch of road within
 //! [`SequenceSettings::search_radius`] of the nozzle, else the lowest such
 //! sample (among the lowest 512 ready ones). It follows its road while
 //! the next sample is ready and supported; where it stops, the road is
@@ -55,6 +54,14 @@
 //! refused + unjoined). This is the graph's cycles being broken where they
 //! are: two sloped roads side by side each wait on the other's lower part,
 //! so they are printed alternately in pieces.
+//!
+//! With ranks, a ready sample of the lowest open rank that cannot start
+//! and never will is refused before a higher rank starts: one with nothing
+//! under it (what could come under it would have to be printed first, so
+//! it would not be ready), or one with no open neighbour on its road that
+//! cannot join a printed one. Left open, it would hold the rank above
+//! within its head's reach, and that the rank above it, each road there
+//! cut into pieces around it.
 //!
 //! When no run can start, the tour refuses the lowest ready sample with
 //! nothing under it (no printed sample within `3w/4` of its axis between
@@ -242,10 +249,11 @@ pub struct Sequence {
     pub printed_length: Real,
     /// Road length refused (mm).
     pub refused_length: Real,
-    /// Road length left out where a piece meets one printed before and
-    /// the head, back there, would meet what was printed since (mm): the
-    /// gaps between pieces of one road that are not joined. `length =
-    /// printed + refused + unjoined`.
+    /// Road length not laid between printed samples (mm): the half
+    /// segment from a printed sample to a refused one, and the gaps
+    /// between pieces of one road that could not be joined (where a piece
+    /// meets one printed before and the head, back there, would meet what
+    /// was printed since). `length = printed + refused + unjoined`.
     pub unjoined_length: Real,
     /// Those gaps: road segments between two printed samples, not printed.
     pub unjoined_gaps: usize,
@@ -792,6 +800,13 @@ pub fn sequence_ranked(
                 start = Some((e, ctx.direction(e)));
             }
         }
+        // Ready samples of the lowest rank that cannot start and never will:
+        // with nothing under them (what could come under them would be
+        // printed first, so they would not be ready), or lone (no open
+        // neighbour on their road) and unable to join one (what is printed
+        // around them only grows). Left open they would hold the rank above
+        // them, and that the one above, each a run cut short.
+        let mut stuck: Vec<usize> = Vec::new();
         if let (None, Some(r)) = (start, rmin) {
             // The lowest rank's samples, lowest first, that can start.
             for &e in &by_rank[low_rank..] {
@@ -799,15 +814,30 @@ pub fn sequence_ranked(
                 if rank(e) != r {
                     break;
                 }
-                if state[e] == State::Open
-                    && samples[e].at.z <= zmin + band
-                    && ctx.ready(e)
-                    && ctx.can_start(e)
-                {
-                    start = Some((e, ctx.direction(e)));
-                    break;
+                if state[e] == State::Open && samples[e].at.z <= zmin + band && ctx.ready(e) {
+                    if ctx.can_start(e) {
+                        start = Some((e, ctx.direction(e)));
+                        break;
+                    }
+                    if ctx.is_lone(e) || ctx.support(e).is_none() {
+                        stuck.push(e);
+                    }
                 }
             }
+        }
+        if start.is_none() && !stuck.is_empty() {
+            for e in stuck {
+                let why = if ctx!(zmin).support(e).is_none() {
+                    Refusal::Unsupported
+                } else {
+                    Refusal::Unordered
+                };
+                refuse(&mut seq, &mut state, &samples, &mut open, e, why);
+                for &q in &lists[e] {
+                    need[q as usize] -= 1;
+                }
+            }
+            continue;
         }
         let start = match start {
             Some(s) => s,
@@ -1140,6 +1170,14 @@ impl Ctx<'_> {
     /// Can a run start at `e` and lay at least one segment: `e` ready and
     /// supported, and joined to a printed sample behind it or followed by
     /// a ready one?
+    /// Has `e` no open neighbour on its road?
+    fn is_lone(&self, e: usize) -> bool {
+        let span = &self.spans[self.road_of[e]];
+        [e.wrapping_sub(1), e + 1]
+            .into_iter()
+            .all(|j| !span.contains(&j) || self.state[j] != State::Open)
+    }
+
     fn can_start(&self, e: usize) -> bool {
         if !(self.ready(e) && self.support(e).is_some()) {
             return false;
@@ -1148,13 +1186,15 @@ impl Ctx<'_> {
         let dir = self.direction(e) as i64;
         let (behind, next) = (e as i64 - dir, e as i64 + dir);
         let inside = |j: i64| j >= 0 && span.contains(&(j as usize));
-        (inside(behind)
-            && self.state[behind as usize] == State::Printed
-            && clear(self, behind as usize))
+        let joins = |j: i64| {
+            inside(j) && self.state[j as usize] == State::Printed && clear(self, j as usize)
+        };
+        joins(behind)
             || (inside(next)
                 && self.state[next as usize] == State::Open
                 && self.ready_except(next as usize, e)
                 && self.support(next as usize).is_some())
+            || joins(next)
     }
 
     fn blockers(&self, e: usize) -> Vec<usize> {
@@ -1331,6 +1371,34 @@ mod tests {
         assert!((s.pieces[2].heights[1] - 0.35).abs() < 1e-9);
         let sum = s.printed_length + s.refused_length + s.unjoined_length;
         assert!((sum - s.length).abs() < 1e-9, "{s:?}");
+    }
+
+    /// Rank 0: a road on the bed and, beside it, a short one floating with
+    /// nothing under it whose head reaches the road above; rank 1: a road
+    /// on the first. The floating road is refused before rank 1 starts, so
+    /// it does not cut the road above into pieces around it.
+    #[test]
+    fn what_never_can_start_is_refused_before_the_rank_above_is_cut_around_it() {
+        let roads = vec![
+            line([0.0, 0.0, 0.35], [10.0, 0.0, 0.35]),
+            line([4.0, 0.8, 0.55], [6.0, 0.8, 0.55]),
+            line([0.0, 0.0, 0.7], [10.0, 0.0, 0.7]),
+        ];
+        let s = sequence_ranked(
+            &roads,
+            Some(&[0, 0, 1]),
+            &Head::default(),
+            &settings(ToolAxis::Vertical),
+        )
+        .unwrap();
+        let order: Vec<usize> = s.pieces.iter().map(|p| p.road).collect();
+        assert_eq!(order, [0, 2], "{:?}", s.refused);
+        assert_eq!(s.refused.len(), 1, "{:?}", s.refused);
+        assert_eq!(
+            (s.refused[0].road, s.refused[0].why),
+            (1, Refusal::Unsupported)
+        );
+        assert!((s.pieces[1].length() - 10.0).abs() < 1e-9);
     }
 
     #[test]

@@ -118,8 +118,9 @@ pub(crate) fn print_report(e: &NonPlanarEmitted, printer: &str, planar: &str) {
     );
     println!(
         "  non-planar G-code ({printer}, {}): road printed {:.1} mm of {:.1} mm ({:.2} %), \
-         refused {:.1} mm ({:.2} %) in {} stretches, {:.1} mm ({:.2} %) left in {} gaps \
-         between pieces of a road the head could not come back to join",
+         refused {:.1} mm ({:.2} %) in {} stretches, not laid {:.1} mm ({:.2} %): beside the \
+         refused stretches, and in {} gaps between pieces of a road the head could not come \
+         back to join",
         r.machine,
         r.printed_length,
         r.length,
