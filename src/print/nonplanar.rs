@@ -22,16 +22,21 @@
 //!   order allowed (see [`sequence`](crate::print::sequence)).
 //! * **5-axis**: every point's pose from [`Kinematics::inverse`]
 //!   (continuous with the previous one); `G1 X Y Z A|B C E F` in machine
-//!   coordinates. A travel lifts along the tool axis to `safe_z` (machine
-//!   Z above the part's bounding sphere about the pivot), turns the rotary
-//!   axes there, and comes down along the next tool axis.
+//!   coordinates. A travel that tilts the tool by at most
+//!   [`LOCAL_TRAVEL_TURN_DEG`] lifts along the tool axis just clear of what
+//!   is printed near the way (of everything printed so far when it turns
+//!   more than that; plus what the head's tilt and the tilt's change about
+//!   the pivot take), moves over, and comes down along the next axis, the
+//!   rotary axes changing on the move over; one that tilts more lifts to
+//!   `safe_z` (machine Z above the part's bounding sphere about the
+//!   pivot), turns there, and comes down along the next tool axis.
 //!
 //! The time estimate is acceleration-free (the tip's path length over its
 //! feed; the rotary axes are taken as no slower), a lower bound like the
 //! planar one.
 
 use crate::print::check::Move;
-use crate::print::kinematics::{Kinematics, KinematicsError, Pose, NEAR_SINGULAR_DEG};
+use crate::print::kinematics::{rotary_jump, Kinematics, KinematicsError, Pose, NEAR_SINGULAR_DEG};
 use crate::print::printer::PrinterProfile;
 use crate::print::sequence::{
     sequence_ranked, Piece, Refused, Sequence, SequenceError, SequenceSettings, ToolAxis,
@@ -264,6 +269,12 @@ pub fn emit(
     Ok(writer.finish(&seq, offset))
 }
 
+/// The largest change of tilt (degrees) a 5-axis travel makes low, near
+/// the part: within it, and turning no more than it, the head lifts to
+/// clear what is printed near the way, as a 3-axis one does; turning more,
+/// to clear everything printed so far; tilting more, to safe height.
+pub const LOCAL_TRAVEL_TURN_DEG: Real = 3.0;
+
 /// The running state of the writer.
 struct Writer<'a, 'b> {
     o: &'b NonPlanarOptions<'a>,
@@ -282,6 +293,9 @@ struct Writer<'a, 'b> {
     print_feed: Real,
     tops: Tops,
     safe_z: Real,
+    /// The farthest tip from the table's pivot (mm; 0 for a head-head
+    /// machine, whose part does not move).
+    part_radius: Real,
 }
 
 /// The highest printed top per 1 mm column, for the travels' lift.
@@ -355,16 +369,20 @@ impl<'a, 'b> Writer<'a, 'b> {
         let reach = p.head.cone_top_radius() + o.road_width;
         // 5-axis: machine Z above the part's bounding sphere about the
         // pivot, with the head's tip clear by the Z-hop.
-        let safe_z = match p.kinematics {
+        let part_radius = match p.kinematics {
             Some(Kinematics::TableTableAc { pivot, .. }) => {
                 let c = Vec3::from(pivot);
-                let r = seq
-                    .pieces
+                seq.pieces
                     .iter()
                     .flat_map(|q| &q.points)
                     .map(|q| (*q - c).length())
-                    .fold(0.0, Real::max);
-                c.z + r + p.retraction.z_hop.max(1.0)
+                    .fold(0.0, Real::max)
+            }
+            _ => 0.0,
+        };
+        let safe_z = match p.kinematics {
+            Some(Kinematics::TableTableAc { pivot, .. }) => {
+                pivot[2] + part_radius + p.retraction.z_hop.max(1.0)
             }
             _ => 0.0,
         };
@@ -385,6 +403,7 @@ impl<'a, 'b> Writer<'a, 'b> {
             print_feed,
             tops: Tops::new(seq, reach + 1.0),
             safe_z,
+            part_radius,
         }
     }
 
@@ -554,13 +573,70 @@ impl<'a, 'b> Writer<'a, 'b> {
         }
     }
 
+    /// The road of piece `k` from its start `start` (axis `n0`), the tip
+    /// there: half-gaps, each with its sample's bead height.
+    fn write_piece(
+        &mut self,
+        k: usize,
+        piece: &Piece,
+        start: Vec3,
+        n0: Vec3,
+    ) -> Result<(), NonPlanarError> {
+        let p = self.o.printer;
+        let w = self.o.road_width;
+        let fil_area = std::f64::consts::FRAC_PI_4 * p.machine.filament_diameter.powi(2);
+        // The road: half-gaps, each with its sample's bead height.
+        let _ = writeln!(self.out, ";vdpg:piece {k} road {}", piece.road);
+        let _ = writeln!(self.toolpath, "# piece {k} road {}", piece.road);
+        let mut road = Move {
+            points: vec![start],
+            axes: vec![n0],
+            heights: Vec::new(),
+            extruding: true,
+        };
+        let line = |t: &mut String, q: Vec3, n: Vec3, h: Real| {
+            let _ = writeln!(
+                t,
+                "{:.4} {:.4} {:.4} {:.6} {:.6} {:.6} {:.4} {:.4}",
+                q.x, q.y, q.z, n.x, n.y, n.z, w, h
+            );
+        };
+        line(&mut self.toolpath, start, n0, piece.heights[0]);
+        let feed = self.print_feed;
+        for i in 1..piece.points.len() {
+            let (a, b) = (piece.points[i - 1], piece.points[i]);
+            let (na, nb) = (piece.axes[i - 1], piece.axes[i]);
+            let (ha, hb) = (piece.heights[i - 1], piece.heights[i]);
+            let mid = (a + b) * 0.5;
+            let nm = self.mid_axis(b, na, nb);
+            for (q, n, hh) in [(mid, nm, ha), (b, nb, hb)] {
+                let from = road.points.last().copied().unwrap_or(q);
+                let len = (q - from).length();
+                if len < 1e-9 {
+                    continue;
+                }
+                let de = bead_area(w, hh) * len / fil_area * p.extrusion.multiplier;
+                self.go(1, q, n, Some(de), feed, (k, i))?;
+                road.points.push(q);
+                road.axes.push(n);
+                road.heights.push(hh);
+                self.heights = [self.heights[0].min(hh), self.heights[1].max(hh)];
+            }
+            line(&mut self.toolpath, b, nb, hb);
+        }
+        for &q in &road.points {
+            self.tops.insert(q);
+        }
+        self.moves.push(road);
+        Ok(())
+    }
+
     fn write(&mut self, seq: &Sequence) -> Result<(), NonPlanarError> {
         self.header(seq);
         let p = self.o.printer;
         let travel_f = p.speed.travel;
         let z_f = p.speed.z;
         let w = self.o.road_width;
-        let fil_area = std::f64::consts::FRAC_PI_4 * p.machine.filament_diameter.powi(2);
         let reach = p.head.cone_top_radius() + w;
         for (k, piece) in seq.pieces.iter().enumerate() {
             let (start, n0) = (piece.points[0], piece.axes[0]);
@@ -588,14 +664,7 @@ impl<'a, 'b> Writer<'a, 'b> {
                         travel.axes.extend([Vec3::Z; 3]);
                     }
                     Some(kin) => {
-                        // Lift along the tool to safe machine Z, turn
-                        // there, come down along the next axis.
                         let prev = self.pose.expect("a pose after the first piece");
-                        let up_pose = Pose {
-                            z: self.safe_z.max(prev.z),
-                            ..prev
-                        };
-                        let (up, _) = kin.forward(&up_pose);
                         let lead = lead_pose(kin, piece, Some(&prev));
                         let target = kin
                             .inverse(start, n0, Some(lead.as_ref().unwrap_or(&prev)))
@@ -604,6 +673,71 @@ impl<'a, 'b> Writer<'a, 'b> {
                                 point: 0,
                                 source,
                             })?;
+                        let d_tilt = (prev.tilt - target.tilt).abs();
+                        if d_tilt <= LOCAL_TRAVEL_TURN_DEG {
+                            // Hardly a tilt: up along the tool to clear what
+                            // is printed near the way (as on 3 axes, and the
+                            // head's tilt more) or, to turn more than a
+                            // little, everything printed so far; over, down
+                            // the next axis. The tilt's change moves the
+                            // part's heights by up to r·sin Δ about the pivot.
+                            let tilt = nf.z.min(n0.z).clamp(-1.0, 1.0).acos();
+                            let h = &p.head;
+                            let turning = rotary_jump(&prev, &target) > LOCAL_TRAVEL_TURN_DEG;
+                            let near = if turning {
+                                self.tops.max
+                            } else {
+                                self.tops.highest(from, start, reach)
+                            };
+                            let lift = near
+                                .max(
+                                    self.tops.max - h.cone_height * tilt.cos()
+                                        + h.body_radius * tilt.sin(),
+                                )
+                                .max(from.z)
+                                .max(start.z)
+                                + p.retraction.z_hop.max(0.2)
+                                + reach * tilt.sin()
+                                + self.part_radius * d_tilt.to_radians().sin();
+                            let up = from + nf * ((lift - from.z) / nf.z.max(0.1));
+                            let over = start + n0 * ((lift - start.z) / n0.z.max(0.1));
+                            self.go(0, up, nf, None, z_f, (k, 0))?;
+                            let up_pose = self.pose.expect("a pose after a move");
+                            // The solution nearest the turn the road sets in
+                            // with (the inverse keeps the reference's turn
+                            // for a nearly vertical axis).
+                            self.pose = Some(target);
+                            self.go(0, over, n0, None, travel_f, (k, 0))?;
+                            let over_pose = self.pose.expect("a pose after a move");
+                            self.go(0, start, n0, None, z_f, (k, 0))?;
+                            // The move over along its joint-space curve.
+                            travel.points.push(up);
+                            travel.axes.push(nf);
+                            for (tip, ax) in joint_curve(kin, &up_pose, &over_pose) {
+                                travel.points.push(tip);
+                                travel.axes.push(ax);
+                            }
+                            travel.points.push(start);
+                            travel.axes.push(n0);
+                            self.travel += travel
+                                .points
+                                .windows(2)
+                                .map(|w| (w[1] - w[0]).length())
+                                .sum::<Real>();
+                            travel.extruding = false;
+                            self.moves.push(travel);
+                            self.unretract();
+                            // The road below.
+                            self.write_piece(k, piece, start, n0)?;
+                            continue;
+                        }
+                        // Lift along the tool to safe machine Z, turn
+                        // there, come down along the next axis.
+                        let up_pose = Pose {
+                            z: self.safe_z.max(prev.z),
+                            ..prev
+                        };
+                        let (up, _) = kin.forward(&up_pose);
                         let down_pose = Pose {
                             z: up_pose.z.max(target.z),
                             ..target
@@ -699,49 +833,7 @@ impl<'a, 'b> Writer<'a, 'b> {
                 }
                 self.go(0, start, n0, None, z_f, (k, 0))?;
             }
-            // The road: half-gaps, each with its sample's bead height.
-            let _ = writeln!(self.out, ";vdpg:piece {k} road {}", piece.road);
-            let _ = writeln!(self.toolpath, "# piece {k} road {}", piece.road);
-            let mut road = Move {
-                points: vec![start],
-                axes: vec![n0],
-                heights: Vec::new(),
-                extruding: true,
-            };
-            let line = |t: &mut String, q: Vec3, n: Vec3, h: Real| {
-                let _ = writeln!(
-                    t,
-                    "{:.4} {:.4} {:.4} {:.6} {:.6} {:.6} {:.4} {:.4}",
-                    q.x, q.y, q.z, n.x, n.y, n.z, w, h
-                );
-            };
-            line(&mut self.toolpath, start, n0, piece.heights[0]);
-            let feed = self.print_feed;
-            for i in 1..piece.points.len() {
-                let (a, b) = (piece.points[i - 1], piece.points[i]);
-                let (na, nb) = (piece.axes[i - 1], piece.axes[i]);
-                let (ha, hb) = (piece.heights[i - 1], piece.heights[i]);
-                let mid = (a + b) * 0.5;
-                let nm = self.mid_axis(b, na, nb);
-                for (q, n, hh) in [(mid, nm, ha), (b, nb, hb)] {
-                    let from = road.points.last().copied().unwrap_or(q);
-                    let len = (q - from).length();
-                    if len < 1e-9 {
-                        continue;
-                    }
-                    let de = bead_area(w, hh) * len / fil_area * p.extrusion.multiplier;
-                    self.go(1, q, n, Some(de), feed, (k, i))?;
-                    road.points.push(q);
-                    road.axes.push(n);
-                    road.heights.push(hh);
-                    self.heights = [self.heights[0].min(hh), self.heights[1].max(hh)];
-                }
-                line(&mut self.toolpath, b, nb, hb);
-            }
-            for &q in &road.points {
-                self.tops.insert(q);
-            }
-            self.moves.push(road);
+            self.write_piece(k, piece, start, n0)?;
         }
         self.retract();
         let t = &p.temperature;
@@ -799,6 +891,25 @@ impl<'a, 'b> Writer<'a, 'b> {
             moves: self.moves,
         }
     }
+}
+
+/// Tips and axes (part coordinates) along the joint-space line from pose
+/// `a` to `b`, both ends included: 16 steps, what a controller
+/// interpolating its joints passes through.
+fn joint_curve(kin: Kinematics, a: &Pose, b: &Pose) -> Vec<(Vec3, Vec3)> {
+    let steps = 16;
+    (1..=steps)
+        .map(|s| {
+            let t = s as Real / steps as Real;
+            kin.forward(&Pose {
+                x: a.x + (b.x - a.x) * t,
+                y: a.y + (b.y - a.y) * t,
+                z: a.z + (b.z - a.z) * t,
+                tilt: a.tilt + (b.tilt - a.tilt) * t,
+                turn: a.turn + (b.turn - a.turn) * t,
+            })
+        })
+        .collect()
 }
 
 /// The pose of the first axis of `piece` tilted beyond

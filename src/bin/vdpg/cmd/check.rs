@@ -179,6 +179,7 @@ pub(crate) fn run(args: CheckArgs) -> Result<(), Failure> {
             "max_tilt": r.max_tilt,
             "collisions": r.collisions,
             "unsupported_count": r.unsupported.len(),
+            "unsupported_longest": longest_unsupported(&r),
             "unsupported": &r.unsupported[..r.unsupported.len().min(SUMMARY_LIST)],
             "head": head,
             "bead": { "width": width, "height": height },
@@ -259,7 +260,11 @@ fn print_report(
         r.length - r.supported_length
     );
     if !r.unsupported.is_empty() {
-        println!("  in {} stretches:", r.unsupported.len());
+        println!(
+            "  in {} stretches, the longest {:.2} mm:",
+            r.unsupported.len(),
+            longest_unsupported(r)
+        );
     }
     for u in r.unsupported.iter().take(args.list) {
         println!(
@@ -332,4 +337,9 @@ fn print_replay(
             v.line, v.axis, v.jump
         );
     }
+}
+
+/// The longest unsupported stretch (mm; 0 for none).
+fn longest_unsupported(r: &CheckReport) -> f64 {
+    r.unsupported.iter().map(|u| u.length).fold(0.0, f64::max)
 }
