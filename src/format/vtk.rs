@@ -2,7 +2,8 @@
 //! VTK readers: one polyline (`LINES` cell) per path, with two per-point
 //! integer scalars, `layer` (0-based layer of a planar plan, −1 when the
 //! plan is not planar or the path has no layer) and `path_id` (the path's
-//! index in the plan).
+//! index in the plan). [`toolpath`] writes the roads as the G-code prints
+//! them, in print order, with bead heights and tool axes.
 //!
 //! ```
 //! use vdpg::{vtk, Vec3};
@@ -96,6 +97,84 @@ pub fn polydata(paths: &[DepositionPath], layers: &[i64]) -> Result<String, VtkE
     Ok(out)
 }
 
+/// The roads of a toolpath as the G-code prints them, as legacy-VTK text:
+/// one polyline per extruding move of `moves`, in print order, shifted by
+/// `shift` (e.g. back from the bed to the plan's frame), with per-point
+/// `order` (the road's place in print order, 0-based), `bead_height`
+/// (the height of the segment arriving at the point, the first point the
+/// first segment's; `nominal_height` for a move without heights) and the
+/// vectors `tool_axis` (+Z for a move without axes): ParaView's Glyph
+/// filter draws the axes, colouring by `order` shows the sequence.
+/// Moves with fewer than two points are left out.
+///
+/// # Errors
+///
+/// [`VtkError::NonFinite`] for a non-finite point (its move's index).
+pub fn toolpath(
+    moves: &[crate::print::check::Move],
+    shift: crate::Vec3,
+    nominal_height: crate::Real,
+) -> Result<String, VtkError> {
+    let roads: Vec<&crate::print::check::Move> = moves
+        .iter()
+        .filter(|m| m.extruding && m.points.len() >= 2)
+        .collect();
+    for (path, m) in roads.iter().enumerate() {
+        if let Some(point) = m.points.iter().position(|q| !(*q + shift).is_finite()) {
+            return Err(VtkError::NonFinite { path, point });
+        }
+    }
+    let n: usize = roads.iter().map(|m| m.points.len()).sum();
+    let mut out = String::with_capacity(n * 80);
+    out.push_str("# vtk DataFile Version 3.0\n");
+    let _ = writeln!(out, "vdpg toolpath: {} roads in print order", roads.len());
+    out.push_str("ASCII\nDATASET POLYDATA\n");
+    let _ = writeln!(out, "POINTS {n} double");
+    for m in &roads {
+        for q in &m.points {
+            let q = *q + shift;
+            let _ = writeln!(out, "{} {} {}", q.x, q.y, q.z);
+        }
+    }
+    let _ = writeln!(out, "LINES {} {}", roads.len(), n + roads.len());
+    let mut next = 0usize;
+    for m in &roads {
+        let len = m.points.len();
+        let _ = write!(out, "{len}");
+        for k in next..next + len {
+            let _ = write!(out, " {k}");
+        }
+        out.push('\n');
+        next += len;
+    }
+    let _ = writeln!(out, "POINT_DATA {n}");
+    out.push_str("SCALARS order int 1\nLOOKUP_TABLE default\n");
+    for (i, m) in roads.iter().enumerate() {
+        for _ in 0..m.points.len() {
+            let _ = writeln!(out, "{i}");
+        }
+    }
+    out.push_str("SCALARS bead_height double 1\nLOOKUP_TABLE default\n");
+    for m in &roads {
+        for j in 0..m.points.len() {
+            let h = m
+                .heights
+                .get(j.saturating_sub(1))
+                .copied()
+                .unwrap_or(nominal_height);
+            let _ = writeln!(out, "{h}");
+        }
+    }
+    out.push_str("VECTORS tool_axis double\n");
+    for m in &roads {
+        for j in 0..m.points.len() {
+            let a = m.axes.get(j).copied().unwrap_or(crate::Vec3::Z);
+            let _ = writeln!(out, "{} {} {}", a.x, a.y, a.z);
+        }
+    }
+    Ok(out)
+}
+
 /// An as-printed evaluation ([`crate::quality::mechanics::Evaluation`])
 /// as a legacy VTK image (`STRUCTURED_POINTS`, ASCII) for ParaView: one
 /// cell per finite element and layer (`x` fastest, then `y`, then the
@@ -150,6 +229,41 @@ pub fn evaluation(r: &crate::quality::mechanics::Evaluation) -> String {
 
 #[cfg(test)]
 mod tests {
+    /// A road of three points with its axes and segment heights, a travel
+    /// and a one-point move: the road alone, shifted, each point with its
+    /// order, the height of the segment arriving there and its axis.
+    #[test]
+    fn a_toolpath_keeps_the_roads_in_order_with_heights_and_axes() {
+        use crate::print::check::Move;
+        use crate::Vec3;
+        let tilted = Vec3::new(0.6, 0.0, 0.8);
+        let road = Move {
+            points: vec![Vec3::ZERO, Vec3::X, Vec3::new(2.0, 0.0, 0.5)],
+            axes: vec![Vec3::Z, tilted, tilted],
+            heights: vec![0.2, 0.3],
+            extruding: true,
+        };
+        let travel = Move {
+            extruding: false,
+            ..Move::road(vec![Vec3::ZERO, Vec3::Y])
+        };
+        let dot = Move::road(vec![Vec3::ONE]);
+        let text = super::toolpath(&[travel, road, dot], Vec3::new(0.0, 0.0, 1.0), 0.25).unwrap();
+        assert!(
+            text.contains("POINTS 3 double\n0 0 1\n1 0 1\n2 0 1.5\n"),
+            "{text}"
+        );
+        assert!(text.contains("LINES 1 4\n3 0 1 2\n"), "{text}");
+        assert!(text.contains("SCALARS order int 1\nLOOKUP_TABLE default\n0\n0\n0\n"));
+        assert!(
+            text.contains("LOOKUP_TABLE default\n0.2\n0.2\n0.3\n"),
+            "{text}"
+        );
+        assert!(text.ends_with("VECTORS tool_axis double\n0 0 1\n0.6 0 0.8\n0.6 0 0.8\n"));
+        let bad = Move::road(vec![Vec3::ZERO, Vec3::splat(f64::NAN)]);
+        assert!(super::toolpath(&[bad], Vec3::ZERO, 0.2).is_err());
+    }
+
     #[test]
     fn an_evaluation_reads_back_as_a_vtk_image_with_its_arrays() {
         use crate::mechanics::{evaluate, material::built_in, EvaluateConfig};

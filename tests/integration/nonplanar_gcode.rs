@@ -472,11 +472,36 @@ fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
             "c.gcode",
             "--summary",
             "s.json",
+            "--vtk-order",
+            "order.vtk",
         ],
     );
     assert!(out.status.success(), "{}", text(&out));
     let s = summary(&dir, "s.json");
     let n = &s["nonplanar"];
+    // The pieces in print order for ParaView: one polyline each, the
+    // order and bead height per point, the tilted tool axes.
+    let vtk = std::fs::read_to_string(dir.join("order.vtk")).unwrap();
+    let pieces = n["pieces"].as_u64().unwrap();
+    assert!(
+        vtk.contains(&format!("\nLINES {pieces} ")),
+        "{}",
+        &vtk[..200]
+    );
+    let after = |key: &str| vtk.split(key).nth(1).unwrap().lines().skip(1);
+    let orders: Vec<u64> = after("SCALARS order int 1")
+        .skip(1)
+        .take_while(|l| !l.starts_with("SCALARS"))
+        .map(|l| l.parse().unwrap())
+        .collect();
+    assert_eq!(orders.first(), Some(&0));
+    assert_eq!(orders.last(), Some(&(pieces - 1)));
+    assert!(orders.windows(2).all(|w| w[0] <= w[1]));
+    let tilted = after("VECTORS tool_axis double")
+        .map(|l| l.split(' ').nth(2).unwrap().parse::<f64>().unwrap())
+        .filter(|&z| z < (5f64).to_radians().cos())
+        .count();
+    assert!(tilted > 0, "no axis tilted more than 5°");
     let f = |k: &str| n[k].as_f64().unwrap_or_else(|| panic!("{k} in {n}"));
     assert_eq!(n["machine"], "5-axis A/C", "{n}");
     assert!(f("printed_length") > 0.999 * f("length"), "{n}");

@@ -114,6 +114,13 @@ pub(crate) struct PlanArgs {
     /// with per-point `layer` and `path_id`.
     #[arg(long, value_name = "FILE")]
     vtk: Option<PathBuf>,
+    /// Write the roads as the G-code prints them as VTK PolyData (for
+    /// ParaView): one polyline per piece in print order, per point its
+    /// `order`, `bead_height` and the `tool_axis` vector (a Glyph filter
+    /// draws the axes). Needs -o or --toolpath; a planar plan's roads are
+    /// its G-code read back, the axis +Z.
+    #[arg(long, value_name = "FILE")]
+    vtk_order: Option<PathBuf>,
     /// Write the summary (parameters, counters, metrics) as JSON.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -191,6 +198,9 @@ pub(crate) fn run(args: PlanArgs) -> Result<(), Failure> {
     }
     if let Some(path) = &args.vtk {
         write_vtk(&p, path)?;
+    }
+    if let Some(path) = &args.vtk_order {
+        write_vtk_order(&p, path, args.quiet)?;
     }
     if let Some(path) = &args.summary {
         write_summary(&p, path)?;
@@ -344,6 +354,7 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
         &args.svg,
         &args.png,
         &args.vtk,
+        &args.vtk_order,
         &args.summary,
         &args.baseline_gcode,
     ]
@@ -620,6 +631,30 @@ fn printed_order(p: &Planned, quiet: bool) -> Result<Option<Vec<vdpg::Deposition
             .map(|r| r.iter().map(|&q| placement.undo(q)).collect())
             .collect(),
     ))
+}
+
+/// `--vtk-order`: the printed roads in print order, with bead heights and
+/// tool axes, in the plan's frame.
+fn write_vtk_order(p: &Planned, path: &std::path::Path, quiet: bool) -> Result<(), Failure> {
+    let text = match &p.nonplanar {
+        Some(Ok(e)) => vdpg::vtk::toolpath(&e.moves, -vdpg::Vec3::from(e.report.offset), p.bead.1),
+        _ => {
+            let Some(roads) = printed_order(p, quiet)? else {
+                return Err(anyhow!(
+                    "--vtk-order needs the G-code's order: pass -o (or --toolpath)"
+                ))
+                .code(EXIT_INPUT);
+            };
+            let moves: Vec<vdpg::print::check::Move> = roads
+                .into_iter()
+                .map(vdpg::print::check::Move::road)
+                .collect();
+            vdpg::vtk::toolpath(&moves, vdpg::Vec3::ZERO, p.bead.1)
+        }
+    }
+    .context("writing the toolpath as VTK")
+    .code(EXIT_FAILURE)?;
+    write_atomic(path, text.as_bytes()).code(EXIT_OUTPUT)
 }
 
 /// `--vtk`: the paths as VTK PolyData with their layers.
