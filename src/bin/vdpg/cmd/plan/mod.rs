@@ -100,7 +100,9 @@ pub(crate) struct PlanArgs {
     /// the field as given.
     #[arg(long, value_name = "DIR", value_parser = parse_build_direction)]
     build_direction: Option<BuildChoice>,
-    /// Steepest slope of the curved layers (degrees, 0-60; default 35).
+    /// Steepest slope of the curved layers (degrees, 0-60). Default: what
+    /// the printer's flat tip allows beside a road laid before
+    /// (Head::max_layer_slope; 5.7° for generic-175-04), at most 35°.
     #[arg(long, value_name = "DEG", requires = "curved_layers")]
     max_slope: Option<f64>,
     /// Printer profile: a built-in name (see `vdpg printers`) or a TOML
