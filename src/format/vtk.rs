@@ -45,6 +45,39 @@ pub enum VtkError {
     },
 }
 
+/// The head of a legacy-VTK PolyData file: `lines` as polylines (points
+/// shifted by `shift`), up to the `POINT_DATA` line for their points.
+fn polylines(title: &str, lines: &[&[crate::Vec3]], shift: crate::Vec3) -> String {
+    let n: usize = lines.iter().map(|l| l.len()).sum();
+    let mut out = String::with_capacity(n * 60);
+    // Writing into a String cannot fail.
+    out.push_str("# vtk DataFile Version 3.0\n");
+    let _ = writeln!(out, "{title}");
+    out.push_str("ASCII\nDATASET POLYDATA\n");
+    let _ = writeln!(out, "POINTS {n} double");
+    for q in lines.iter().flat_map(|l| l.iter()) {
+        // No shift keeps the points bit for bit (−0 stays −0).
+        let q = if shift == crate::Vec3::ZERO {
+            *q
+        } else {
+            *q + shift
+        };
+        let _ = writeln!(out, "{} {} {}", q.x, q.y, q.z);
+    }
+    let _ = writeln!(out, "LINES {} {}", lines.len(), n + lines.len());
+    let mut next = 0usize;
+    for l in lines {
+        let _ = write!(out, "{}", l.len());
+        for k in next..next + l.len() {
+            let _ = write!(out, " {k}");
+        }
+        out.push('\n');
+        next += l.len();
+    }
+    let _ = writeln!(out, "POINT_DATA {n}");
+    out
+}
+
 /// The legacy-VTK text of `paths`; `layers[i]` is path `i`'s layer (−1 for
 /// none). Paths with fewer than two points are left out (their index is
 /// still their `path_id`'s gap).
@@ -61,30 +94,9 @@ pub fn polydata(paths: &[DepositionPath], layers: &[i64]) -> Result<String, VtkE
         }
     }
     let kept: Vec<usize> = (0..paths.len()).filter(|&i| paths[i].len() >= 2).collect();
-    let n: usize = kept.iter().map(|&i| paths[i].len()).sum();
-    let mut out = String::with_capacity(n * 40);
-    // Writing into a String cannot fail.
-    out.push_str("# vtk DataFile Version 3.0\n");
-    let _ = writeln!(out, "vdpg deposition paths: {} paths", kept.len());
-    out.push_str("ASCII\nDATASET POLYDATA\n");
-    let _ = writeln!(out, "POINTS {n} double");
-    for &i in &kept {
-        for q in &paths[i] {
-            let _ = writeln!(out, "{} {} {}", q.x, q.y, q.z);
-        }
-    }
-    let _ = writeln!(out, "LINES {} {}", kept.len(), n + kept.len());
-    let mut next = 0usize;
-    for &i in &kept {
-        let len = paths[i].len();
-        let _ = write!(out, "{len}");
-        for k in next..next + len {
-            let _ = write!(out, " {k}");
-        }
-        out.push('\n');
-        next += len;
-    }
-    let _ = writeln!(out, "POINT_DATA {n}");
+    let lines: Vec<&[crate::Vec3]> = kept.iter().map(|&i| &paths[i][..]).collect();
+    let title = format!("vdpg deposition paths: {} paths", kept.len());
+    let mut out = polylines(&title, &lines, crate::Vec3::ZERO);
     let ids: Vec<i64> = (0..paths.len() as i64).collect();
     for (name, values) in [("layer", layers), ("path_id", &ids[..])] {
         let _ = writeln!(out, "SCALARS {name} int 1\nLOOKUP_TABLE default");
@@ -124,30 +136,9 @@ pub fn toolpath(
             return Err(VtkError::NonFinite { path, point });
         }
     }
-    let n: usize = roads.iter().map(|m| m.points.len()).sum();
-    let mut out = String::with_capacity(n * 80);
-    out.push_str("# vtk DataFile Version 3.0\n");
-    let _ = writeln!(out, "vdpg toolpath: {} roads in print order", roads.len());
-    out.push_str("ASCII\nDATASET POLYDATA\n");
-    let _ = writeln!(out, "POINTS {n} double");
-    for m in &roads {
-        for q in &m.points {
-            let q = *q + shift;
-            let _ = writeln!(out, "{} {} {}", q.x, q.y, q.z);
-        }
-    }
-    let _ = writeln!(out, "LINES {} {}", roads.len(), n + roads.len());
-    let mut next = 0usize;
-    for m in &roads {
-        let len = m.points.len();
-        let _ = write!(out, "{len}");
-        for k in next..next + len {
-            let _ = write!(out, " {k}");
-        }
-        out.push('\n');
-        next += len;
-    }
-    let _ = writeln!(out, "POINT_DATA {n}");
+    let lines: Vec<&[crate::Vec3]> = roads.iter().map(|m| &m.points[..]).collect();
+    let title = format!("vdpg toolpath: {} roads in print order", roads.len());
+    let mut out = polylines(&title, &lines, shift);
     out.push_str("SCALARS order int 1\nLOOKUP_TABLE default\n");
     for (i, m) in roads.iter().enumerate() {
         for _ in 0..m.points.len() {

@@ -631,6 +631,70 @@ impl<'a, 'b> Writer<'a, 'b> {
         Ok(())
     }
 
+    /// A travel at safe height: up along the tool from pose `prev` to safe
+    /// machine Z, over and turning there to `target`'s rotary values, down
+    /// along the next axis `n0` onto `start` (piece `k`), recorded in
+    /// `travel` (the turn sampled in part coordinates).
+    #[allow(clippy::too_many_arguments)]
+    fn travel_high(
+        &mut self,
+        kin: Kinematics,
+        prev: Pose,
+        target: Pose,
+        start: Vec3,
+        n0: Vec3,
+        k: usize,
+        travel: &mut Move,
+    ) -> Result<(), NonPlanarError> {
+        let p = self.o.printer;
+        let (travel_f, z_f) = (p.speed.travel, p.speed.z);
+        let from = self.pos.map_or(start, |(q, _)| q);
+        let up_pose = Pose {
+            z: self.safe_z.max(prev.z),
+            ..prev
+        };
+        let (up, _) = kin.forward(&up_pose);
+        let down_pose = Pose {
+            z: up_pose.z.max(target.z),
+            ..target
+        };
+        let (above, _) = kin.forward(&down_pose);
+        let [a, c] = kin.rotary_names();
+        let _ = writeln!(self.out, "G0 Z{:.3} F{:.0}", up_pose.z, z_f * 60.0);
+        let _ = writeln!(
+            self.out,
+            "G0 X{:.3} Y{:.3} {a}{:.3} {c}{:.3} F{:.0}",
+            down_pose.x,
+            down_pose.y,
+            down_pose.tilt,
+            down_pose.turn,
+            travel_f * 60.0
+        );
+        // The turn at safe height (the move names no Z), in part
+        // coordinates.
+        let turned = Pose {
+            z: up_pose.z,
+            ..down_pose
+        };
+        let (tip, ax) = kin.forward(&up_pose);
+        travel.points.push(tip);
+        travel.axes.push(ax);
+        for (tip, ax) in joint_curve(kin, &up_pose, &turned) {
+            travel.points.push(tip);
+            travel.axes.push(ax);
+        }
+        self.time += ((up - from).length() + (start - above).length()) / z_f
+            + (Vec3::new(down_pose.x, down_pose.y, 0.0) - Vec3::new(up_pose.x, up_pose.y, 0.0))
+                .length()
+                / travel_f;
+        self.pose = Some(down_pose);
+        self.pos = Some((above, n0));
+        self.go(0, start, n0, None, z_f, (k, 0))?;
+        travel.points.push(start);
+        travel.axes.push(n0);
+        Ok(())
+    }
+
     fn write(&mut self, seq: &Sequence) -> Result<(), NonPlanarError> {
         self.header(seq);
         let p = self.o.printer;
@@ -719,66 +783,11 @@ impl<'a, 'b> Writer<'a, 'b> {
                             }
                             travel.points.push(start);
                             travel.axes.push(n0);
-                            self.travel += travel
-                                .points
-                                .windows(2)
-                                .map(|w| (w[1] - w[0]).length())
-                                .sum::<Real>();
-                            travel.extruding = false;
-                            self.moves.push(travel);
-                            self.unretract();
-                            // The road below.
-                            self.write_piece(k, piece, start, n0)?;
-                            continue;
+                        } else {
+                            // Lift along the tool to safe machine Z, turn
+                            // there, come down along the next axis.
+                            self.travel_high(kin, prev, target, start, n0, k, &mut travel)?;
                         }
-                        // Lift along the tool to safe machine Z, turn
-                        // there, come down along the next axis.
-                        let up_pose = Pose {
-                            z: self.safe_z.max(prev.z),
-                            ..prev
-                        };
-                        let (up, _) = kin.forward(&up_pose);
-                        let down_pose = Pose {
-                            z: up_pose.z.max(target.z),
-                            ..target
-                        };
-                        let (above, _) = kin.forward(&down_pose);
-                        let [a, c] = kin.rotary_names();
-                        let _ = writeln!(self.out, "G0 Z{:.3} F{:.0}", up_pose.z, z_f * 60.0);
-                        let _ = writeln!(
-                            self.out,
-                            "G0 X{:.3} Y{:.3} {a}{:.3} {c}{:.3} F{:.0}",
-                            down_pose.x,
-                            down_pose.y,
-                            down_pose.tilt,
-                            down_pose.turn,
-                            travel_f * 60.0
-                        );
-                        // The turn at safe height, in part coordinates.
-                        let steps = 16;
-                        for s in 0..=steps {
-                            let t = s as Real / steps as Real;
-                            let q = Pose {
-                                x: up_pose.x + (down_pose.x - up_pose.x) * t,
-                                y: up_pose.y + (down_pose.y - up_pose.y) * t,
-                                z: up_pose.z,
-                                tilt: up_pose.tilt + (down_pose.tilt - up_pose.tilt) * t,
-                                turn: up_pose.turn + (down_pose.turn - up_pose.turn) * t,
-                            };
-                            let (tip, ax) = kin.forward(&q);
-                            travel.points.push(tip);
-                            travel.axes.push(ax);
-                        }
-                        self.time += ((up - from).length() + (start - above).length()) / z_f
-                            + (Vec3::new(down_pose.x, down_pose.y, 0.0)
-                                - Vec3::new(up_pose.x, up_pose.y, 0.0))
-                            .length()
-                                / travel_f;
-                        self.pose = Some(down_pose);
-                        self.pos = Some((above, n0));
-                        self.go(0, start, n0, None, z_f, (k, 0))?;
-                        travel.points.push(start);
-                        travel.axes.push(n0);
                     }
                 }
                 self.travel += travel

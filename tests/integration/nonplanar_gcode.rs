@@ -361,6 +361,49 @@ fn max_tilt_is_refused_on_a_3_axis_printer_and_out_of_range() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("from 0 to 89"));
 }
 
+/// `vdpg plan --case ramp --curved-layers` for `printer`, G-code to
+/// `c.gcode` and the summary to `s.json`, with `extra` flags; it succeeds.
+fn plan_curved_ramp(dir: &Path, printer: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "plan",
+        "--case",
+        "ramp",
+        "--printer",
+        printer,
+        "--curved-layers",
+        "--no-metrics",
+        "-o",
+        "c.gcode",
+        "--summary",
+        "s.json",
+    ];
+    args.extend_from_slice(extra);
+    let out = vdpg(dir, &args);
+    assert!(out.status.success(), "{}", text(&out));
+    out
+}
+
+/// `vdpg check --gcode c.gcode` for `printer` with 0.35 mm beads: its
+/// summary.
+fn check_gcode(dir: &Path, printer: &str) -> serde_json::Value {
+    let out = vdpg(
+        dir,
+        &[
+            "check",
+            "--gcode",
+            "c.gcode",
+            "--printer",
+            printer,
+            "--bead-width",
+            "0.35",
+            "--summary",
+            "check.json",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    summary(dir, "check.json")
+}
+
 /// `--curved-layers` on the `ramp` case (35° throughout) and a 3-axis
 /// printer: the layers tilt as far as the flat tip allows beside a road
 /// laid before (7.3° less half a sample step: 5.7°), giving up 29.3° of the
@@ -372,27 +415,11 @@ fn max_tilt_is_refused_on_a_3_axis_printer_and_out_of_range() {
 #[test]
 fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     let dir = scratch!();
-    let out = vdpg(
+    let out = plan_curved_ramp(
         &dir,
-        &[
-            "plan",
-            "--case",
-            "ramp",
-            "--printer",
-            "generic-175-04",
-            "--curved-layers",
-            "--no-metrics",
-            "-o",
-            "c.gcode",
-            "--summary",
-            "s.json",
-            "--svg",
-            "order.svg",
-            "--colour-by",
-            "order",
-        ],
+        "generic-175-04",
+        &["--svg", "order.svg", "--colour-by", "order"],
     );
-    assert!(out.status.success(), "{}", text(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("curved layers:"), "{stdout}");
     let s = summary(&dir, "s.json");
@@ -420,22 +447,7 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
         "{n}"
     );
     assert!(svg.contains(">order</text>") && svg.contains(">148</text>"));
-    let out = vdpg(
-        &dir,
-        &[
-            "check",
-            "--gcode",
-            "c.gcode",
-            "--printer",
-            "generic-175-04",
-            "--bead-width",
-            "0.35",
-            "--summary",
-            "check.json",
-        ],
-    );
-    assert!(out.status.success(), "{}", text(&out));
-    let c = summary(&dir, "check.json");
+    let c = check_gcode(&dir, "generic-175-04");
     assert_eq!(c["collisions"].as_array().map(Vec::len), Some(0), "{c}");
     assert_eq!(c["travel_collisions"], 0, "{c}");
     assert!(c["supported_share"].as_f64().unwrap() > 0.99, "{c}");
@@ -458,25 +470,7 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
 #[test]
 fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
     let dir = scratch!();
-    let out = vdpg(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "ramp",
-            "--printer",
-            "generic-5axis-ac",
-            "--curved-layers",
-            "--no-metrics",
-            "-o",
-            "c.gcode",
-            "--summary",
-            "s.json",
-            "--vtk-order",
-            "order.vtk",
-        ],
-    );
-    assert!(out.status.success(), "{}", text(&out));
+    plan_curved_ramp(&dir, "generic-5axis-ac", &["--vtk-order", "order.vtk"]);
     let s = summary(&dir, "s.json");
     let n = &s["nonplanar"];
     // The pieces in print order for ParaView: one polyline each, the
@@ -511,22 +505,7 @@ fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
     assert!((accounted - f("length")).abs() < 1e-6 * f("length"), "{n}");
     assert!(f("max_tilt") > 5.0, "the tool tilts with the layers: {n}");
     assert!(f("max_rotary_step") < 5.0, "{n}");
-    let out = vdpg(
-        &dir,
-        &[
-            "check",
-            "--gcode",
-            "c.gcode",
-            "--printer",
-            "generic-5axis-ac",
-            "--bead-width",
-            "0.35",
-            "--summary",
-            "check.json",
-        ],
-    );
-    assert!(out.status.success(), "{}", text(&out));
-    let c = summary(&dir, "check.json");
+    let c = check_gcode(&dir, "generic-5axis-ac");
     assert_eq!(c["collisions"].as_array().map(Vec::len), Some(0), "{c}");
     assert_eq!(c["travel_collisions"], 0, "{c}");
     assert_eq!(
