@@ -383,6 +383,18 @@ fn plan_curved_ramp(dir: &Path, printer: &str, extra: &[&str]) -> std::process::
     out
 }
 
+/// A `nonplanar` summary of a plan printed whole: all of the road, none
+/// refused, one piece per road, and the road accounted for (printed +
+/// refused + not laid).
+fn assert_printed_whole(n: &serde_json::Value) {
+    let f = |k: &str| n[k].as_f64().unwrap_or_else(|| panic!("{k} in {n}"));
+    assert!(f("printed_length") > 0.999 * f("length"), "{n}");
+    assert_eq!(f("refused_length"), 0.0, "{n}");
+    assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
+    let accounted = f("printed_length") + f("refused_length") + f("unjoined_length");
+    assert!((accounted - f("length")).abs() < 1e-6 * f("length"), "{n}");
+}
+
 /// `vdpg check --gcode c.gcode` for `printer` with 0.35 mm beads: its
 /// summary.
 fn check_gcode(dir: &Path, printer: &str) -> serde_json::Value {
@@ -431,11 +443,7 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     let n = &s["nonplanar"];
     let f = |k: &str| n[k].as_f64().unwrap_or_else(|| panic!("{k} in {n}"));
     assert_eq!(n["machine"], "3-axis", "{n}");
-    assert!(f("printed_length") > 0.999 * f("length"), "{n}");
-    assert_eq!(f("refused_length"), 0.0, "{n}");
-    assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
-    let accounted = f("printed_length") + f("refused_length") + f("unjoined_length");
-    assert!((accounted - f("length")).abs() < 1e-6 * f("length"), "{n}");
+    assert_printed_whole(n);
     let gcode = std::fs::read_to_string(dir.join("c.gcode")).unwrap();
     assert_safe(&gcode, volume_of_builtin("generic-175-04"));
     // The preview by print order: one polyline per printed piece, the
@@ -498,11 +506,7 @@ fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
     assert!(tilted > 0, "no axis tilted more than 5°");
     let f = |k: &str| n[k].as_f64().unwrap_or_else(|| panic!("{k} in {n}"));
     assert_eq!(n["machine"], "5-axis A/C", "{n}");
-    assert!(f("printed_length") > 0.999 * f("length"), "{n}");
-    assert_eq!(f("refused_length"), 0.0, "{n}");
-    assert_eq!(n["pieces"], n["roads"], "one piece per road: {n}");
-    let accounted = f("printed_length") + f("refused_length") + f("unjoined_length");
-    assert!((accounted - f("length")).abs() < 1e-6 * f("length"), "{n}");
+    assert_printed_whole(n);
     assert!(f("max_tilt") > 5.0, "the tool tilts with the layers: {n}");
     assert!(f("max_rotary_step") < 5.0, "{n}");
     let c = check_gcode(&dir, "generic-5axis-ac");
