@@ -22,12 +22,18 @@
 //! footprint and does not count.
 //!
 //! **Support.** A point of a road is supported when it is on the bed (`z ≤
-//! h + tolerance`) or printed material lies under it: a bead top within
-//! `w/2` horizontally and between `support_gap` below the bead's bottom
-//! and half a bead below the tip (`p.z − h − gap ≤ q.z ≤ p.z − h/2`),
-//! whose cross-section lies under the tip or within `w/4` of it (a road
-//! laid in the groove between two below, as hexagonal packing lays it, is
-//! over their seam).
+//! h + gap + tolerance`) or printed material lies under it: a bead top
+//! between `support_gap` below the bead's bottom and half a bead below the
+//! tip (`p.z − h − gap ≤ q.z ≤ p.z − h/2`), whose bead lies under the tip
+//! or within `w/4` of it (a road laid in the groove between two below, as
+//! hexagonal packing lays it, is over their seam). A printed bead is `w/2`
+//! about its road and round about the road's first and last points and
+//! outside its corners: where the nozzle stops or starts, the melt under
+//! its flat spreads as far from the point as it does across the road. A
+//! tilted tool is supported along its axis: printed road (between its
+//! samples too) within `3w/4` of the axis, between `h/2` and `h + gap`
+//! below the tip along it. A road's end point stands for no road and
+//! starts no unsupported stretch.
 //!
 //! Roads are sampled every [`CheckSettings::step`] of arc (and at every
 //! vertex); lengths in the report are sums of the sampled pieces.
@@ -276,26 +282,60 @@ struct Printed {
     road: u32,
     arc: Real,
     along: [Real; 2],
-    /// Half the horizontal length of road the sample stands for.
-    half: Real,
+    /// The horizontal length of road the sample stands for behind it and
+    /// ahead of it: half-way to its neighbours, none past the road's ends.
+    back: Real,
+    fwd: Real,
+    /// The road's horizontal direction before the sample (`along` after it).
+    back_along: [Real; 2],
+    /// The next sample of its road (itself for the last).
+    next: Vec3,
+    /// Whether this is the road's first or last sample (its bead is round
+    /// there).
+    first: bool,
+    last: bool,
 }
 
 impl Printed {
-    /// Horizontal distance from `p` to this sample's bead: to the top edge
-    /// of its cross-section, `w` wide across the road (a disk of radius
-    /// `w/2` where the road is vertical). The bead between samples is the
-    /// neighbouring samples' cross-sections, so a sloped road's material
-    /// is at its own height, not at this sample's.
+    /// Horizontal distance from `p` to this sample's bead: the sample
+    /// stands for the road half-way to its neighbours (`back` of it along
+    /// the road before it, `fwd` along the road after it, horizontally),
+    /// `w` wide across the road (a disk of radius `w/2` where the road is
+    /// vertical). Where the road starts or ends the bead is round, `w/2`
+    /// about its first and last points: where the nozzle starts or stops,
+    /// the melt under its flat spreads as far from the point as it does
+    /// across the road (the sequencer's support rule counts the same end
+    /// cap). Inside a road the bead between samples is the neighbouring
+    /// samples' stretches, so a sloped road's material is at its own
+    /// height, not at this sample's; outside a corner it is round about
+    /// the corner's sample.
     fn distance(&self, p: Vec3, w: Real) -> Real {
         let (dx, dy) = (p.x - self.at.x, p.y - self.at.y);
+        // The half-stretch from the sample along `t` for `len`, round past
+        // its far end where that is the road's end.
+        let half = |[tx, ty]: [Real; 2], len: Real, end: bool| {
+            if tx == 0.0 && ty == 0.0 {
+                return ((dx * dx + dy * dy).sqrt() - w / 2.0).max(0.0);
+            }
+            let s = dx * tx + dy * ty;
+            let along = (-s).max(s - len).max(0.0);
+            let across = (-dx * ty + dy * tx).abs();
+            if end && s > len {
+                ((along * along + across * across).sqrt() - w / 2.0).max(0.0)
+            } else {
+                (along * along + (across - w / 2.0).max(0.0).powi(2)).sqrt()
+            }
+        };
+        let [bx, by] = self.back_along;
         let [tx, ty] = self.along;
-        if tx == 0.0 && ty == 0.0 {
-            return ((dx * dx + dy * dy).sqrt() - w / 2.0).max(0.0);
+        let d = half(self.along, self.fwd, self.last).min(half([-bx, -by], self.back, self.first));
+        // Outside a corner, behind both half-stretches, the bead is round
+        // about the corner.
+        if dx * tx + dy * ty < 0.0 && dx * bx + dy * by > 0.0 {
+            d.min(((dx * dx + dy * dy).sqrt() - w / 2.0).max(0.0))
+        } else {
+            d
         }
-        // The sample stands for the road half-way to its neighbours.
-        let along = ((dx * tx + dy * ty).abs() - self.half).max(0.0);
-        let across = (-dx * ty + dy * tx).abs();
-        (along * along + (across - w / 2.0).max(0.0).powi(2)).sqrt()
     }
 }
 
@@ -471,6 +511,8 @@ struct Sample {
     arc: Real,
     len: Real,
     along: [Real; 2],
+    /// Horizontal length from this sample to the next.
+    run: Real,
     axis: Vec3,
     height: Real,
 }
@@ -501,6 +543,7 @@ fn samples(m: &Move, step: Real, bead_height: Real) -> Vec<Sample> {
                 arc: arc + len * t,
                 len: len / n as Real,
                 along,
+                run: h / n as Real,
                 axis: (na * (1.0 - t) + nb * t).try_normalize().unwrap_or(Vec3::Z),
                 height: height_of(i),
             });
@@ -514,6 +557,7 @@ fn samples(m: &Move, step: Real, bead_height: Real) -> Vec<Sample> {
             arc,
             len: 0.0,
             along,
+            run: 0.0,
             axis: axis_at(road.len() - 1),
             height: height_of(i),
         });
@@ -547,10 +591,10 @@ fn head_bottom(head: &Head, p: Vec3, n: Vec3) -> Real {
 
 /// Checks `moves` in this order: roads lay material, travels only move
 /// the head; both are checked against what is printed and the bed. A move
-/// with tool axes tilted from +Z is checked about its own axis (cone,
-/// body, support along it; isotropic bead edges `w/2` about each printed
-/// sample, which is conservative), and its body against every printed
-/// sample within reach.
+/// with tool axes tilted from +Z is checked about its own axis (cone and
+/// body, isotropic bead edges `w/2` about each printed sample, which is
+/// conservative; support along it, the printed road between samples
+/// too), and its body against every printed sample within reach.
 pub fn check_moves(
     moves: &[Move],
     head: &Head,
@@ -597,7 +641,7 @@ pub fn check_moves(
         // This road's samples join the columns once it is done: the body
         // is above the cone, which its own road never reaches but by
         // descending (the cone test sees that).
-        for q in &pts {
+        for (i, q) in pts.iter().enumerate() {
             let (p, arc, len, n) = (q.at, q.arc, q.len, q.axis);
             let tilted = n.z < 1.0 - 1e-12;
             if m.extruding {
@@ -668,10 +712,17 @@ pub fn check_moves(
                             return;
                         }
                         if tilted {
-                            let d = p - o.at;
-                            let dz = d.dot(n);
-                            let rho = ((d.length_squared() - dz * dz).max(0.0)).sqrt();
-                            supported = (lo_d..=hi_d).contains(&dz) && rho <= 0.75 * w;
+                            // The sample and the point of the road from it
+                            // to the next sample nearest the tip.
+                            let ab = o.next - o.at;
+                            let t = ((p - o.at).dot(ab) / ab.length_squared().max(1e-18))
+                                .clamp(0.0, 1.0);
+                            supported = [o.at, o.at + ab * t].iter().any(|&c| {
+                                let d = p - c;
+                                let dz = d.dot(n);
+                                let rho = ((d.length_squared() - dz * dz).max(0.0)).sqrt();
+                                (lo_d..=hi_d).contains(&dz) && rho <= 0.75 * w
+                            });
                         } else {
                             supported = (p.z - hi_d..=p.z - lo_d).contains(&o.at.z)
                                 && o.distance(p, w) <= w / 4.0;
@@ -684,14 +735,16 @@ pub fn check_moves(
                     if let Some(u) = report.unsupported.last_mut() {
                         u.length += len;
                     }
-                } else {
+                } else if len > 0.0 {
                     report.unsupported.push(Unsupported {
                         road: r,
                         at: p.to_array(),
                         length: len,
                     });
                 }
-                in_gap = !supported;
+                // A road's end point stands for no road (its bead is the
+                // stretch before it, sampled there): it starts no stretch.
+                in_gap = !supported && (in_gap || len > 0.0);
             }
             match met {
                 None => {
@@ -718,13 +771,17 @@ pub fn check_moves(
                 }
             }
             if m.extruding {
-                let horizontal = (q.along[0] != 0.0 || q.along[1] != 0.0) as u8 as Real;
                 cells.insert(Printed {
                     at: p,
                     road: r as u32,
                     arc,
                     along: q.along,
-                    half: 0.5 * q.len * horizontal,
+                    back: if i == 0 { 0.0 } else { 0.5 * pts[i - 1].run },
+                    back_along: if i == 0 { q.along } else { pts[i - 1].along },
+                    next: pts.get(i + 1).map_or(p, |n| n.at),
+                    fwd: 0.5 * q.run,
+                    first: i == 0,
+                    last: i + 1 == pts.len(),
                 });
             }
         }
@@ -852,7 +909,8 @@ mod tests {
 
     /// A road on the bed and one a bead above it reaching 3 mm past its
     /// end: the overhang is one stretch, listed with its road, where it
-    /// starts (within a quarter bead of the end below) and its length.
+    /// starts (a quarter bead past the round end of the bead below, `3w/4`
+    /// past its last point, to within a sampling step) and its length.
     #[test]
     fn an_overhang_is_listed_as_one_stretch_with_its_place_and_length() {
         let h = BEAD.height;
@@ -863,12 +921,41 @@ mod tests {
         assert_eq!(r.unsupported.len(), 1, "{:?}", r.unsupported);
         let u = r.unsupported[0];
         assert_eq!(u.road, 1);
-        assert!(
-            (5.0..=5.0 + BEAD.width / 4.0 + 0.1).contains(&u.at[0]),
-            "{u:?}"
-        );
+        let edge = 5.0 + 0.75 * BEAD.width;
+        let step = CheckSettings::default().step;
+        assert!(u.at[0] > edge && u.at[0] <= edge + step, "{u:?}");
         assert!((u.length - (8.0 - u.at[0])).abs() < 0.1, "{u:?}");
         assert!((r.length - r.supported_length - u.length).abs() < 1e-9);
+    }
+
+    /// A road on the bed turning a right angle at (5, 0), and a bead above
+    /// it probed at three places: beside the first leg just before the
+    /// corner (the half of the road the corner's sample stands for lies
+    /// along the leg it ends), and outside the corner, where the bead is
+    /// round about it, within and just beyond `3w/4`.
+    #[test]
+    fn a_corner_bead_is_round_outside_and_along_its_legs_inside() {
+        let h = BEAD.height;
+        let w = BEAD.width;
+        let below = vec![
+            Vec3::new(0.0, 0.0, h),
+            Vec3::new(5.0, 0.0, h),
+            Vec3::new(5.0, 5.0, h),
+        ];
+        let probe = |x: Real, y: Real| {
+            let r = run(&[
+                below.clone(),
+                line([x, y, 2.0 * h], [x, y - 0.001, 2.0 * h]),
+            ]);
+            r.unsupported.is_empty()
+        };
+        // Beside the first leg, 0.1 mm before the corner, 3w/4 − 0.01 out.
+        assert!(probe(4.9, -(0.75 * w - 0.01)));
+        assert!(!probe(4.9, -(0.75 * w + 0.01)));
+        // Outside the corner, on its diagonal.
+        let d = |r: Real| r / 2f64.sqrt();
+        assert!(probe(5.0 + d(0.75 * w - 0.01), -d(0.75 * w - 0.01)));
+        assert!(!probe(5.0 + d(0.75 * w + 0.01), -d(0.75 * w + 0.01)));
     }
 
     #[test]
@@ -897,6 +984,34 @@ mod tests {
         // Below the bed.
         let r = run(&[line([0.0, 0.0, -0.2], [1.0, 0.0, -0.2])]);
         assert_eq!(r.collisions[0].part, Part::Bed);
+    }
+
+    /// A road printed high above the bed and, a bead above it and
+    /// 0.52 mm to its side, a short road with the tool tilted 0.5° that
+    /// lies half-way between two of the printed road's samples: the
+    /// printed road between its samples is under the tilted tip
+    /// (`3w/4` = 0.525 mm), its samples alone are not (0.535 mm).
+    #[test]
+    fn a_tilted_tip_is_supported_by_the_road_between_printed_samples() {
+        let h = BEAD.height;
+        let printed = Move::road(line([0.0, 0.0, 30.0], [10.0, 0.0, 30.0]));
+        let t = 0.5f64.to_radians();
+        let axis = Vec3::new(0.0, t.sin(), t.cos());
+        let above = Move {
+            points: line([5.125, 0.52, 30.0 + h], [5.1251, 0.52, 30.0 + h]),
+            axes: vec![axis; 2],
+            heights: Vec::new(),
+            extruding: true,
+        };
+        let r = check_moves(
+            &[printed, above],
+            &Head::default(),
+            BEAD,
+            &CheckSettings::default(),
+        );
+        // The printed road has nothing under it; the one above is held.
+        assert!(r.unsupported.iter().all(|u| u.road == 0), "{r:?}");
+        assert!((r.supported_length - 1e-4).abs() < 1e-9, "{r:?}");
     }
 
     /// A road beside a printed one at the same height, 1.2 mm away: with
