@@ -603,13 +603,30 @@ impl<'a, 'b> Writer<'a, 'b> {
         };
         line(&mut self.toolpath, start, n0, piece.heights[0]);
         let feed = self.print_feed;
-        for i in 1..piece.points.len() {
-            let (a, b) = (piece.points[i - 1], piece.points[i]);
-            let (na, nb) = (piece.axes[i - 1], piece.axes[i]);
-            let (ha, hb) = (piece.heights[i - 1], piece.heights[i]);
+        // On a multi-axis machine every sample is a pose: leaving one out
+        // would join two of the order's rotary steps into one.
+        let three_axis = p.kinematics.is_none();
+        let kept: Vec<usize> = if three_axis {
+            kept_samples(&piece.points)
+        } else {
+            (0..piece.points.len()).collect()
+        };
+        for w2 in kept.windows(2) {
+            let (j, i) = (w2[0], w2[1]);
+            let (a, b) = (piece.points[j], piece.points[i]);
+            let (na, nb) = (piece.axes[j], piece.axes[i]);
+            let (ha, hb) = (piece.heights[j], piece.heights[i]);
             let mid = (a + b) * 0.5;
             let nm = self.mid_axis(b, na, nb);
-            for (q, n, hh) in [(mid, nm, ha), (b, nb, hb)] {
+            // A segment too short for its half-gaps' lengths to survive the
+            // G-code's 1 µm rounding (its bead is read back from them) is
+            // one move at `a`'s bead, on a 3-axis machine.
+            let halves = if three_axis && (b - a).length() < MIN_SPLIT_SEGMENT {
+                [None, Some((b, nb, ha))]
+            } else {
+                [Some((mid, nm, ha)), Some((b, nb, hb))]
+            };
+            for (q, n, hh) in halves.into_iter().flatten() {
                 let from = road.points.last().copied().unwrap_or(q);
                 let len = (q - from).length();
                 if len < 1e-9 {
@@ -946,9 +963,55 @@ fn machine_name(k: Option<Kinematics>) -> String {
     }
 }
 
+/// Shortest move a 3-axis writer lays (mm): a sample nearer than this to
+/// the one kept before it is left out (its road is a straight step of at most
+/// this), so that no move is so short that rounding its end points to
+/// 1 µm changes its length, and the bead read back from its `E`, by more
+/// than a few per cent.
+pub const MIN_MOVE: Real = 0.05;
+
+/// Shortest segment between samples a 3-axis writer lays as two
+/// half-gaps, each at its own sample's bead (mm); a shorter one is one
+/// move at its first sample's bead.
+pub const MIN_SPLIT_SEGMENT: Real = 4.0 * MIN_MOVE;
+
+/// The samples of a piece's road a 3-axis writer lays (indices): the
+/// first, the last, and each at least [`MIN_MOVE`] from the one kept
+/// before it (the one before the last is left out where the last is
+/// nearer to it).
+fn kept_samples(points: &[Vec3]) -> Vec<usize> {
+    let mut keep: Vec<usize> = Vec::with_capacity(points.len());
+    for (i, p) in points.iter().enumerate() {
+        match keep.last() {
+            Some(&j) if (*p - points[j]).length() < MIN_MOVE => {}
+            _ => keep.push(i),
+        }
+    }
+    let last = points.len().saturating_sub(1);
+    match keep.as_mut_slice() {
+        [.., j] if *j == last => {}
+        [_, .., j] => *j = last,
+        _ => keep.push(last),
+    }
+    keep
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Samples nearer than `MIN_MOVE` to the one kept before are left out;
+    /// the last is kept, in place of the one before it where they are near.
+    #[test]
+    fn the_writer_keeps_samples_at_least_a_shortest_move_apart() {
+        let at =
+            |xs: &[Real]| -> Vec<Vec3> { xs.iter().map(|&x| Vec3::new(x, 0.0, 1.0)).collect() };
+        assert_eq!(kept_samples(&at(&[0.0, 0.25, 0.5])), [0, 1, 2]);
+        assert_eq!(kept_samples(&at(&[0.0, 0.01, 0.25, 0.26, 0.5])), [0, 2, 4]);
+        assert_eq!(kept_samples(&at(&[0.0, 0.25, 0.5, 0.504])), [0, 1, 3]);
+        assert_eq!(kept_samples(&at(&[0.0, 0.004])), [0, 1]);
+        assert_eq!(kept_samples(&at(&[0.0])), [0]);
+    }
 
     #[test]
     fn bead_height_inverts_bead_area() {
@@ -963,7 +1026,7 @@ mod tests {
 #[cfg(test)]
 mod emitted_tests {
     use super::*;
-    use crate::print::check::{check_moves, Bead, CheckSettings};
+    use crate::print::check::{check, check_moves, Bead, CheckReport, CheckSettings};
 
     /// Four curved layers of eight roads 0.4 apart, fanning out along +x
     /// (layer k at `0.35·(k+1)·(1 + 0.015x)`, so each rests on the one
@@ -1019,5 +1082,122 @@ mod emitted_tests {
         );
         assert!(c.supported_share() > 1.0 - 1e-9, "{c:?}");
         assert_eq!(r.pieces, 32, "every road in one piece: {r:?}");
+    }
+
+    fn check_emitted(e: &NonPlanarEmitted, printer: &PrinterProfile, h: Real) -> CheckReport {
+        let bead = Bead {
+            width: 0.4,
+            height: h,
+        };
+        check_moves(&e.moves, &printer.head, bead, &CheckSettings::default())
+    }
+
+    /// Three layers 0.3 mm apart: a road on the bed, two roads on it with
+    /// a 0.9 mm gap between their ends, and a road over both. Its samples
+    /// beside the gap (0.25 and 0.15 mm past the ends, within `3w/4`) are
+    /// supported, the road between them is not: it is not laid, the road
+    /// is two pieces, and what is printed is supported all the way. The
+    /// same road laid through the gap has an unsupported stretch there.
+    #[test]
+    fn a_road_is_not_laid_over_a_gap_between_supported_samples() {
+        let line = |x0: Real, x1: Real, z: Real| vec![Vec3::new(x0, 0.0, z), Vec3::new(x1, 0.0, z)];
+        let paths = vec![
+            line(0.0, 10.5, 0.0),
+            line(0.0, 4.6, 0.3),
+            line(5.5, 10.5, 0.3),
+            line(0.35, 10.35, 0.6),
+        ];
+        let printer = PrinterProfile::builtin("generic-175-04").unwrap();
+        let e = emit(&paths, &NonPlanarOptions::new(&printer, 0.4, 0.3)).unwrap();
+        let r = &e.report;
+        // Part coordinates as placed: the bed road's bead top is 0.15 mm up
+        // (a thinnest bead), the top road 0.6 mm above it.
+        let roads: Vec<&Move> = e.moves.iter().filter(|m| m.extruding).collect();
+        let x0 = roads[0]
+            .points
+            .iter()
+            .map(|q| q.x)
+            .fold(Real::INFINITY, Real::min);
+        let mut ends: Vec<Real> = roads
+            .iter()
+            .filter(|m| (m.points[0].z - 0.75).abs() < 1e-6)
+            .flat_map(|m| [m.points[0].x - x0, m.points[m.points.len() - 1].x - x0])
+            .collect();
+        ends.sort_by(Real::total_cmp);
+        assert_eq!(ends.len(), 4, "the top road in two pieces: {ends:?}");
+        for (got, want) in ends.iter().zip([0.35, 4.85, 5.35, 10.35]) {
+            assert!((got - want).abs() < 1e-6, "{ends:?}");
+        }
+        assert!((r.unjoined_length - 0.5).abs() < 1e-6, "{r:?}");
+        let c = check_emitted(&e, &printer, 0.3);
+        assert_eq!(c.collisions, vec![], "{c:?}");
+        assert_eq!(c.unsupported, vec![], "{c:?}");
+        // Laid through: the checker finds the gap, past the reach of both
+        // ends (4.6 + 0.3 to 5.5 − 0.3).
+        let z = |k: Real| 0.15 + 0.3 * k;
+        let whole = [
+            line(0.0, 10.5, z(0.0)),
+            line(0.0, 4.6, z(1.0)),
+            line(5.5, 10.5, z(1.0)),
+            line(0.35, 10.35, z(2.0)),
+        ];
+        let c = check(
+            &whole,
+            &printer.head,
+            Bead {
+                width: 0.4,
+                height: 0.3,
+            },
+            &CheckSettings::default(),
+        );
+        assert_eq!(c.unsupported.len(), 1, "{:?}", c.unsupported);
+        let u = c.unsupported[0];
+        assert_eq!(u.road, 3);
+        assert!(
+            u.at[0] > 4.9 && u.at[0] < 4.9 + 0.25 && u.length < 0.3 + 0.25,
+            "{u:?}"
+        );
+    }
+
+    /// A road on the bed to x = 5 and one 0.3 mm above it, its samples
+    /// 1 mm apart: the sample 0.25 mm past the end below rests on it, but
+    /// the half of the road it lays towards the next sample reaches past
+    /// that road's round end to where only the bed, 0.45 mm down, is under
+    /// it, which holds a bead of at least 0.35 mm. That sample's bead is
+    /// made thick enough, and the checker finds the road supported all the
+    /// way (with the 0.3 mm bead its sample alone would take, it is not).
+    #[test]
+    fn a_samples_bead_is_supported_over_the_half_of_the_road_it_lays() {
+        let paths = vec![
+            vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(5.0, 0.0, 0.0)],
+            vec![Vec3::new(0.25, 0.0, 0.3), Vec3::new(8.25, 0.0, 0.3)],
+        ];
+        let printer = PrinterProfile::builtin("generic-175-04").unwrap();
+        let mut opts = NonPlanarOptions::new(&printer, 0.4, 0.3);
+        opts.step = 1.0;
+        let e = emit(&paths, &opts).unwrap();
+        let roads: Vec<&Move> = e.moves.iter().filter(|m| m.extruding).collect();
+        assert_eq!(roads.len(), 2, "{roads:?}");
+        let x0 = roads[0]
+            .points
+            .iter()
+            .map(|q| q.x)
+            .fold(Real::INFINITY, Real::min);
+        let top = roads[1];
+        // The move from that sample (its heights are per move).
+        let k = top
+            .points
+            .iter()
+            .position(|q| (q.x - x0 - 5.25).abs() < 1e-6)
+            .unwrap();
+        let h = top.heights[if top.points[0].x < top.points[1].x {
+            k
+        } else {
+            k - 1
+        }];
+        assert!((0.35 + 1e-9..=0.4).contains(&h), "{h} {:?}", top.heights);
+        let c = check_emitted(&e, &printer, 0.3);
+        assert_eq!(c.unsupported, vec![], "{c:?}");
+        assert_eq!(c.collisions, vec![], "{c:?}");
     }
 }

@@ -43,7 +43,10 @@
 //! A sample is *ready* when every sample that must come before it is
 //! printed (or refused). Printing proceeds in runs along one road. A run
 //! starts at a ready, supported sample that can lay at least one segment
-//! (its next sample is ready too, or a printed neighbour can be joined): the nearest such end of an unprinted stretch of road within
+//! (its next sample is ready too, or a printed neighbour can be joined;
+//! either way with something under every point of the segment, looked
+//! for at most `w/4` apart, else the segment crosses a gap in what is
+//! below and is not laid): the nearest such end of an unprinted stretch of road within
 //! [`SequenceSettings::search_radius`] of the nozzle, else the lowest such
 //! sample (among the lowest 512 ready ones). It follows its road while
 //! the next sample is ready and supported; where it stops, the road is
@@ -81,7 +84,15 @@
 //!
 //! Each printed sample's bead height is its distance along the tool axis
 //! to the material under it (or the bed), within `[h_min, h_max]`: the
-//! flow follows the gap to the road below ([`Piece::heights`]).
+//! flow follows the gap to the road below ([`Piece::heights`]). The
+//! writer lays that bead half-way to the sample's neighbours, so the
+//! height is moved, as little as it can be, to one that rests on what is
+//! under that whole stretch too (material `d` below holds a bead `h` when
+//! `h/2 ≤ d ≤ h + gap`, the bed when `d ≤ h + gap`), [`HEIGHT_MARGIN`]
+//! inside those bounds where it can be. A bead is `w/2` about its road
+//! and round at its ends: support is printed road within `3w/4` of the
+//! tool axis, the same bead the checker
+//! ([`check`](crate::print::check)) holds.
 //!
 //! Everything is deterministic: ties broken by index.
 
@@ -125,6 +136,12 @@ pub struct SequenceSettings {
     /// The tool axis.
     pub axis: ToolAxis,
 }
+
+/// How far inside the bounds of support a bead height is chosen where it
+/// can be (mm): the flow is not exact, and a G-code move rounded to 1 µm
+/// a coordinate is up to about 1 % longer or shorter than planned over
+/// the shortest half-gaps, which is its bead's height read back from `E`.
+pub const HEIGHT_MARGIN: Real = 0.02;
 
 /// The default largest distance between samples along a road (mm).
 pub const DEFAULT_STEP: Real = 0.5;
@@ -933,13 +950,20 @@ pub fn sequence_ranked(
             && span.contains(&(behind as usize))
             && state[behind as usize] == State::Printed
             && clear(&ctx, behind as usize)
+            && ctx.between_held(behind as usize, i)
         {
             run.push(behind as usize);
         }
         loop {
             let ctx = ctx!(zmin);
-            let h = if ctx.ready(i) { ctx.support(i) } else { None };
-            let Some(h) = h else { break };
+            let h = if ctx.ready(i) && run.last().is_none_or(|&b| ctx.between_held(b, i)) {
+                ctx.support(i)
+            } else {
+                None
+            };
+            let Some(h) = h.map(|h| ctx.bead_height(i, h)) else {
+                break;
+            };
             state[i] = State::Printed;
             top = top.max(samples[i].at.z);
             for &q in &lists[i] {
@@ -959,7 +983,7 @@ pub fn sequence_ranked(
                 // there now.
                 if state[i] == State::Printed {
                     let ctx = ctx!(zmin);
-                    if clear(&ctx, i) {
+                    if clear(&ctx, i) && run.last().is_some_and(|&b| ctx.between_held(b, i)) {
                         run.push(i);
                     }
                 }
@@ -1187,13 +1211,17 @@ impl Ctx<'_> {
         let (behind, next) = (e as i64 - dir, e as i64 + dir);
         let inside = |j: i64| j >= 0 && span.contains(&(j as usize));
         let joins = |j: i64| {
-            inside(j) && self.state[j as usize] == State::Printed && clear(self, j as usize)
+            inside(j)
+                && self.state[j as usize] == State::Printed
+                && clear(self, j as usize)
+                && self.between_held(j as usize, e)
         };
         joins(behind)
             || (inside(next)
                 && self.state[next as usize] == State::Open
                 && self.ready_except(next as usize, e)
-                && self.support(next as usize).is_some())
+                && self.support(next as usize).is_some()
+                && self.between_held(e, next as usize))
             || joins(next)
     }
 
@@ -1213,20 +1241,62 @@ impl Ctx<'_> {
     fn support(&self, e: usize) -> Option<Real> {
         let s = self.settings;
         let q = &self.samples[e];
-        let (p, n) = (q.at, q.axis);
+        let mut best: Option<Real> = None;
+        self.under(q.at, q.axis, |d, _| {
+            if best.is_none_or(|b| d < b) {
+                best = Some(d);
+            }
+        });
+        best.map(|d| d.clamp(s.min_height, s.max_height))
+    }
+
+    /// Points of the road from sample `a` towards `b`, with their tool
+    /// axes, at most `w/4` apart (at least every quarter of the way), up
+    /// to `to` of the way (not `a` itself): where the writer lays the road
+    /// between the two, and the checker reads it.
+    fn between(&self, a: usize, b: usize, to: Real) -> impl Iterator<Item = (Vec3, Vec3)> + '_ {
+        let (p, q) = (&self.samples[a], &self.samples[b]);
+        let n = (((q.at - p.at).length() / (0.25 * self.settings.width)).ceil() as usize).max(4);
+        (1..n)
+            .map(move |k| k as Real / n as Real)
+            .take_while(move |&t| t <= to + 1e-9)
+            .map(move |t| {
+                let axis = (p.axis * (1.0 - t) + q.axis * t)
+                    .try_normalize()
+                    .unwrap_or(p.axis);
+                (p.at + (q.at - p.at) * t, axis)
+            })
+    }
+
+    /// Is something printed (or the bed) under the road between samples
+    /// `a` and `b`, all the way? The writer lays the road between them in
+    /// a straight line; where nothing is under part of it, it crosses a
+    /// gap in what is below and is not laid.
+    fn between_held(&self, a: usize, b: usize) -> bool {
+        self.between(a, b, 1.0).all(|(p, n)| {
+            let mut any = false;
+            self.under(p, n, |_, _| any = true);
+            any
+        })
+    }
+
+    /// Calls `f(d, bed)` for what is under `p` along `n`, `d` below it:
+    /// the bed within `h_max + gap`, and each point of the printed road as
+    /// laid (each printed sample and the segments pieces laid from it, its
+    /// point nearest the tip) within `3w/4` of the axis and between
+    /// `h_min/2` and `h_max + gap` below.
+    fn under(&self, p: Vec3, n: Vec3, mut f: impl FnMut(Real, bool)) {
+        let s = self.settings;
         let lo_d = s.min_height / 2.0;
         let hi_d = s.max_height + s.support_gap;
         let radial = 0.75 * s.width;
-        let mut best: Option<Real> = None;
         if n.z > 1e-9 {
             let bed = p.z / n.z;
             if bed <= hi_d {
-                best = Some(bed);
+                f(bed, true);
             }
         }
-        // The printed road as laid: each printed sample and the segments
-        // pieces laid from it (a segment reaches at most a step from its
-        // sample), its point nearest the tip.
+        // A segment reaches at most a step from its sample.
         let r = hi_d + radial + s.step;
         let mut consider = |c: Vec3| {
             let d = p - c;
@@ -1234,9 +1304,8 @@ impl Ctx<'_> {
             if dz < lo_d || dz > hi_d {
                 return;
             }
-            let rho2 = (d.length_squared() - dz * dz).max(0.0);
-            if rho2 <= radial * radial && best.is_none_or(|b| dz < b) {
-                best = Some(dz);
+            if (d.length_squared() - dz * dz).max(0.0) <= radial * radial {
+                f(dz, false);
             }
         };
         self.printed
@@ -1252,8 +1321,87 @@ impl Ctx<'_> {
                 }
                 false
             });
-        best.map(|d| d.clamp(s.min_height, s.max_height))
     }
+
+    /// The bead heights supported at `p` along `n`, as intervals within
+    /// `[h_min, h_max]`, `margin` inside their support bounds: material `d`
+    /// below holds a bead `h` when `h/2 ≤ d ≤ h + gap` (the bead rests on
+    /// it, at most `gap` above it, and does not press it more than half a
+    /// bead), the bed when `d ≤ h + gap`.
+    fn held(&self, p: Vec3, n: Vec3, margin: Real) -> Vec<(Real, Real)> {
+        let s = self.settings;
+        let mut out = Vec::new();
+        self.under(p, n, |d, bed| {
+            let lo = (d - s.support_gap + margin).max(s.min_height);
+            let hi = if bed {
+                s.max_height
+            } else {
+                (2.0 * d - margin).min(s.max_height)
+            };
+            if lo <= hi {
+                out.push((lo, hi));
+            }
+        });
+        merged(out)
+    }
+
+    /// The bead height for `e`, supported at `h0` (its [`Ctx::support`]):
+    /// the writer lays each sample's bead half-way to its neighbours on
+    /// the road, and there the material under it may be other than under
+    /// the sample (the end of a road below, the bed's edge of reach). Of
+    /// the heights supported at the sample and along both half-ways
+    /// ([`Ctx::between`]), the one nearest `h0`, as far as [`HEIGHT_MARGIN`]
+    /// inside the bounds of support as it can be; `h0` where there is none
+    /// (the road between is then over a gap the checker reports).
+    fn bead_height(&self, e: usize, h0: Real) -> Real {
+        let q = &self.samples[e];
+        let span = &self.spans[self.road_of[e]];
+        let points: Vec<(Vec3, Vec3)> = [e.wrapping_sub(1), e + 1]
+            .into_iter()
+            .filter(|j| span.contains(j))
+            .flat_map(|j| self.between(e, j, 0.5))
+            .collect();
+        for margin in [1.0, 0.5, 0.25, 0.0].map(|f| f * HEIGHT_MARGIN) {
+            let mut ok = self.held(q.at, q.axis, margin);
+            for &(m, n) in &points {
+                if ok.is_empty() {
+                    break;
+                }
+                let there = self.held(m, n, margin);
+                ok = merged(
+                    ok.iter()
+                        .flat_map(|&(a, b)| {
+                            there
+                                .iter()
+                                .map(move |&(c, d)| (a.max(c), b.min(d)))
+                                .filter(|(lo, hi)| lo <= hi)
+                        })
+                        .collect(),
+                );
+            }
+            if let Some(h) = ok
+                .iter()
+                .map(|&(lo, hi)| h0.clamp(lo, hi))
+                .min_by(|a, b| (a - h0).abs().total_cmp(&(b - h0).abs()))
+            {
+                return h;
+            }
+        }
+        h0
+    }
+}
+
+/// `intervals` as disjoint intervals, in order.
+fn merged(mut intervals: Vec<(Real, Real)>) -> Vec<(Real, Real)> {
+    intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out: Vec<(Real, Real)> = Vec::with_capacity(intervals.len());
+    for (lo, hi) in intervals {
+        match out.last_mut() {
+            Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+            _ => out.push((lo, hi)),
+        }
+    }
+    out
 }
 
 #[cfg(test)]

@@ -421,9 +421,9 @@ fn check_gcode(dir: &Path, printer: &str) -> serde_json::Value {
 /// laid before (7.3° less half a sample step: 5.7°), giving up 29.3° of the
 /// field instead of 35°; every road is printed, one piece each, and the
 /// independent checker, replaying the G-code, finds no collision and the
-/// road supported; `--colour-by order` draws the pieces in print order.
+/// road supported all the way; `--colour-by order` draws the pieces in print order.
 /// (Measured 2026-12-24: 148 roads, 7265.0 mm, 100 % printed in 148
-/// pieces; the checker 0 collisions, 99.90 % supported.)
+/// pieces; the checker 0 collisions, 100 % supported.)
 #[test]
 fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     let dir = scratch!();
@@ -458,7 +458,7 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
     let c = check_gcode(&dir, "generic-175-04");
     assert_eq!(c["collisions"].as_array().map(Vec::len), Some(0), "{c}");
     assert_eq!(c["travel_collisions"], 0, "{c}");
-    assert!(c["supported_share"].as_f64().unwrap() > 0.99, "{c}");
+    assert_fully_supported(&c);
     assert!(
         (c["length"].as_f64().unwrap() - f("printed_length")).abs() < 1e-3 * f("length"),
         "{c}"
@@ -472,7 +472,7 @@ fn curved_layers_print_the_ramp_whole_on_a_3_axis_printer() {
 /// and the checker, replaying the G-code through the kinematics, finds no
 /// collision on roads or travels, every rotary value within its limits
 /// and no reversal. (Measured 2026-12-24: 148 pieces, 7266.8 mm, 100 %;
-/// largest rotary step 3.0°; the checker 0 collisions, 99.94 % supported.
+/// largest rotary step 3.0°; the checker 0 collisions, 100 % supported.
 /// Before the heading limit: 59 % printed in 10056 pieces, 1573
 /// collisions.)
 #[test]
@@ -517,7 +517,13 @@ fn curved_layers_print_the_ramp_whole_on_the_5_axis_machine() {
         (&0.into(), &0.into()),
         "{c}"
     );
-    assert!(c["supported_share"].as_f64().unwrap() > 0.99, "{c}");
+    assert_fully_supported(&c);
+}
+
+/// The checker found material or the bed under every point of the road.
+fn assert_fully_supported(c: &serde_json::Value) {
+    assert_eq!(c["unsupported_count"], 0, "{}", c["unsupported"]);
+    assert_eq!(c["supported_share"].as_f64(), Some(1.0), "{c}");
 }
 
 /// An L standing in the x-z plane (a column two elements wide, an arm
