@@ -1323,25 +1323,32 @@ impl Ctx<'_> {
             });
     }
 
-    /// The bead heights supported at `p` along `n`, as intervals within
-    /// `[h_min, h_max]`, `margin` inside their support bounds: material `d`
-    /// below holds a bead `h` when `h/2 ≤ d ≤ h + gap` (the bead rests on
-    /// it, at most `gap` above it, and does not press it more than half a
-    /// bead), the bed when `d ≤ h + gap`.
-    fn held(&self, p: Vec3, n: Vec3, margin: Real) -> Vec<(Real, Real)> {
-        let s = self.settings;
+    /// What is under `p` along `n`: `(d, bed)` for each of [`Ctx::under`].
+    fn under_list(&self, p: Vec3, n: Vec3) -> Vec<(Real, bool)> {
         let mut out = Vec::new();
-        self.under(p, n, |d, bed| {
-            let lo = (d - s.support_gap + margin).max(s.min_height);
-            let hi = if bed {
-                s.max_height
-            } else {
-                (2.0 * d - margin).min(s.max_height)
-            };
-            if lo <= hi {
-                out.push((lo, hi));
-            }
-        });
+        self.under(p, n, |d, bed| out.push((d, bed)));
+        out
+    }
+
+    /// The bead heights `under` (an [`Ctx::under_list`]) holds, as
+    /// intervals within `[h_min, h_max]`, `margin` inside their support
+    /// bounds: material `d` below holds a bead `h` when `h/2 ≤ d ≤ h + gap`
+    /// (the bead rests on it, at most `gap` above it, and does not press it
+    /// more than half a bead), the bed when `d ≤ h + gap`.
+    fn held(&self, under: &[(Real, bool)], margin: Real) -> Vec<(Real, Real)> {
+        let s = self.settings;
+        let out = under
+            .iter()
+            .filter_map(|&(d, bed)| {
+                let lo = (d - s.support_gap + margin).max(s.min_height);
+                let hi = if bed {
+                    s.max_height
+                } else {
+                    (2.0 * d - margin).min(s.max_height)
+                };
+                (lo <= hi).then_some((lo, hi))
+            })
+            .collect();
         merged(out)
     }
 
@@ -1356,18 +1363,16 @@ impl Ctx<'_> {
     fn bead_height(&self, e: usize, h0: Real) -> Real {
         let q = &self.samples[e];
         let span = &self.spans[self.road_of[e]];
-        let points: Vec<(Vec3, Vec3)> = [e.wrapping_sub(1), e + 1]
-            .into_iter()
-            .filter(|j| span.contains(j))
-            .flat_map(|j| self.between(e, j, 0.5))
-            .collect();
+        let mut points: Vec<Vec<(Real, bool)>> = vec![self.under_list(q.at, q.axis)];
+        for j in [e.wrapping_sub(1), e + 1] {
+            if span.contains(&j) {
+                points.extend(self.between(e, j, 0.5).map(|(p, n)| self.under_list(p, n)));
+            }
+        }
         for margin in [1.0, 0.5, 0.25, 0.0].map(|f| f * HEIGHT_MARGIN) {
-            let mut ok = self.held(q.at, q.axis, margin);
-            for &(m, n) in &points {
-                if ok.is_empty() {
-                    break;
-                }
-                let there = self.held(m, n, margin);
+            let mut ok = vec![(Real::NEG_INFINITY, Real::INFINITY)];
+            for under in &points {
+                let there = self.held(under, margin);
                 ok = merged(
                     ok.iter()
                         .flat_map(|&(a, b)| {
@@ -1378,6 +1383,9 @@ impl Ctx<'_> {
                         })
                         .collect(),
                 );
+                if ok.is_empty() {
+                    break;
+                }
             }
             if let Some(h) = ok
                 .iter()
