@@ -65,6 +65,10 @@ pub struct NonPlanarOptions<'a> {
     /// the lowest rank first where the precedence graph allows
     /// ([`crate::print::sequence::sequence_ranked`]).
     pub ranks: Option<&'a [u32]>,
+    /// How many beads of filler the order may stack under a hole in the
+    /// layer below a road ([`SequenceSettings::fill_layers`]; 0: none,
+    /// such roads are refused).
+    pub fill_layers: usize,
 }
 
 impl<'a> NonPlanarOptions<'a> {
@@ -78,6 +82,7 @@ impl<'a> NonPlanarOptions<'a> {
             max_tilt: DEFAULT_MAX_TILT,
             step: crate::print::sequence::DEFAULT_STEP,
             ranks: None,
+            fill_layers: crate::print::sequence::DEFAULT_FILL_LAYERS,
         }
     }
 }
@@ -145,6 +150,13 @@ pub struct NonPlanarReport {
     pub unjoined_length: Real,
     /// Those gaps.
     pub unjoined_gaps: usize,
+    /// Filler printed under holes in the layer below a road (mm; not in
+    /// `printed_length`, see [`crate::print::sequence`]).
+    pub filler_length: Real,
+    /// Filler planned but refused (mm).
+    pub filler_refused_length: Real,
+    /// Filler stretches planned.
+    pub fills: usize,
     /// The refused stretches (road, place, length, why), at most 100.
     pub refused: Vec<Refused>,
     /// Refused stretches in all.
@@ -236,6 +248,7 @@ pub fn emit(
     };
     let mut settings = SequenceSettings::new(w, h, m.nozzle_diameter, axis);
     settings.step = opts.step;
+    settings.fill_layers = opts.fill_layers;
     // The lowest point a thinnest bead up, on either machine: a tilted
     // tool's flat dips `r_tip·sin τ` below the tip, and the order tilts the
     // axes back near the bed until the head clears it.
@@ -586,8 +599,14 @@ impl<'a, 'b> Writer<'a, 'b> {
         let w = self.o.road_width;
         let fil_area = std::f64::consts::FRAC_PI_4 * p.machine.filament_diameter.powi(2);
         // The road: half-gaps, each with its sample's bead height.
-        let _ = writeln!(self.out, ";vdpg:piece {k} road {}", piece.road);
-        let _ = writeln!(self.toolpath, "# piece {k} road {}", piece.road);
+        // Filler is its own kind of road: slicers' previews colour by it.
+        let kind = if piece.filler {
+            "filler under road"
+        } else {
+            "road"
+        };
+        let _ = writeln!(self.out, ";vdpg:piece {k} {kind} {}", piece.road);
+        let _ = writeln!(self.toolpath, "# piece {k} {kind} {}", piece.road);
         let mut road = Move {
             points: vec![start],
             axes: vec![n0],
@@ -884,6 +903,9 @@ impl<'a, 'b> Writer<'a, 'b> {
             refused_length: seq.refused_length,
             unjoined_length: seq.unjoined_length,
             unjoined_gaps: seq.unjoined_gaps,
+            filler_length: seq.filler_length,
+            filler_refused_length: seq.filler_refused_length,
+            fills: seq.fills,
             refused: seq.refused.iter().take(100).cloned().collect(),
             refused_stretches: seq.refused.len(),
             starts_per_metre: if printed_m > 0.0 {
@@ -1093,22 +1115,20 @@ mod emitted_tests {
     }
 
     /// Three layers 0.3 mm apart: a road on the bed, two roads on it with
-    /// a 0.9 mm gap between their ends, and a road over both. Its samples
-    /// beside the gap (0.25 and 0.15 mm past the ends, within `3w/4`) are
-    /// supported, the road between them is not: it is not laid, the road
-    /// is two pieces, and what is printed is supported all the way. The
-    /// same road laid through the gap has an unsupported stretch there.
+    /// a 0.9 mm gap between their ends, and a road over both. Without
+    /// filler: its samples beside the gap (0.25 and 0.15 mm past the ends,
+    /// within `3w/4`) are supported, the road between them is not: it is
+    /// not laid, the road is two pieces, and what is printed is supported
+    /// all the way. The same road laid through the gap has an unsupported
+    /// stretch there.
     #[test]
     fn a_road_is_not_laid_over_a_gap_between_supported_samples() {
-        let line = |x0: Real, x1: Real, z: Real| vec![Vec3::new(x0, 0.0, z), Vec3::new(x1, 0.0, z)];
-        let paths = vec![
-            line(0.0, 10.5, 0.0),
-            line(0.0, 4.6, 0.3),
-            line(5.5, 10.5, 0.3),
-            line(0.35, 10.35, 0.6),
-        ];
+        let paths = gap_paths();
         let printer = PrinterProfile::builtin("generic-175-04").unwrap();
-        let e = emit(&paths, &NonPlanarOptions::new(&printer, 0.4, 0.3)).unwrap();
+        let mut opts = NonPlanarOptions::new(&printer, 0.4, 0.3);
+        opts.ranks = Some(&[0, 1, 1, 2]);
+        opts.fill_layers = 0;
+        let e = emit(&paths, &opts).unwrap();
         let r = &e.report;
         // Part coordinates as placed: the bed road's bead top is 0.15 mm up
         // (a thinnest bead), the top road 0.6 mm above it.
@@ -1134,6 +1154,7 @@ mod emitted_tests {
         assert_eq!(c.unsupported, vec![], "{c:?}");
         // Laid through: the checker finds the gap, past the reach of both
         // ends (4.6 + 0.3 to 5.5 − 0.3).
+        let line = |x0: Real, x1: Real, z: Real| vec![Vec3::new(x0, 0.0, z), Vec3::new(x1, 0.0, z)];
         let z = |k: Real| 0.15 + 0.3 * k;
         let whole = [
             line(0.0, 10.5, z(0.0)),
@@ -1157,6 +1178,47 @@ mod emitted_tests {
             u.at[0] > 4.9 && u.at[0] < 4.9 + 0.25 && u.length < 0.3 + 0.25,
             "{u:?}"
         );
+    }
+
+    /// A road on the bed, two 0.3 mm above it with a 0.9 mm gap between
+    /// their ends, and a road over both (`x` in mm).
+    fn gap_paths() -> Vec<Vec<Vec3>> {
+        let line = |x0: Real, x1: Real, z: Real| vec![Vec3::new(x0, 0.0, z), Vec3::new(x1, 0.0, z)];
+        vec![
+            line(0.0, 10.5, 0.0),
+            line(0.0, 4.6, 0.3),
+            line(5.5, 10.5, 0.3),
+            line(0.35, 10.35, 0.6),
+        ]
+    }
+
+    /// The same gap, the roads ranked as the layers they are, with filler:
+    /// a bead of it is laid in the gap, on the
+    /// bed road, before the road over it, which is then printed whole in
+    /// one piece; the checker finds everything supported and no collision.
+    #[test]
+    fn a_gap_in_the_layer_below_is_filled_and_the_road_over_it_laid_whole() {
+        let printer = PrinterProfile::builtin("generic-175-04").unwrap();
+        let mut opts = NonPlanarOptions::new(&printer, 0.4, 0.3);
+        opts.ranks = Some(&[0, 1, 1, 2]);
+        let e = emit(&gap_paths(), &opts).unwrap();
+        let r = &e.report;
+        assert_eq!((r.unjoined_length, r.refused_length), (0.0, 0.0), "{r:?}");
+        assert!((r.printed_length - r.length).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.fills, 1, "{r:?}");
+        // The gap (0.9 mm) less what the ends' beads already cover there,
+        // and a point's lap onto each end.
+        assert!(r.filler_length > 0.4 && r.filler_length < 1.2, "{r:?}");
+        assert!(e.gcode.contains(" filler under road 3\n"), "{}", e.gcode);
+        let top: Vec<&Move> = e
+            .moves
+            .iter()
+            .filter(|m| m.extruding && m.points.iter().all(|q| (q.z - 0.75).abs() < 1e-6))
+            .collect();
+        assert_eq!(top.len(), 1, "the top road in one piece: {top:?}");
+        let c = check_emitted(&e, &printer, 0.3);
+        assert_eq!(c.collisions, vec![], "{c:?}");
+        assert_eq!(c.unsupported, vec![], "{c:?}");
     }
 
     /// A road on the bed to x = 5 and one 0.3 mm above it, its samples

@@ -94,6 +94,26 @@
 //! tool axis, the same bead the checker
 //! ([`check`](crate::print::check)) holds.
 //!
+//! # Filler
+//!
+//! A curved layer is not everywhere one bead above the layer below it: in
+//! places the layer below has a hole (no road of the plan passes there), so
+//! a road above has nothing under it within `h_max + gap` and the pass
+//! above refuses it, or a segment of it crosses the hole and is not laid.
+//! Bridging it would sag. Instead, on a plan in layers (given ranks), after
+//! a first pass each stretch of road not laid is looked at `w/4` apart:
+//! where nothing is under a point, the column below it gets beads of
+//! filler `h` apart along the tool axis, down to the first that rests on
+//! printed road or the bed (or stops above a level the plan's road already
+//! takes), at most [`SequenceSettings::fill_layers`] deep; deeper holes are
+//! left as they are. Each level of a stretch is a filler road (a point
+//! longer at each end, so it laps onto what is beside the hole), ranked
+//! with the layer it fills; then the order is made again with them.
+//! Filler is printed as road ([`Piece::filler`]) but not counted as the
+//! plan's road: [`Sequence::filler_length`]. Without ranks there is no
+//! filler: a volumetric plan's roads are not in layers, and its
+//! unsupported roads would stand on columns of it.
+//!
 //! Everything is deterministic: ties broken by index.
 
 use crate::print::check::Head;
@@ -135,6 +155,9 @@ pub struct SequenceSettings {
     pub search_radius: Real,
     /// The tool axis.
     pub axis: ToolAxis,
+    /// How many beads of filler may be stacked under a hole in the layer
+    /// below a road ([module docs](self#filler)); 0 refuses those roads.
+    pub fill_layers: usize,
 }
 
 /// How far inside the bounds of support a bead height is chosen where it
@@ -145,6 +168,10 @@ pub const HEIGHT_MARGIN: Real = 0.02;
 
 /// The default largest distance between samples along a road (mm).
 pub const DEFAULT_STEP: Real = 0.5;
+
+/// The default [`SequenceSettings::fill_layers`]: a hole up to five beads
+/// deep is filled (the built-in `3d` case's deepest is four).
+pub const DEFAULT_FILL_LAYERS: usize = 5;
 
 impl SequenceSettings {
     /// Settings for beads `width × height`: samples every 0.5 mm, beads
@@ -160,6 +187,7 @@ impl SequenceSettings {
             support_gap: 0.1,
             search_radius: 20.0,
             axis,
+            fill_layers: DEFAULT_FILL_LAYERS,
         }
     }
 }
@@ -221,6 +249,9 @@ pub struct Piece {
     pub axes: Vec<Vec3>,
     /// The bead height at each point (mm).
     pub heights: Vec<Real>,
+    /// Filler laid under `road` ([module docs](self#filler)), not road of
+    /// the plan.
+    pub filler: bool,
 }
 
 impl Piece {
@@ -280,6 +311,12 @@ pub struct Sequence {
     pub untilted: usize,
     /// The height band (mm) the body's reach allows.
     pub band: Real,
+    /// Filler printed (mm), not counted in `printed_length`.
+    pub filler_length: Real,
+    /// Filler planned but refused (mm).
+    pub filler_refused_length: Real,
+    /// Filler roads planned (stretches of a hole at one level).
+    pub fills: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -519,7 +556,65 @@ pub fn sequence_ranked(
             });
         }
     }
+    if s.fill_layers > MAX_FILL_LAYERS {
+        return Err(SequenceError::Setting {
+            name: "fill_layers",
+            range: "at most 10",
+            value: s.fill_layers as Real,
+        });
+    }
+    let first = order(roads, ranks, roads.len(), head, s, max_tilt)?;
+    // Filler fills holes in a stack of layers: without ranks there are
+    // none (a volumetric plan's unsupported roads would stand on columns
+    // of it).
+    let fills = match ranks {
+        Some(ranks) if s.fill_layers > 0 => fillers(&first, ranks, s),
+        _ => Vec::new(),
+    };
+    if fills.is_empty() {
+        return Ok(first.seq);
+    }
+    // Again, with the filler: under the holes, the rest as before where
+    // the filler changes nothing.
+    let mut all = roads.to_vec();
+    let mut all_ranks = ranks.map(<[u32]>::to_vec).unwrap_or_default();
+    for (poly, _, rank) in &fills {
+        all.push(poly.clone());
+        all_ranks.push(*rank);
+    }
+    let mut second = order(&all, Some(&all_ranks), roads.len(), head, s, max_tilt)?;
+    for piece in &mut second.seq.pieces {
+        if piece.filler {
+            piece.road = fills[piece.road - roads.len()].1;
+        }
+    }
+    second.seq.fills = fills.len();
+    Ok(second.seq)
+}
 
+/// The most filler levels [`SequenceSettings::fill_layers`] may ask for.
+pub const MAX_FILL_LAYERS: usize = 10;
+
+/// One pass of the order, and the state it ended in.
+struct Pass {
+    seq: Sequence,
+    samples: Vec<Sample>,
+    laid: Vec<bool>,
+    spans: Vec<std::ops::Range<usize>>,
+    printed: Cells,
+    all: Cells,
+}
+
+/// Orders `roads` (validated), of which those from `n_roads` on are
+/// filler.
+fn order(
+    roads: &[Vec<Vec3>],
+    ranks: Option<&[u32]>,
+    n_roads: usize,
+    head: &Head,
+    s: &SequenceSettings,
+    max_tilt: Real,
+) -> Result<Pass, SequenceError> {
     // Samples, with the tool axis from the tangent averaged over ±1 mm.
     let mut samples: Vec<Sample> = Vec::new();
     let mut spans: Vec<std::ops::Range<usize>> = Vec::with_capacity(roads.len());
@@ -705,14 +800,21 @@ pub fn sequence_ranked(
     let mut seq = Sequence {
         pieces: Vec::new(),
         refused: Vec::new(),
-        length: samples.iter().map(|q| q.len).sum(),
+        length: samples
+            .iter()
+            .filter(|q| (q.road as usize) < n_roads)
+            .map(|q| q.len)
+            .sum(),
         printed_length: 0.0,
         refused_length: 0.0,
         unjoined_length: 0.0,
         unjoined_gaps: 0,
-        roads: roads.len(),
+        roads: n_roads,
         untilted: 0,
         band,
+        filler_length: 0.0,
+        filler_refused_length: 0.0,
+        fills: 0,
     };
     let mut pos: Option<Vec3> = None;
     let mut top = Real::NEG_INFINITY;
@@ -849,7 +951,7 @@ pub fn sequence_ranked(
                 } else {
                     Refusal::Unordered
                 };
-                refuse(&mut seq, &mut state, &samples, &mut open, e, why);
+                refuse(&mut seq, &mut state, &samples, &mut open, e, why, n_roads);
                 for &q in &lists[e] {
                     need[q as usize] -= 1;
                 }
@@ -922,7 +1024,7 @@ pub fn sequence_ranked(
                             }
                             continue;
                         }
-                        refuse(&mut seq, &mut state, &samples, &mut open, e, why);
+                        refuse(&mut seq, &mut state, &samples, &mut open, e, why, n_roads);
                         for &q in &lists[e] {
                             need[q as usize] -= 1;
                         }
@@ -1009,8 +1111,13 @@ pub fn sequence_ranked(
                 points: run.iter().map(|&k| samples[k].at).collect(),
                 axes: run.iter().map(|&k| samples[k].axis).collect(),
                 heights: run.iter().map(|&k| heights[k]).collect(),
+                filler: road >= n_roads,
             };
-            seq.printed_length += piece.length();
+            if piece.filler {
+                seq.filler_length += piece.length();
+            } else {
+                seq.printed_length += piece.length();
+            }
             pos = piece.points.last().copied();
             seq.pieces.push(piece);
         } else if let Some(&k) = run.first() {
@@ -1022,7 +1129,7 @@ pub fn sequence_ranked(
     }
     // What no piece laid between two samples: half of it at each printed
     // end (a refused end's half is in its sample's refused length).
-    for span in &spans {
+    for span in &spans[..n_roads] {
         for k in span.start..span.end.saturating_sub(1) {
             if laid[k] {
                 continue;
@@ -1034,7 +1141,14 @@ pub fn sequence_ranked(
         }
     }
     merge_refused(&mut seq);
-    Ok(seq)
+    Ok(Pass {
+        seq,
+        samples,
+        laid,
+        spans,
+        printed,
+        all,
+    })
 }
 
 /// Is the head clear of everything printed at printed sample `k` (to
@@ -1086,9 +1200,14 @@ fn refuse(
     open: &mut Cells,
     e: usize,
     why: Refusal,
+    n_roads: usize,
 ) {
     state[e] = State::Refused;
     open.remove(samples[e].at, e as u32);
+    if samples[e].road as usize >= n_roads {
+        seq.filler_refused_length += samples[e].len;
+        return;
+    }
     seq.refused_length += samples[e].len;
     seq.refused.push(Refused {
         road: samples[e].road as usize,
@@ -1285,42 +1404,16 @@ impl Ctx<'_> {
     /// laid (each printed sample and the segments pieces laid from it, its
     /// point nearest the tip) within `3w/4` of the axis and between
     /// `h_min/2` and `h_max + gap` below.
-    fn under(&self, p: Vec3, n: Vec3, mut f: impl FnMut(Real, bool)) {
-        let s = self.settings;
-        let lo_d = s.min_height / 2.0;
-        let hi_d = s.max_height + s.support_gap;
-        let radial = 0.75 * s.width;
-        if n.z > 1e-9 {
-            let bed = p.z / n.z;
-            if bed <= hi_d {
-                f(bed, true);
-            }
-        }
-        // A segment reaches at most a step from its sample.
-        let r = hi_d + radial + s.step;
-        let mut consider = |c: Vec3| {
-            let d = p - c;
-            let dz = d.dot(n);
-            if dz < lo_d || dz > hi_d {
-                return;
-            }
-            if (d.length_squared() - dz * dz).max(0.0) <= radial * radial {
-                f(dz, false);
-            }
-        };
-        self.printed
-            .any(p - Vec3::splat(r), p + Vec3::splat(r), |id| {
-                let k = id as usize;
-                let a = self.samples[k].at;
-                consider(a);
-                if self.laid[k] {
-                    let b = self.samples[k + 1].at;
-                    let ab = b - a;
-                    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
-                    consider(a + ab * t);
-                }
-                false
-            });
+    fn under(&self, p: Vec3, n: Vec3, f: impl FnMut(Real, bool)) {
+        under(
+            self.samples,
+            self.printed,
+            self.laid,
+            self.settings,
+            p,
+            n,
+            f,
+        );
     }
 
     /// What is under `p` along `n`: `(d, bed)` for each of [`Ctx::under`].
@@ -1397,6 +1490,159 @@ impl Ctx<'_> {
         }
         h0
     }
+}
+
+/// [`Ctx::under`] on the printed samples `printed` and the segments
+/// `laid` from them.
+fn under(
+    samples: &[Sample],
+    printed: &Cells,
+    laid: &[bool],
+    s: &SequenceSettings,
+    p: Vec3,
+    n: Vec3,
+    mut f: impl FnMut(Real, bool),
+) {
+    let lo_d = s.min_height / 2.0;
+    let hi_d = s.max_height + s.support_gap;
+    let radial = 0.75 * s.width;
+    if n.z > 1e-9 {
+        let bed = p.z / n.z;
+        if bed <= hi_d {
+            f(bed, true);
+        }
+    }
+    // A segment reaches at most a step from its sample.
+    let r = hi_d + radial + s.step;
+    let mut consider = |c: Vec3| {
+        let d = p - c;
+        let dz = d.dot(n);
+        if dz < lo_d || dz > hi_d {
+            return;
+        }
+        if (d.length_squared() - dz * dz).max(0.0) <= radial * radial {
+            f(dz, false);
+        }
+    };
+    printed.any(p - Vec3::splat(r), p + Vec3::splat(r), |id| {
+        let k = id as usize;
+        let a = samples[k].at;
+        consider(a);
+        if laid[k] {
+            let b = samples[k + 1].at;
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
+            consider(a + ab * t);
+        }
+        false
+    });
+}
+
+/// Filler for the holes pass `p` left ([module docs](self#filler)): per
+/// filler road its polyline, the road it lies under and its rank.
+fn fillers(p: &Pass, ranks: &[u32], s: &SequenceSettings) -> Vec<(Vec<Vec3>, usize, u32)> {
+    let (samples, h) = (&p.samples, s.height);
+    // Is the level of `q` (along `n`) taken, by the plan's road (printed
+    // or not, within `w/2` of the axis and `h_min/2` of the level) or by
+    // the bed?
+    let taken = |q: Vec3, n: Vec3| -> bool {
+        let (lo, radial) = (0.5 * s.min_height, 0.5 * s.width);
+        if n.z > 1e-9 && q.z / n.z < lo {
+            return true;
+        }
+        let hit = |c: Vec3| {
+            let d = q - c;
+            let dz = d.dot(n);
+            dz.abs() < lo && (d.length_squared() - dz * dz).max(0.0) < radial * radial
+        };
+        let r = lo + radial + s.step;
+        p.all.any(q - Vec3::splat(r), q + Vec3::splat(r), |id| {
+            let k = id as usize;
+            let a = samples[k].at;
+            if hit(a) {
+                return true;
+            }
+            if k + 1 < p.spans[samples[k].road as usize].end {
+                let ab = samples[k + 1].at - a;
+                let t = ((q - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
+                return hit(a + ab * t);
+            }
+            false
+        })
+    };
+    let held = |q: Vec3, n: Vec3| {
+        let mut any = false;
+        under(samples, &p.printed, &p.laid, s, q, n, |_, _| any = true);
+        any
+    };
+    // How many beads of filler the column under `q` needs: 0 where
+    // something is under it, `j` where the `j`-th bead down rests on
+    // printed road or the bed, `j − 1` where that level is road already;
+    // `None` deeper than `fill_layers`.
+    let need = |q: Vec3, n: Vec3| -> Option<usize> {
+        if held(q, n) {
+            return Some(0);
+        }
+        (1..=s.fill_layers).find_map(|j| {
+            let c = q - n * (j as Real * h);
+            if taken(c, n) {
+                Some(j - 1)
+            } else if held(c, n) {
+                Some(j)
+            } else {
+                None
+            }
+        })
+    };
+    let mut out = Vec::new();
+    for (r, span) in p.spans.iter().enumerate() {
+        let mut k = span.start;
+        while k + 1 < span.end {
+            if p.laid[k] {
+                k += 1;
+                continue;
+            }
+            // A stretch of segments not laid, as points at most `w/4`
+            // apart with their axes.
+            let mut pts: Vec<(Vec3, Vec3)> = vec![(samples[k].at, samples[k].axis)];
+            while k + 1 < span.end && !p.laid[k] {
+                let (a, b) = (&samples[k], &samples[k + 1]);
+                let m = (((b.at - a.at).length() / (0.25 * s.width)).ceil() as usize).max(4);
+                for i in 1..=m {
+                    let t = i as Real / m as Real;
+                    let axis = (a.axis * (1.0 - t) + b.axis * t)
+                        .try_normalize()
+                        .unwrap_or(a.axis);
+                    pts.push((a.at + (b.at - a.at) * t, axis));
+                }
+                k += 1;
+            }
+            let depth: Vec<Option<usize>> = pts.iter().map(|&(q, n)| need(q, n)).collect();
+            for j in 1..=s.fill_layers {
+                let mut i = 0;
+                while i < pts.len() {
+                    if depth[i].is_none_or(|d| d < j) {
+                        i += 1;
+                        continue;
+                    }
+                    let a = i;
+                    while i < pts.len() && depth[i].is_some_and(|d| d >= j) {
+                        i += 1;
+                    }
+                    // A point more at each end: the filler's ends lap
+                    // onto what is beside the hole.
+                    let below = j as Real * h;
+                    let poly = pts[a.saturating_sub(1)..(i + 1).min(pts.len())]
+                        .iter()
+                        .map(|&(q, n)| q - n * below)
+                        .collect();
+                    let rank = ranks[r].saturating_sub(j as u32);
+                    out.push((poly, r, rank));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// `intervals` as disjoint intervals, in order.
@@ -1496,6 +1742,77 @@ mod tests {
         }
     }
 
+    /// A road over a hole in the layer below: the middle layer has no
+    /// road from x = 4 to 6, so the top road's middle is 0.7 mm over the
+    /// bottom road, out of a bead's reach (0.4 + 0.1 mm). Without filler
+    /// it is refused there; with it, a bead of filler is laid in the hole
+    /// (after the bottom road, before the top one) and the top road is
+    /// printed whole. Without ranks (roads not in layers) there is no
+    /// filler.
+    #[test]
+    fn a_hole_in_the_layer_below_is_filled_and_the_road_above_printed_whole() {
+        let roads = vec![
+            line([0.0, 0.0, 0.35], [10.0, 0.0, 0.35]),
+            line([0.0, 0.0, 0.7], [4.0, 0.0, 0.7]),
+            line([6.0, 0.0, 0.7], [10.0, 0.0, 0.7]),
+            line([0.0, 0.0, 1.05], [10.0, 0.0, 1.05]),
+        ];
+        let ranks = [0, 1, 1, 2];
+        let head = Head::default();
+        let mut set = settings(ToolAxis::Vertical);
+        set.fill_layers = 0;
+        let bare = sequence_ranked(&roads, Some(&ranks), &head, &set).unwrap();
+        assert!(bare.refused_length > 1.0, "{:?}", bare.refused);
+        assert!(bare.refused.iter().all(|r| r.road == 3));
+        assert_eq!((bare.fills, bare.filler_length), (0, 0.0));
+        set.fill_layers = DEFAULT_FILL_LAYERS;
+        // Without ranks, roads are not in layers: no filler either.
+        let unranked = sequence(&roads, &head, &set).unwrap();
+        assert_eq!(unranked.refused_length, bare.refused_length);
+        assert_eq!(unranked.fills, 0);
+
+        let s = sequence_ranked(&roads, Some(&ranks), &head, &set).unwrap();
+        assert_eq!(s.refused, vec![]);
+        assert_eq!(s.unjoined_length, 0.0);
+        assert!(
+            (s.printed_length - 28.0).abs() < 1e-9,
+            "{}",
+            s.printed_length
+        );
+        assert_eq!(s.fills, 1);
+        let fill: Vec<(usize, &Piece)> = s
+            .pieces
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.filler)
+            .collect();
+        assert_eq!(fill.len(), 1, "{:?}", s.pieces);
+        let (at, f) = fill[0];
+        assert_eq!(f.road, 3, "filler is laid under the road it holds up");
+        // At the middle layer's height, under where the top road has
+        // nothing under it (more than 3w/4 = 0.3 mm past the ends beside
+        // the hole), and a point (w/4) more at each end.
+        let xs: Vec<Real> = f.points.iter().map(|q| q.x).collect();
+        let (x0, x1) = (xs[0].min(xs[xs.len() - 1]), xs[0].max(xs[xs.len() - 1]));
+        assert!((x0 - 4.3).abs() < 1e-9 && (x1 - 5.7).abs() < 1e-9, "{xs:?}");
+        assert!(f.points.iter().all(|q| (q.z - 0.7).abs() < 1e-9));
+        assert!(
+            f.heights.iter().all(|&h| (h - 0.35).abs() < 1e-9),
+            "{:?}",
+            f.heights
+        );
+        assert!((s.filler_length - (x1 - x0)).abs() < 1e-9);
+        // The top road's piece over the hole comes after the filler.
+        let over = s
+            .pieces
+            .iter()
+            .position(|p| {
+                p.road == 3 && !p.filler && p.points.iter().any(|q| (q.x - 5.0).abs() < 0.3)
+            })
+            .unwrap();
+        assert!(at < over, "{:?}", s.pieces);
+    }
+
     #[test]
     fn a_road_over_nothing_is_refused() {
         let roads = vec![
@@ -1531,8 +1848,9 @@ mod tests {
 
     /// Rank 0: a road on the bed and, beside it, a short one floating with
     /// nothing under it whose head reaches the road above; rank 1: a road
-    /// on the first. The floating road is refused before rank 1 starts, so
-    /// it does not cut the road above into pieces around it.
+    /// on the first. Without filler (which would hold the floating road
+    /// up from the bed), the floating road is refused before rank 1
+    /// starts, so it does not cut the road above into pieces around it.
     #[test]
     fn what_never_can_start_is_refused_before_the_rank_above_is_cut_around_it() {
         let roads = vec![
@@ -1540,13 +1858,9 @@ mod tests {
             line([4.0, 0.8, 0.55], [6.0, 0.8, 0.55]),
             line([0.0, 0.0, 0.7], [10.0, 0.0, 0.7]),
         ];
-        let s = sequence_ranked(
-            &roads,
-            Some(&[0, 0, 1]),
-            &Head::default(),
-            &settings(ToolAxis::Vertical),
-        )
-        .unwrap();
+        let mut set = settings(ToolAxis::Vertical);
+        set.fill_layers = 0;
+        let s = sequence_ranked(&roads, Some(&[0, 0, 1]), &Head::default(), &set).unwrap();
         let order: Vec<usize> = s.pieces.iter().map(|p| p.road).collect();
         assert_eq!(order, [0, 2], "{:?}", s.refused);
         assert_eq!(s.refused.len(), 1, "{:?}", s.refused);
