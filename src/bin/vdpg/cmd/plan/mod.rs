@@ -83,6 +83,13 @@ pub(crate) struct PlanArgs {
     #[arg(long, value_name = "DEG", value_parser = parse_tilt, conflicts_with = "planar_only",
           help = max_tilt_help())]
     max_tilt: Option<f64>,
+    /// Non-planar G-code: how many beads of filler may be stacked under a
+    /// hole in the layer below a road (where no road of the plan passes),
+    /// so the road above rests on it; 0 refuses such roads instead
+    /// (vdpg::print::sequence, "Filler"). Default: 5.
+    #[arg(long, value_name = "N", conflicts_with = "planar_only",
+          value_parser = clap::value_parser!(u64).range(0..=10))]
+    fill_layers: Option<u64>,
     /// Plan on curved layers (vdpg::plan::curved): one height map fitted
     /// so the layers follow the field's climb, the field planned layered
     /// on it and the roads lifted onto it. Each road is one layer height
@@ -469,6 +476,7 @@ fn compute(args: &PlanArgs) -> Result<Planned, Failure> {
                 &printer,
                 bead,
                 args.max_tilt,
+                args.fill_layers.map(|n| n as usize),
                 ranks.as_deref(),
                 args.quiet,
             ))

@@ -34,19 +34,23 @@ pub(crate) fn machine(printer: &PrinterProfile) -> String {
 
 /// Orders and writes `paths` for `printer`'s machine with beads
 /// `width × height` (the planar emitter's), the tool tilting at most
-/// `max_tilt` degrees on 5-axis, lowest `ranks` first (a curved plan's
-/// layers), with a spinner on stderr unless `quiet`
+/// `max_tilt` degrees on 5-axis, at most `fill_layers` beads of filler
+/// under a hole, lowest `ranks` first (a curved plan's layers), with a spinner on stderr unless `quiet`
 /// (ordering a large part takes a while).
 pub(crate) fn emit(
     paths: &[DepositionPath],
     printer: &PrinterProfile,
     (width, height): (f64, f64),
     max_tilt: Option<f64>,
+    fill_layers: Option<usize>,
     ranks: Option<&[u32]>,
     quiet: bool,
 ) -> Result<NonPlanarEmitted, NonPlanarError> {
     let mut opts = NonPlanarOptions::new(printer, width, height);
     opts.ranks = ranks;
+    if let Some(n) = fill_layers {
+        opts.fill_layers = n;
+    }
     if let Some(t) = max_tilt {
         opts.max_tilt = t;
     }
@@ -142,6 +146,19 @@ pub(crate) fn print_report(e: &NonPlanarEmitted, printer: &str, planar: &str) {
         r.bead_heights[0],
         r.bead_heights[1]
     );
+    if r.fills > 0 {
+        println!(
+            "  filler: {:.1} mm laid in {} stretches under holes in the layer below a road \
+             (not counted as road){}",
+            r.filler_length,
+            r.fills,
+            if r.filler_refused_length > 0.0 {
+                format!(", {:.1} mm of it refused", r.filler_refused_length)
+            } else {
+                String::new()
+            }
+        );
+    }
     let offset = Vec3::from(r.offset);
     for (i, s) in r.refused.iter().take(LISTED).enumerate() {
         let at = Vec3::from(s.at) - offset;
