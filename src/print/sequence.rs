@@ -592,6 +592,10 @@ pub fn sequence_ranked(
     Ok(second.seq)
 }
 
+/// Road points nearer than this are one sample (mm): a few times the
+/// 1 µm the G-code writes coordinates to.
+pub const SAME_POINT: Real = 0.005;
+
 /// The most filler levels [`SequenceSettings::fill_layers`] may ask for.
 pub const MAX_FILL_LAYERS: usize = 10;
 
@@ -631,7 +635,9 @@ fn order(
         if let Some(&last) = road.last() {
             pts.push(last);
         }
-        pts.dedup_by(|a, b| (*a - *b).length() < 1e-9);
+        // Points nearer than the G-code's resolution are one: a move
+        // between them reads back as any bead at all.
+        pts.dedup_by(|a, b| (*a - *b).length() < SAME_POINT);
         let arc: Vec<Real> = std::iter::once(0.0)
             .chain(pts.windows(2).scan(0.0, |acc, w| {
                 *acc += (w[1] - w[0]).length();
@@ -1811,6 +1817,22 @@ mod tests {
             })
             .unwrap();
         assert!(at < over, "{:?}", s.pieces);
+    }
+
+    /// A road ending in two points 2 µm apart (as roads lifted onto curved
+    /// layers can): the G-code writes coordinates to 1 µm, so a move
+    /// between them would read back as any bead; they are one sample.
+    #[test]
+    fn road_points_nearer_than_the_gcode_resolution_are_one_sample() {
+        let roads = vec![vec![
+            Vec3::new(0.0, 0.0, 0.35),
+            Vec3::new(1.0, 0.0, 0.35),
+            Vec3::new(1.002, 0.0, 0.35),
+        ]];
+        let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
+        let pts: Vec<Vec3> = s.pieces.iter().flat_map(|p| p.points.clone()).collect();
+        assert!(pts.windows(2).all(|w| (w[1] - w[0]).length() >= SAME_POINT), "{pts:?}");
+        assert!((s.printed_length - 1.0).abs() < 1e-9, "{}", s.printed_length);
     }
 
     #[test]
