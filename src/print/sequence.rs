@@ -98,21 +98,22 @@
 //!
 //! A curved layer is not everywhere one bead above the layer below it: in
 //! places the layer below has a hole (no road of the plan passes there), so
-//! a road above has nothing under it within `h_max + gap` and the pass
-//! above refuses it, or a segment of it crosses the hole and is not laid.
-//! Bridging it would sag. Instead, on a plan in layers (given ranks), after
-//! a first pass each stretch of road not laid is looked at `w/4` apart:
-//! where nothing is under a point, the column below it gets beads of
-//! filler `h` apart along the tool axis, down to the first that rests on
-//! printed road or the bed (or stops above a level the plan's road already
-//! takes), at most [`SequenceSettings::fill_layers`] deep; deeper holes are
-//! left as they are. Each level of a stretch is a filler road (a point
-//! longer at each end, so it laps onto what is beside the hole), ranked
-//! with the layer it fills; then the order is made again with them.
-//! Filler is printed as road ([`Piece::filler`]) but not counted as the
-//! plan's road: [`Sequence::filler_length`]. Without ranks there is no
-//! filler: a volumetric plan's roads are not in layers, and its
-//! unsupported roads would stand on columns of it.
+//! a road above has nothing under it within `h_max + gap` and would be
+//! refused, or a segment of it crosses the hole and would not be laid.
+//! Bridging it would sag. Instead, on a plan in layers (given ranks), each
+//! road is first looked at `w/4` apart against the whole plan as if
+//! printed: where nothing is under a point, the column below it gets beads
+//! of filler `h` apart along the tool axis, down to the first that rests
+//! on the plan's road or the bed (or stops above a level the plan's road
+//! already takes), at most [`SequenceSettings::fill_layers`] deep; deeper
+//! holes are left as they are. Each level of a hole is a filler road,
+//! lapping `w/2` along the road onto what is beside the hole at each end,
+//! ranked with the layer it fills, and the order then takes the filler
+//! roads with the plan's, under the same rules. Filler is printed as road
+//! ([`Piece::filler`]) but not counted as the plan's road:
+//! [`Sequence::filler_length`]. Without ranks there is no filler: a
+//! volumetric plan's roads are not in layers, and its unsupported roads
+//! would stand on columns of it.
 //!
 //! Everything is deterministic: ties broken by index.
 
@@ -563,63 +564,51 @@ pub fn sequence_ranked(
             value: s.fill_layers as Real,
         });
     }
-    let first = order(roads, ranks, roads.len(), head, s, max_tilt)?;
     // Filler fills holes in a stack of layers: without ranks there are
     // none (a volumetric plan's unsupported roads would stand on columns
     // of it).
     let fills = match ranks {
-        Some(ranks) if s.fill_layers > 0 => fillers(&first, ranks, s),
+        Some(ranks) if s.fill_layers > 0 => fillers(roads, ranks, head, s, max_tilt),
         _ => Vec::new(),
     };
     if fills.is_empty() {
-        return Ok(first.seq);
+        return order(roads, ranks, roads.len(), head, s, max_tilt);
     }
-    // Again, with the filler: under the holes, the rest as before where
-    // the filler changes nothing.
     let mut all = roads.to_vec();
     let mut all_ranks = ranks.map(<[u32]>::to_vec).unwrap_or_default();
     for (poly, _, rank) in &fills {
         all.push(poly.clone());
         all_ranks.push(*rank);
     }
-    let mut second = order(&all, Some(&all_ranks), roads.len(), head, s, max_tilt)?;
-    for piece in &mut second.seq.pieces {
+    let mut seq = order(&all, Some(&all_ranks), roads.len(), head, s, max_tilt)?;
+    for piece in &mut seq.pieces {
         if piece.filler {
             piece.road = fills[piece.road - roads.len()].1;
         }
     }
-    second.seq.fills = fills.len();
-    Ok(second.seq)
+    seq.fills = fills.len();
+    Ok(seq)
 }
 
-/// Road points nearer than this are one sample (mm): a few times the
-/// 1 µm the G-code writes coordinates to.
-pub const SAME_POINT: Real = 0.005;
+/// Road points nearer than this are one sample (mm). The writer lays each
+/// sample's bead half-way to the next, and the G-code rounds coordinates
+/// to 0.1 µm and `E` to 10 nm of filament: over a 10 µm half-gap the bead
+/// read back from them is within a few per cent of the one written (a 1 µm
+/// move reads back as any bead at all).
+pub const SAME_POINT: Real = 0.02;
 
 /// The most filler levels [`SequenceSettings::fill_layers`] may ask for.
 pub const MAX_FILL_LAYERS: usize = 10;
 
-/// One pass of the order, and the state it ended in.
-struct Pass {
-    seq: Sequence,
-    samples: Vec<Sample>,
-    laid: Vec<bool>,
-    spans: Vec<std::ops::Range<usize>>,
-    printed: Cells,
-    all: Cells,
-}
-
-/// Orders `roads` (validated), of which those from `n_roads` on are
-/// filler.
-fn order(
+/// The samples of `roads` (validated) and each road's range of them: its
+/// vertices and points at most `step` apart, with the tool axis from the
+/// tangent averaged over ±1 mm.
+fn sample_roads(
     roads: &[Vec<Vec3>],
-    ranks: Option<&[u32]>,
-    n_roads: usize,
     head: &Head,
     s: &SequenceSettings,
     max_tilt: Real,
-) -> Result<Pass, SequenceError> {
-    // Samples, with the tool axis from the tangent averaged over ±1 mm.
+) -> (Vec<Sample>, Vec<std::ops::Range<usize>>) {
     let mut samples: Vec<Sample> = Vec::new();
     let mut spans: Vec<std::ops::Range<usize>> = Vec::with_capacity(roads.len());
     for (r, road) in roads.iter().enumerate() {
@@ -687,6 +676,20 @@ fn order(
         }
         spans.push(first..samples.len());
     }
+    (samples, spans)
+}
+
+/// Orders `roads` (validated), of which those from `n_roads` on are
+/// filler.
+fn order(
+    roads: &[Vec<Vec3>],
+    ranks: Option<&[u32]>,
+    n_roads: usize,
+    head: &Head,
+    s: &SequenceSettings,
+    max_tilt: Real,
+) -> Result<Sequence, SequenceError> {
+    let (mut samples, spans) = sample_roads(roads, head, s, max_tilt);
     let tilt_used = samples
         .iter()
         .map(|q| q.axis.z.clamp(-1.0, 1.0).acos())
@@ -1147,14 +1150,7 @@ fn order(
         }
     }
     merge_refused(&mut seq);
-    Ok(Pass {
-        seq,
-        samples,
-        laid,
-        spans,
-        printed,
-        all,
-    })
+    Ok(seq)
 }
 
 /// Is the head clear of everything printed at printed sample `k` (to
@@ -1399,9 +1395,15 @@ impl Ctx<'_> {
     /// gap in what is below and is not laid.
     fn between_held(&self, a: usize, b: usize) -> bool {
         self.between(a, b, 1.0).all(|(p, n)| {
-            let mut any = false;
-            self.under(p, n, |_, _| any = true);
-            any
+            under_until(
+                self.samples,
+                self.printed,
+                self.laid,
+                self.settings,
+                p,
+                n,
+                |_, _| true,
+            )
         })
     }
 
@@ -1509,45 +1511,82 @@ fn under(
     n: Vec3,
     mut f: impl FnMut(Real, bool),
 ) {
+    under_until(samples, printed, laid, s, p, n, |d, bed| {
+        f(d, bed);
+        false
+    });
+}
+
+/// [`under`] until `f` returns true (then true).
+fn under_until(
+    samples: &[Sample],
+    printed: &Cells,
+    laid: &[bool],
+    s: &SequenceSettings,
+    p: Vec3,
+    n: Vec3,
+    mut f: impl FnMut(Real, bool) -> bool,
+) -> bool {
     let lo_d = s.min_height / 2.0;
     let hi_d = s.max_height + s.support_gap;
     let radial = 0.75 * s.width;
     if n.z > 1e-9 {
         let bed = p.z / n.z;
-        if bed <= hi_d {
-            f(bed, true);
+        if bed <= hi_d && f(bed, true) {
+            return true;
         }
     }
-    // A segment reaches at most a step from its sample.
+    // A segment reaches at most a step from its sample; what is under `p`
+    // along an axis tilted up from the bed is at most `radial` above it.
     let r = hi_d + radial + s.step;
-    let mut consider = |c: Vec3| {
+    let mut consider = |c: Vec3| -> bool {
         let d = p - c;
         let dz = d.dot(n);
         if dz < lo_d || dz > hi_d {
-            return;
+            return false;
         }
-        if (d.length_squared() - dz * dz).max(0.0) <= radial * radial {
-            f(dz, false);
-        }
+        (d.length_squared() - dz * dz).max(0.0) <= radial * radial && f(dz, false)
     };
-    printed.any(p - Vec3::splat(r), p + Vec3::splat(r), |id| {
+    let hi = Vec3::new(p.x + r, p.y + r, p.z + radial + s.step);
+    printed.any(p - Vec3::splat(r), hi, |id| {
         let k = id as usize;
         let a = samples[k].at;
-        consider(a);
+        if consider(a) {
+            return true;
+        }
         if laid[k] {
             let b = samples[k + 1].at;
             let ab = b - a;
             let t = ((p - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
-            consider(a + ab * t);
+            return consider(a + ab * t);
         }
         false
-    });
+    })
 }
 
-/// Filler for the holes pass `p` left ([module docs](self#filler)): per
-/// filler road its polyline, the road it lies under and its rank.
-fn fillers(p: &Pass, ranks: &[u32], s: &SequenceSettings) -> Vec<(Vec<Vec3>, usize, u32)> {
-    let (samples, h) = (&p.samples, s.height);
+/// Filler for the holes in the layers under `roads` (validated, ranked
+/// `ranks`; [module docs](self#filler)): per filler road its polyline, the
+/// road it lies under and its rank.
+fn fillers(
+    roads: &[Vec<Vec3>],
+    ranks: &[u32],
+    head: &Head,
+    s: &SequenceSettings,
+    max_tilt: Real,
+) -> Vec<(Vec<Vec3>, usize, u32)> {
+    let (samples, spans) = sample_roads(roads, head, s, max_tilt);
+    let mut cells = Cells {
+        size: 1.0,
+        map: FxHashMap::default(),
+    };
+    for (i, q) in samples.iter().enumerate() {
+        cells.insert(q.at, i as u32);
+    }
+    // The whole plan as if printed: every segment of every road laid.
+    let laid: Vec<bool> = (0..samples.len())
+        .map(|k| k + 1 < spans[samples[k].road as usize].end)
+        .collect();
+    let h = s.height;
     // Is the level of `q` (along `n`) taken, by the plan's road (printed
     // or not, within `w/2` of the axis and `h_min/2` of the level) or by
     // the bed?
@@ -1562,13 +1601,13 @@ fn fillers(p: &Pass, ranks: &[u32], s: &SequenceSettings) -> Vec<(Vec<Vec3>, usi
             dz.abs() < lo && (d.length_squared() - dz * dz).max(0.0) < radial * radial
         };
         let r = lo + radial + s.step;
-        p.all.any(q - Vec3::splat(r), q + Vec3::splat(r), |id| {
+        cells.any(q - Vec3::splat(r), q + Vec3::splat(r), |id| {
             let k = id as usize;
             let a = samples[k].at;
             if hit(a) {
                 return true;
             }
-            if k + 1 < p.spans[samples[k].road as usize].end {
+            if laid[k] {
                 let ab = samples[k + 1].at - a;
                 let t = ((q - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
                 return hit(a + ab * t);
@@ -1576,11 +1615,7 @@ fn fillers(p: &Pass, ranks: &[u32], s: &SequenceSettings) -> Vec<(Vec<Vec3>, usi
             false
         })
     };
-    let held = |q: Vec3, n: Vec3| {
-        let mut any = false;
-        under(samples, &p.printed, &p.laid, s, q, n, |_, _| any = true);
-        any
-    };
+    let held = |q: Vec3, n: Vec3| under_until(&samples, &cells, &laid, s, q, n, |_, _| true);
     // How many beads of filler the column under `q` needs: 0 where
     // something is under it, `j` where the `j`-th bead down rests on
     // printed road or the bed, `j − 1` where that level is road already;
@@ -1601,50 +1636,52 @@ fn fillers(p: &Pass, ranks: &[u32], s: &SequenceSettings) -> Vec<(Vec<Vec3>, usi
         })
     };
     let mut out = Vec::new();
-    for (r, span) in p.spans.iter().enumerate() {
-        let mut k = span.start;
-        while k + 1 < span.end {
-            if p.laid[k] {
-                k += 1;
-                continue;
+    for (r, span) in spans.iter().enumerate() {
+        if span.len() < 2 {
+            continue;
+        }
+        // The road as points at most `w/4` apart, with their axes.
+        let mut pts: Vec<(Vec3, Vec3)> = vec![(samples[span.start].at, samples[span.start].axis)];
+        for k in span.start..span.end - 1 {
+            let (a, b) = (&samples[k], &samples[k + 1]);
+            let m = (((b.at - a.at).length() / (0.25 * s.width)).ceil() as usize).max(4);
+            for i in 1..=m {
+                let t = i as Real / m as Real;
+                let axis = (a.axis * (1.0 - t) + b.axis * t)
+                    .try_normalize()
+                    .unwrap_or(a.axis);
+                pts.push((a.at + (b.at - a.at) * t, axis));
             }
-            // A stretch of segments not laid, as points at most `w/4`
-            // apart with their axes.
-            let mut pts: Vec<(Vec3, Vec3)> = vec![(samples[k].at, samples[k].axis)];
-            while k + 1 < span.end && !p.laid[k] {
-                let (a, b) = (&samples[k], &samples[k + 1]);
-                let m = (((b.at - a.at).length() / (0.25 * s.width)).ceil() as usize).max(4);
-                for i in 1..=m {
-                    let t = i as Real / m as Real;
-                    let axis = (a.axis * (1.0 - t) + b.axis * t)
-                        .try_normalize()
-                        .unwrap_or(a.axis);
-                    pts.push((a.at + (b.at - a.at) * t, axis));
+        }
+        let depth: Vec<Option<usize>> = pts.iter().map(|&(q, n)| need(q, n)).collect();
+        let gap = |k: usize| (pts[k].0 - pts[k - 1].0).length();
+        for j in 1..=s.fill_layers {
+            let mut i = 0;
+            while i < pts.len() {
+                if depth[i].is_none_or(|d| d < j) {
+                    i += 1;
+                    continue;
                 }
-                k += 1;
-            }
-            let depth: Vec<Option<usize>> = pts.iter().map(|&(q, n)| need(q, n)).collect();
-            for j in 1..=s.fill_layers {
-                let mut i = 0;
-                while i < pts.len() {
-                    if depth[i].is_none_or(|d| d < j) {
-                        i += 1;
-                        continue;
-                    }
-                    let a = i;
-                    while i < pts.len() && depth[i].is_some_and(|d| d >= j) {
-                        i += 1;
-                    }
-                    // A point more at each end: the filler's ends lap
-                    // onto what is beside the hole.
-                    let below = j as Real * h;
-                    let poly = pts[a.saturating_sub(1)..(i + 1).min(pts.len())]
-                        .iter()
-                        .map(|&(q, n)| q - n * below)
-                        .collect();
-                    let rank = ranks[r].saturating_sub(j as u32);
-                    out.push((poly, r, rank));
+                let a = i;
+                while i < pts.len() && depth[i].is_some_and(|d| d >= j) {
+                    i += 1;
                 }
+                // The filler's ends lap `w/2` along the road onto what is
+                // beside the hole (so a hole under a road's last point
+                // still gets a filler a bead long).
+                let (mut lo, mut hi, mut back, mut on) = (a, i, 0.0, 0.0);
+                while lo > 0 && back < 0.5 * s.width {
+                    back += gap(lo);
+                    lo -= 1;
+                }
+                while hi < pts.len() && on < 0.5 * s.width {
+                    on += gap(hi);
+                    hi += 1;
+                }
+                let below = j as Real * h;
+                let poly = pts[lo..hi].iter().map(|&(q, n)| q - n * below).collect();
+                let rank = ranks[r].saturating_sub(j as u32);
+                out.push((poly, r, rank));
             }
         }
     }
@@ -1797,10 +1834,11 @@ mod tests {
         assert_eq!(f.road, 3, "filler is laid under the road it holds up");
         // At the middle layer's height, under where the top road has
         // nothing under it (more than 3w/4 = 0.3 mm past the ends beside
-        // the hole), and a point (w/4) more at each end.
+        // the hole: from 4.4 to 5.6, its points w/4 apart), lapping w/2
+        // onto the ends.
         let xs: Vec<Real> = f.points.iter().map(|q| q.x).collect();
         let (x0, x1) = (xs[0].min(xs[xs.len() - 1]), xs[0].max(xs[xs.len() - 1]));
-        assert!((x0 - 4.3).abs() < 1e-9 && (x1 - 5.7).abs() < 1e-9, "{xs:?}");
+        assert!((x0 - 4.2).abs() < 1e-9 && (x1 - 5.8).abs() < 1e-9, "{xs:?}");
         assert!(f.points.iter().all(|q| (q.z - 0.7).abs() < 1e-9));
         assert!(
             f.heights.iter().all(|&h| (h - 0.35).abs() < 1e-9),
@@ -1820,8 +1858,8 @@ mod tests {
     }
 
     /// A road ending in two points 2 µm apart (as roads lifted onto curved
-    /// layers can): the G-code writes coordinates to 1 µm, so a move
-    /// between them would read back as any bead; they are one sample.
+    /// layers can): a move between them would read back from the G-code as
+    /// any bead; they are one sample.
     #[test]
     fn road_points_nearer_than_the_gcode_resolution_are_one_sample() {
         let roads = vec![vec![
@@ -1831,8 +1869,15 @@ mod tests {
         ]];
         let s = sequence(&roads, &Head::default(), &settings(ToolAxis::Vertical)).unwrap();
         let pts: Vec<Vec3> = s.pieces.iter().flat_map(|p| p.points.clone()).collect();
-        assert!(pts.windows(2).all(|w| (w[1] - w[0]).length() >= SAME_POINT), "{pts:?}");
-        assert!((s.printed_length - 1.0).abs() < 1e-9, "{}", s.printed_length);
+        assert!(
+            pts.windows(2).all(|w| (w[1] - w[0]).length() >= SAME_POINT),
+            "{pts:?}"
+        );
+        assert!(
+            (s.printed_length - 1.0).abs() < 1e-9,
+            "{}",
+            s.printed_length
+        );
     }
 
     #[test]
