@@ -466,7 +466,7 @@ impl<'a, 'b> Writer<'a, 'b> {
         let f = feed * 60.0;
         match self.o.printer.kinematics {
             None => {
-                let _ = write!(self.out, "G{g} X{:.3} Y{:.3} Z{:.3}", q.x, q.y, q.z);
+                let _ = write!(self.out, "G{g} X{:.4} Y{:.4} Z{:.4}", q.x, q.y, q.z);
             }
             Some(k) => {
                 let pose = k.inverse(q, n, self.pose.as_ref()).map_err(|source| {
@@ -484,7 +484,7 @@ impl<'a, 'b> Writer<'a, 'b> {
                 let [a, c] = k.rotary_names();
                 let _ = write!(
                     self.out,
-                    "G{g} X{:.3} Y{:.3} Z{:.3} {a}{:.3} {c}{:.3}",
+                    "G{g} X{:.4} Y{:.4} Z{:.4} {a}{:.4} {c}{:.4}",
                     pose.x, pose.y, pose.z, pose.tilt, pose.turn
                 );
                 self.pose = Some(pose);
@@ -622,30 +622,18 @@ impl<'a, 'b> Writer<'a, 'b> {
         };
         line(&mut self.toolpath, start, n0, piece.heights[0]);
         let feed = self.print_feed;
-        // On a multi-axis machine every sample is a pose: leaving one out
-        // would join two of the order's rotary steps into one.
-        let three_axis = p.kinematics.is_none();
-        let kept: Vec<usize> = if three_axis {
-            kept_samples(&piece.points)
-        } else {
-            (0..piece.points.len()).collect()
-        };
-        for w2 in kept.windows(2) {
-            let (j, i) = (w2[0], w2[1]);
+        // Every sample, each bead over the half-gaps the order checked it
+        // on: samples are at least `SAME_POINT` apart, so no half-gap is so
+        // short that rounding its ends (to 0.1 µm) changes its length, and
+        // the bead read back from its `E`, by more than a few per cent.
+        for i in 1..piece.points.len() {
+            let j = i - 1;
             let (a, b) = (piece.points[j], piece.points[i]);
             let (na, nb) = (piece.axes[j], piece.axes[i]);
             let (ha, hb) = (piece.heights[j], piece.heights[i]);
             let mid = (a + b) * 0.5;
             let nm = self.mid_axis(b, na, nb);
-            // A segment too short for its half-gaps' lengths to survive the
-            // G-code's 1 µm rounding (its bead is read back from them) is
-            // one move at `a`'s bead, on a 3-axis machine.
-            let halves = if three_axis && (b - a).length() < MIN_SPLIT_SEGMENT {
-                [None, Some((b, nb, ha))]
-            } else {
-                [Some((mid, nm, ha)), Some((b, nb, hb))]
-            };
-            for (q, n, hh) in halves.into_iter().flatten() {
+            for (q, n, hh) in [(mid, nm, ha), (b, nb, hb)] {
                 let from = road.points.last().copied().unwrap_or(q);
                 let len = (q - from).length();
                 if len < 1e-9 {
@@ -985,55 +973,9 @@ fn machine_name(k: Option<Kinematics>) -> String {
     }
 }
 
-/// Shortest move a 3-axis writer lays (mm): a sample nearer than this to
-/// the one kept before it is left out (its road is a straight step of at most
-/// this), so that no move is so short that rounding its end points to
-/// 1 µm changes its length, and the bead read back from its `E`, by more
-/// than a few per cent.
-pub const MIN_MOVE: Real = 0.05;
-
-/// Shortest segment between samples a 3-axis writer lays as two
-/// half-gaps, each at its own sample's bead (mm); a shorter one is one
-/// move at its first sample's bead.
-pub const MIN_SPLIT_SEGMENT: Real = 4.0 * MIN_MOVE;
-
-/// The samples of a piece's road a 3-axis writer lays (indices): the
-/// first, the last, and each at least [`MIN_MOVE`] from the one kept
-/// before it (the one before the last is left out where the last is
-/// nearer to it).
-fn kept_samples(points: &[Vec3]) -> Vec<usize> {
-    let mut keep: Vec<usize> = Vec::with_capacity(points.len());
-    for (i, p) in points.iter().enumerate() {
-        match keep.last() {
-            Some(&j) if (*p - points[j]).length() < MIN_MOVE => {}
-            _ => keep.push(i),
-        }
-    }
-    let last = points.len().saturating_sub(1);
-    match keep.as_mut_slice() {
-        [.., j] if *j == last => {}
-        [_, .., j] => *j = last,
-        _ => keep.push(last),
-    }
-    keep
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Samples nearer than `MIN_MOVE` to the one kept before are left out;
-    /// the last is kept, in place of the one before it where they are near.
-    #[test]
-    fn the_writer_keeps_samples_at_least_a_shortest_move_apart() {
-        let at =
-            |xs: &[Real]| -> Vec<Vec3> { xs.iter().map(|&x| Vec3::new(x, 0.0, 1.0)).collect() };
-        assert_eq!(kept_samples(&at(&[0.0, 0.25, 0.5])), [0, 1, 2]);
-        assert_eq!(kept_samples(&at(&[0.0, 0.01, 0.25, 0.26, 0.5])), [0, 2, 4]);
-        assert_eq!(kept_samples(&at(&[0.0, 0.25, 0.5, 0.504])), [0, 1, 3]);
-        assert_eq!(kept_samples(&at(&[0.0, 0.004])), [0, 1]);
-        assert_eq!(kept_samples(&at(&[0.0])), [0]);
-    }
 
     #[test]
     fn bead_height_inverts_bead_area() {
