@@ -13,6 +13,10 @@
 //!   sides, as in the planar emitter) times the length, over the
 //!   filament's section. The feed is the profile's printing feed, lowered
 //!   so that the thickest bead stays within `max_volumetric_flow`.
+//!   Coordinates are written to 0.1 µm (the order's samples are at least
+//!   [`SAME_POINT`](crate::print::sequence::SAME_POINT) apart), so each
+//!   bead reads back from its `E` as written, within a few per cent. Filler
+//!   pieces are marked `;vdpg:piece K filler under road R`.
 //! * **Travels** (3-axis): retract, lift straight up to clear everything
 //!   printed near the way (the highest top within the cone's reach of the
 //!   travel's rectangle, or the highest top anywhere less the cone's

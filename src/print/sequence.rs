@@ -162,9 +162,9 @@ pub struct SequenceSettings {
 }
 
 /// How far inside the bounds of support a bead height is chosen where it
-/// can be (mm): the flow is not exact, and a G-code move rounded to 1 µm
-/// a coordinate is up to about 1 % longer or shorter than planned over
-/// the shortest half-gaps, which is its bead's height read back from `E`.
+/// can be (mm): the flow is not exact, and a bead read back from the `E`
+/// and rounded coordinates of the shortest half-gaps is a few per cent
+/// off the one planned ([`SAME_POINT`]).
 pub const HEIGHT_MARGIN: Real = 0.02;
 
 /// The default largest distance between samples along a road (mm).

@@ -625,3 +625,50 @@ fn build_direction_auto_lays_an_overhanging_l_flat() {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out));
     assert!(String::from_utf8_lossy(&out.stderr).contains("is not a build direction"));
 }
+
+/// `--fill-layers` takes 0 to 10 (how many beads of filler may stack in a
+/// hole under a road) and says so when given more; it has no meaning with
+/// `--planar-only`, which is refused with it by name. Both before any
+/// planning.
+#[test]
+fn fill_layers_out_of_range_or_with_planar_only_is_refused_by_name() {
+    let dir = scratch!();
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "ramp",
+            "--fill-layers",
+            "11",
+            "-o",
+            "r.gcode",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("'--fill-layers <N>'") && err.contains("0..=10"),
+        "{err}"
+    );
+    let out = vdpg(
+        &dir,
+        &[
+            "plan",
+            "--case",
+            "ramp",
+            "--fill-layers",
+            "2",
+            "--planar-only",
+            "-o",
+            "r.gcode",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("'--planar-only'"),
+        "{}",
+        text(&out)
+    );
+    assert!(!dir.join("r.gcode").exists());
+}
