@@ -1394,17 +1394,9 @@ impl Ctx<'_> {
     /// a straight line; where nothing is under part of it, it crosses a
     /// gap in what is below and is not laid.
     fn between_held(&self, a: usize, b: usize) -> bool {
-        self.between(a, b, 1.0).all(|(p, n)| {
-            under_until(
-                self.samples,
-                self.printed,
-                self.laid,
-                self.settings,
-                p,
-                n,
-                |_, _| true,
-            )
-        })
+        let laid = self.as_laid();
+        self.between(a, b, 1.0)
+            .all(|(p, n)| laid.under_until(p, n, |_, _| true))
     }
 
     /// Calls `f(d, bed)` for what is under `p` along `n`, `d` below it:
@@ -1412,16 +1404,21 @@ impl Ctx<'_> {
     /// laid (each printed sample and the segments pieces laid from it, its
     /// point nearest the tip) within `3w/4` of the axis and between
     /// `h_min/2` and `h_max + gap` below.
-    fn under(&self, p: Vec3, n: Vec3, f: impl FnMut(Real, bool)) {
-        under(
-            self.samples,
-            self.printed,
-            self.laid,
-            self.settings,
-            p,
-            n,
-            f,
-        );
+    fn under(&self, p: Vec3, n: Vec3, mut f: impl FnMut(Real, bool)) {
+        self.as_laid().under_until(p, n, |d, bed| {
+            f(d, bed);
+            false
+        });
+    }
+
+    /// The printed road, for the support queries.
+    fn as_laid(&self) -> Laid<'_> {
+        Laid {
+            samples: self.samples,
+            cells: self.printed,
+            laid: self.laid,
+            s: self.settings,
+        }
     }
 
     /// What is under `p` along `n`: `(d, bed)` for each of [`Ctx::under`].
@@ -1500,68 +1497,57 @@ impl Ctx<'_> {
     }
 }
 
-/// [`Ctx::under`] on the printed samples `printed` and the segments
-/// `laid` from them.
-fn under(
-    samples: &[Sample],
-    printed: &Cells,
-    laid: &[bool],
-    s: &SequenceSettings,
-    p: Vec3,
-    n: Vec3,
-    mut f: impl FnMut(Real, bool),
-) {
-    under_until(samples, printed, laid, s, p, n, |d, bed| {
-        f(d, bed);
-        false
-    });
+/// Road as laid, as the support queries read it: samples in `cells`, and
+/// the segments `laid` from them.
+#[derive(Clone, Copy)]
+struct Laid<'a> {
+    samples: &'a [Sample],
+    cells: &'a Cells,
+    laid: &'a [bool],
+    s: &'a SequenceSettings,
 }
 
-/// [`under`] until `f` returns true (then true).
-fn under_until(
-    samples: &[Sample],
-    printed: &Cells,
-    laid: &[bool],
-    s: &SequenceSettings,
-    p: Vec3,
-    n: Vec3,
-    mut f: impl FnMut(Real, bool) -> bool,
-) -> bool {
-    let lo_d = s.min_height / 2.0;
-    let hi_d = s.max_height + s.support_gap;
-    let radial = 0.75 * s.width;
-    if n.z > 1e-9 {
-        let bed = p.z / n.z;
-        if bed <= hi_d && f(bed, true) {
-            return true;
+impl Laid<'_> {
+    /// [`Ctx::under`] until `f` returns true (then true).
+    fn under_until(&self, p: Vec3, n: Vec3, mut f: impl FnMut(Real, bool) -> bool) -> bool {
+        let (samples, laid, s) = (self.samples, self.laid, self.s);
+        let lo_d = s.min_height / 2.0;
+        let hi_d = s.max_height + s.support_gap;
+        let radial = 0.75 * s.width;
+        if n.z > 1e-9 {
+            let bed = p.z / n.z;
+            if bed <= hi_d && f(bed, true) {
+                return true;
+            }
         }
+        // A segment reaches at most a step from its sample; what is under
+        // `p` along an axis tilted up from the bed is at most `radial`
+        // above it.
+        let r = hi_d + radial + s.step;
+        let mut consider = |c: Vec3| -> bool {
+            let d = p - c;
+            let dz = d.dot(n);
+            if dz < lo_d || dz > hi_d {
+                return false;
+            }
+            (d.length_squared() - dz * dz).max(0.0) <= radial * radial && f(dz, false)
+        };
+        let hi = Vec3::new(p.x + r, p.y + r, p.z + radial + s.step);
+        self.cells.any(p - Vec3::splat(r), hi, |id| {
+            let k = id as usize;
+            let a = samples[k].at;
+            if consider(a) {
+                return true;
+            }
+            if laid[k] {
+                let b = samples[k + 1].at;
+                let ab = b - a;
+                let t = ((p - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
+                return consider(a + ab * t);
+            }
+            false
+        })
     }
-    // A segment reaches at most a step from its sample; what is under `p`
-    // along an axis tilted up from the bed is at most `radial` above it.
-    let r = hi_d + radial + s.step;
-    let mut consider = |c: Vec3| -> bool {
-        let d = p - c;
-        let dz = d.dot(n);
-        if dz < lo_d || dz > hi_d {
-            return false;
-        }
-        (d.length_squared() - dz * dz).max(0.0) <= radial * radial && f(dz, false)
-    };
-    let hi = Vec3::new(p.x + r, p.y + r, p.z + radial + s.step);
-    printed.any(p - Vec3::splat(r), hi, |id| {
-        let k = id as usize;
-        let a = samples[k].at;
-        if consider(a) {
-            return true;
-        }
-        if laid[k] {
-            let b = samples[k + 1].at;
-            let ab = b - a;
-            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-18)).clamp(0.0, 1.0);
-            return consider(a + ab * t);
-        }
-        false
-    })
 }
 
 /// Filler for the holes in the layers under `roads` (validated, ranked
@@ -1615,7 +1601,13 @@ fn fillers(
             false
         })
     };
-    let held = |q: Vec3, n: Vec3| under_until(&samples, &cells, &laid, s, q, n, |_, _| true);
+    let plan = Laid {
+        samples: &samples,
+        cells: &cells,
+        laid: &laid,
+        s,
+    };
+    let held = |q: Vec3, n: Vec3| plan.under_until(q, n, |_, _| true);
     // How many beads of filler the column under `q` needs: 0 where
     // something is under it, `j` where the `j`-th bead down rests on
     // printed road or the bed, `j − 1` where that level is road already;

@@ -317,48 +317,38 @@ fn a_planar_plans_toolpath_is_its_gcodes_roads() {
     }
 }
 
-/// `--max-tilt` is for 5-axis printers: refused, before planning, for a
-/// 3-axis one; out of its range, refused by the parser.
-#[test]
-fn max_tilt_is_refused_on_a_3_axis_printer_and_out_of_range() {
-    let dir = scratch!();
-    let out = vdpg(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "ramp",
-            "--max-tilt",
-            "30",
-            "-o",
-            "r.gcode",
-        ],
-    );
-    assert_eq!(out.status.code(), Some(3), "{}", text(&out));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("--max-tilt is for a 5-axis printer") && err.contains("generic-175-08"),
-        "{err}"
-    );
+/// `vdpg plan --case ramp -o r.gcode` with `extra` flags, refused with
+/// exit `code` before planning (nothing on stdout, no G-code): its stderr.
+fn ramp_refused(dir: &Path, extra: &[&str], code: i32) -> String {
+    let mut args = vec!["plan", "--case", "ramp", "-o", "r.gcode"];
+    args.extend_from_slice(extra);
+    let out = vdpg(dir, &args);
+    assert_eq!(out.status.code(), Some(code), "{}", text(&out));
     assert!(
         out.stdout.is_empty(),
         "refused before planning: {}",
         text(&out)
     );
-    let out = vdpg(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "ramp",
-            "--printer",
-            "generic-5axis-ac",
-            "--max-tilt",
-            "95",
-        ],
+    assert!(!dir.join("r.gcode").exists());
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// `--max-tilt` is for 5-axis printers: refused, before planning, for a
+/// 3-axis one; out of its range, refused by the parser.
+#[test]
+fn max_tilt_is_refused_on_a_3_axis_printer_and_out_of_range() {
+    let dir = scratch!();
+    let err = ramp_refused(&dir, &["--max-tilt", "30"], 3);
+    assert!(
+        err.contains("--max-tilt is for a 5-axis printer") && err.contains("generic-175-08"),
+        "{err}"
     );
-    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("from 0 to 89"));
+    let err = ramp_refused(
+        &dir,
+        &["--printer", "generic-5axis-ac", "--max-tilt", "95"],
+        2,
+    );
+    assert!(err.contains("from 0 to 89"), "{err}");
 }
 
 /// `vdpg plan --case ramp --curved-layers` for `printer`, G-code to
@@ -633,42 +623,11 @@ fn build_direction_auto_lays_an_overhanging_l_flat() {
 #[test]
 fn fill_layers_out_of_range_or_with_planar_only_is_refused_by_name() {
     let dir = scratch!();
-    let out = vdpg(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "ramp",
-            "--fill-layers",
-            "11",
-            "-o",
-            "r.gcode",
-        ],
-    );
-    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = ramp_refused(&dir, &["--fill-layers", "11"], 2);
     assert!(
         err.contains("'--fill-layers <N>'") && err.contains("0..=10"),
         "{err}"
     );
-    let out = vdpg(
-        &dir,
-        &[
-            "plan",
-            "--case",
-            "ramp",
-            "--fill-layers",
-            "2",
-            "--planar-only",
-            "-o",
-            "r.gcode",
-        ],
-    );
-    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("'--planar-only'"),
-        "{}",
-        text(&out)
-    );
-    assert!(!dir.join("r.gcode").exists());
+    let err = ramp_refused(&dir, &["--fill-layers", "2", "--planar-only"], 2);
+    assert!(err.contains("'--planar-only'"), "{err}");
 }
